@@ -1,0 +1,46 @@
+# The two commands a new user needs: `make demo` and `make test`. Both create .venv when it is missing.
+PY_SYS ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+# Each test session gets its own DDS domain so parallel runs never cross (see tests/conftest.py).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.PHONY: venv demo test test-sweep bench lint clean
+
+venv: $(STAMP)
+
+DEPS_STAMP := $(VENV)/.deps
+SOURCES := $(shell find tire_start_ros msg_config -name '*.py' -o -name '*.yaml' 2>/dev/null)
+
+# Dependencies once; the package itself again whenever a source changes. The install is a real
+# (non-editable) one, because only that lays out share/ and lib/ for `ros2 run` (contract §6).
+$(DEPS_STAMP): pyproject.toml
+	test -x $(PY) || $(PY_SYS) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet '.[ros,dev]'
+	touch $(DEPS_STAMP)
+
+$(STAMP): $(DEPS_STAMP) $(SOURCES) $(wildcard scripts/*) setup.cfg setup.py package.xml resource/tire_start_ros
+	$(PY) -m pip install --quiet --no-deps --force-reinstall .
+	rm -rf build
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/tire-start reproduce --out demo_out
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check tire_start_ros tests bench
+	$(PY) -m pytest -q -m "not slow"
+
+test-sweep: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+bench: $(STAMP)
+	$(PY) -m bench.run
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check tire_start_ros tests bench
+
+clean:
+	rm -rf $(VENV) demo_out build *.egg-info

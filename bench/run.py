@@ -1,0 +1,203 @@
+"""Run every benchmark and write bench/RESULTS.md: ``python -m bench.run [--quick] [--only NAME]``.
+
+Each benchmark is a module ``bench/bench_<name>.py`` listed in :data:`MODULES` with
+``run(quick: bool = False) -> dict`` returning one section::
+
+    {"title": str,
+     "description": str,                                    # optional markdown paragraph
+     "tables": [{"caption": str, "header": [...], "rows": [[...], ...]}],
+     "checks": [{"goal": str, "value": str, "passed": bool | None}],  # None: not measured
+     "notes": [str]}
+
+A module that returns another dict shape is shown as a key/value table. A module that is not
+there (yet) is skipped with a note. Comparisons are measured side by side inside each module.
+A full run writes bench/RESULTS.md; ``--quick`` or ``--only`` write bench/RESULTS.partial.md
+unless ``--out`` says otherwise, so a smoke run never overwrites the full figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import importlib
+import inspect
+import os
+import platform
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+BENCH_DIR = Path(__file__).resolve().parent
+# Fixed order. Later benchmarks (node, recording, replay, diagnose) are added here.
+MODULES: tuple[str, ...] = ("simulate", "warmup")
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _ram() -> str:
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemTotal:"):
+                    return f"{int(line.split()[1]) / 1024**2:.1f} GiB"
+    except OSError:
+        pass
+    return "unknown"
+
+
+def _version(mod: str) -> str:
+    try:
+        return str(importlib.import_module(mod).__version__)
+    except Exception as e:  # noqa: BLE001 - report, do not fail the run
+        return f"unavailable ({type(e).__name__})"
+
+
+def _load() -> str:
+    """1, 5, 15 min load average: above the core count means the figures share the CPU."""
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "-"
+
+
+def machine_info() -> dict[str, str]:
+    try:
+        affinity = len(os.sched_getaffinity(0))
+    except AttributeError:
+        affinity = os.cpu_count() or 0
+    load = _load()
+    return {
+        "Date (UTC)": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S"),
+        "CPU": _cpu_model(),
+        "Cores": f"{os.cpu_count()} logical, {affinity} usable by this process",
+        "RAM": _ram(),
+        "OS": platform.platform(),
+        "Python": f"{platform.python_implementation()} {platform.python_version()}",
+        "numpy": _version("numpy"),
+        "scipy": _version("scipy"),
+        "tire_start_ros": _version("tire_start_ros"),
+        "BLAS threads env": ", ".join(
+            f"{k}={os.environ[k]}" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                              "MKL_NUM_THREADS") if k in os.environ
+        ) or "not set (library default)",
+        "Load average at start (1, 5, 15 min)": load,
+    }
+
+
+def _cell(x: Any) -> str:
+    return str(x).replace("|", "\\|").replace("\n", " ")
+
+
+def _table(header: list[Any], rows: list[list[Any]]) -> list[str]:
+    out = ["| " + " | ".join(_cell(h) for h in header) + " |",
+           "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
+    return out
+
+
+def render_section(name: str, sec: dict[str, Any], seconds: float) -> list[str]:
+    lines = [f"## {sec.get('title', name)}", "",
+             f"_Module `bench/bench_{name}.py`, {seconds:.0f} s._", ""]
+    if sec.get("description"):
+        lines += [sec["description"], ""]
+    tables = list(sec.get("tables", []))
+    if "rows" in sec:  # one-table shorthand
+        tables.insert(0, {"caption": sec.get("caption", ""), "header": sec.get("header", []),
+                          "rows": sec["rows"]})
+    known = {"title", "description", "tables", "checks", "notes", "rows", "header", "caption"}
+    extra = {k: v for k, v in sec.items() if k not in known}
+    if not tables and extra:
+        tables.append({"caption": "", "header": ["quantity", "value"],
+                       "rows": [[k, v] for k, v in extra.items()]})
+    for t in tables:
+        if t.get("caption"):
+            lines += [t["caption"], ""]
+        lines += _table(t.get("header", []), t.get("rows", [])) + [""]
+    if sec.get("checks"):
+        lines += ["Goals:", ""]
+        for c in sec["checks"]:
+            verdict = {True: "**PASS**", False: "**FAIL**", None: "not measured"}[c.get("passed")]
+            lines.append(f"- {verdict}: {c.get('goal', '')} — {c.get('value', '')}")
+        lines.append("")
+    if sec.get("notes"):
+        lines += ["Notes:", ""] + [f"- {n}" for n in sec["notes"]] + [""]
+    return lines
+
+
+def run_module(name: str, quick: bool) -> tuple[dict[str, Any], float]:
+    t0 = time.perf_counter()
+    modname = f"bench.bench_{name}"
+    try:
+        mod = importlib.import_module(modname)
+    except ModuleNotFoundError as e:
+        if e.name != modname:
+            raise
+        return ({"title": name, "notes": [f"skipped: `bench/bench_{name}.py` does not exist "
+                                          "yet"]}, 0.0)
+    try:
+        if "quick" in inspect.signature(mod.run).parameters:
+            sec = mod.run(quick=quick)
+        else:
+            sec = mod.run()
+    except Exception:  # noqa: BLE001 - one failing benchmark must not lose the others
+        sec = {"title": name, "checks": [{"goal": "benchmark ran", "value":
+                                          traceback.format_exc(limit=3).strip().splitlines()[-1],
+                                          "passed": False}]}
+    if not isinstance(sec, dict):
+        sec = {"title": name, "result": sec}
+    return sec, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench.run", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short smoke run (few sizes, 3 repeats)")
+    ap.add_argument("--only", action="append", metavar="NAME", choices=MODULES,
+                    help=f"run only this benchmark (repeatable): {', '.join(MODULES)}")
+    ap.add_argument("--out", type=Path, default=None, help="where to write the markdown")
+    args = ap.parse_args(argv)
+    names = [m for m in MODULES if not args.only or m in args.only]
+    partial = args.quick or bool(args.only)
+    out = args.out or BENCH_DIR / ("RESULTS.partial.md" if partial else "RESULTS.md")
+
+    info = machine_info()
+    t_start = time.perf_counter()
+    body: list[str] = []
+    summary: list[str] = []
+    for name in names:
+        print(f"== bench_{name}", file=sys.stderr, flush=True)
+        sec, seconds = run_module(name, args.quick)
+        body += render_section(name, sec, seconds)
+        for c in sec.get("checks", []):
+            verdict = {True: "PASS", False: "FAIL", None: "not measured"}[c.get("passed")]
+            summary.append(f"| {name} | {_cell(c.get('goal', ''))} | {verdict} |")
+
+    cmd = "python -m bench.run" + (" --quick" if args.quick else "") + "".join(
+        f" --only {n}" for n in (args.only or []))
+    lines = ["# Benchmark results", "",
+             f"Written by `{cmd}` in {time.perf_counter() - t_start:.0f} s"
+             + (" (partial run)" if partial else "")
+             + f"; load average at the end {_load()}. Times are medians with min–max over "
+             "repeats; every comparison is measured side by side in this run.", "",
+             "## Machine", ""]
+    lines += _table(["", ""], [[k, v] for k, v in info.items()]) + [""]
+    if summary:
+        lines += ["## Summary of goals", "", "| benchmark | goal | result |", "|---|---|---|"]
+        lines += summary + [""]
+    lines += body
+    text = "\n".join(lines).rstrip() + "\n"
+    out.write_text(text)
+    print(text)
+    print(f"written to {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,10 @@
+# Normal (warm) operating conditions. The seed's Table 1 is missing from the source text.
+# Masses and suspension are the same as Table 2, as the seed's text says.
+suspension_node:
+  ros__parameters:
+    wheel_mass: 25.0              # m1, kg (seed: same as Table 2)
+    body_mass: 700.0              # m2, kg per wheel (seed: same as Table 2)
+    tire_stiffness: 1.5e6         # c1, N/m -- ASSUMPTION: chosen from the seed's conclusion that amplitude and period differ by 10-15 %
+    suspension_stiffness: 2.2e4   # c2, N/m (seed: same as Table 2)
+    tire_damping: 10.0            # k1, N*s/m -- ASSUMPTION: chosen from the seed's conclusion that amplitude and period differ by 10-15 %
+    suspension_damping: 2.0e3     # k2, N*s/m (seed: same as Table 2)

@@ -1,0 +1,1 @@
+"""The ``tire-start`` command line: thin adapters around the model core."""

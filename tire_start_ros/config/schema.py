@@ -1,0 +1,93 @@
+"""One table of every parameter the product knows: name, default, unit, range and meaning.
+
+The node declares its ROS parameters from this table (descriptors with ranges), and the command
+line validates parameter files against it, so both refuse the same values with the same reason.
+Other modules register their own groups with :func:`register`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from tire_start_ros.model.params import ParameterError
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """A parameter's outside: what it is called, what it means and which values it accepts."""
+
+    name: str
+    default: float | int | bool | str
+    unit: str
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    exclusive_minimum: bool = False
+    group: str = "model"
+
+    @property
+    def kind(self) -> type:
+        return type(self.default)
+
+    def check(self, value: object) -> float | int | bool | str:
+        """Return the value converted to this parameter's type, or raise naming the problem."""
+        kind = self.kind
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise ParameterError(f"{self.name}: expected true or false, got {value!r}")
+            return value
+        if kind is str:
+            if not isinstance(value, str):
+                raise ParameterError(f"{self.name}: expected a string, got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{self.name}: expected a number ({self.unit}), got {value!r}")
+        if kind is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise ParameterError(f"{self.name}: expected an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+            if not math.isfinite(value):
+                raise ParameterError(f"{self.name}: must be finite, got {value}")
+        if self.minimum is not None:
+            if self.exclusive_minimum and value <= self.minimum:
+                raise ParameterError(f"{self.name}: must be > {self.minimum:g} {self.unit}, got {value}")
+            if value < self.minimum:
+                raise ParameterError(f"{self.name}: must be >= {self.minimum:g} {self.unit}, got {value}")
+        if self.maximum is not None and value > self.maximum:
+            raise ParameterError(f"{self.name}: must be <= {self.maximum:g} {self.unit}, got {value}")
+        return value
+
+
+_REGISTRY: dict[str, ParamSpec] = {}
+
+
+def register(specs: Iterable[ParamSpec]) -> None:
+    """Add a group of parameters to the table (each name once)."""
+    for spec in specs:
+        if spec.name in _REGISTRY and _REGISTRY[spec.name] != spec:
+            raise RuntimeError(f"parameter {spec.name} registered twice with different specs")
+        _REGISTRY[spec.name] = spec
+
+
+def all_specs() -> dict[str, ParamSpec]:
+    """Every registered parameter. Importing the groups here keeps the table complete."""
+    import tire_start_ros.tire.parameters  # noqa: F401  (registers the warm-up group)
+
+    return dict(_REGISTRY)
+
+
+# Defaults are the normal (warm) preset, msg_config/normal.yaml.
+register(
+    [
+        ParamSpec("wheel_mass", 25.0, "kg", "m1: unsprung mass (wheel)", 0.0, None, True),
+        ParamSpec("body_mass", 700.0, "kg", "m2: sprung mass per wheel", 0.0, None, True),
+        ParamSpec("tire_stiffness", 1.5e6, "N/m", "c1: tire radial stiffness", 0.0, None, True),
+        ParamSpec("suspension_stiffness", 2.2e4, "N/m", "c2: suspension spring", 0.0, None, True),
+        ParamSpec("tire_damping", 10.0, "N*s/m", "k1: tire damping (the seed's kappa1)", 0.0),
+        ParamSpec("suspension_damping", 2.0e3, "N*s/m", "k2: suspension damper (kappa2)", 0.0),
+    ]
+)

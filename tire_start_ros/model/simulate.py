@@ -1,0 +1,63 @@
+"""Offline simulation of the constant-coefficient quarter car by any of the three methods.
+
+``toeplitz``     the seed's eq. 8 as a dense matrix product (faithful reference, O(N^2));
+``convolution``  the same midpoint sum computed recursively (O(N), equal to rounding);
+``state-space``  exact zero-order-hold stepping (O(N)); the node's method.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from tire_start_ros.model.convolution import simulate_convolution
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.recursion import simulate_recursion
+from tire_start_ros.model.state_space import state_matrices, zoh_discretize
+from tire_start_ros.model.toeplitz import simulate_toeplitz
+
+Method = Literal["state-space", "convolution", "toeplitz"]
+METHODS: tuple[str, ...] = ("state-space", "convolution", "toeplitz")
+
+
+def input_matrix(
+    n: int,
+    force: np.ndarray | float | None = None,
+    road_height: np.ndarray | float | None = None,
+    actuator_force: np.ndarray | float | None = None,
+) -> np.ndarray:
+    """Stack the three inputs into (n, 3); an absent input is zero."""
+    u = np.zeros((n, 3))
+    for j, v in enumerate((force, road_height, actuator_force)):
+        if v is not None:
+            u[:, j] = v
+    return u
+
+
+def simulate_state_space(params: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
+    A, B, C = state_matrices(params)
+    Phi, Gamma = zoh_discretize(A, B, dt)
+    return simulate_recursion(Phi, Gamma, C, u)[0]
+
+
+def simulate(
+    params: QuarterCarParams, dt: float, u: np.ndarray, method: Method = "state-space"
+) -> np.ndarray:
+    """Outputs (N, 2) = [x1, x2] at t_n = n dt for inputs u (N, 3) = [F, zr, Fa] held per sample."""
+    if not (dt > 0 and np.isfinite(dt)):
+        raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
+    u = np.asarray(u, dtype=float)
+    if u.ndim == 1:
+        u = input_matrix(len(u), force=u)
+    if u.ndim != 2 or u.shape[1] != 3:
+        raise ValueError(f"inputs must have shape (N, 3) [force, road_height, actuator_force], got {u.shape}")
+    if not np.all(np.isfinite(u)):
+        raise ValueError("inputs contain NaN or Inf")
+    if method == "state-space":
+        return simulate_state_space(params, dt, u)
+    if method == "convolution":
+        return simulate_convolution(params, dt, u)
+    if method == "toeplitz":
+        return simulate_toeplitz(params, dt, u)
+    raise ValueError(f"unknown method {method!r} (choose from {', '.join(METHODS)})")

@@ -1,0 +1,88 @@
+"""Exact state-space stepping, sample by sample, with coefficients that may change between samples.
+
+This is the one model code path of the node, of ``tire-start replay`` and of the analysis.
+Inputs are held from their stamp to the next one (zero-order hold, contract §1), so the step from
+t_n to t_n + dt is exact: z <- Phi z + Gamma u with (Phi, Gamma) from :func:`zoh_discretize`.
+
+When c1, k1 or the masses change, positions and velocities are continuous; the internal
+coordinate w = v1 - (k1/m1) zr is re-derived from the physical v1 so no spurious impulse enters.
+(Phi, Gamma) are cached per (parameters, dt), so a steady sample rate with slowly updated
+coefficients costs one 4x4 product per sample plus one matrix exponential per update.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.state_space import (
+    W,
+    internal_state,
+    physical_state,
+    state_matrices,
+    zoh_discretize,
+)
+
+
+class StateSpaceStepper:
+    """Quarter-car state with held inputs; ``advance(dt)`` moves it forward exactly."""
+
+    def __init__(self, params: QuarterCarParams, cache_size: int = 8) -> None:
+        self._params = params
+        self._A, self._B, _ = state_matrices(params)
+        self._z = np.zeros(4)
+        self._u = np.zeros(3)
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._cache_size = cache_size
+
+    @property
+    def params(self) -> QuarterCarParams:
+        return self._params
+
+    @property
+    def inputs(self) -> tuple[float, float, float]:
+        """The held (force, road_height, actuator_force)."""
+        return float(self._u[0]), float(self._u[1]), float(self._u[2])
+
+    @property
+    def state(self) -> np.ndarray:
+        """Physical state [x1, v1, x2, v2] (m, m/s)."""
+        return physical_state(self._z, self._params, self._u[1])
+
+    def reset(self, state: np.ndarray | None = None) -> None:
+        """Back to rest (or to a given physical state), inputs zero."""
+        self._u = np.zeros(3)
+        self._z = np.zeros(4) if state is None else internal_state(state, self._params, 0.0)
+
+    def set_inputs(self, force: float, road_height: float = 0.0, actuator_force: float = 0.0) -> None:
+        """Hold new input values from now on. A road step makes v1 jump by (k1/m1) dzr."""
+        self._u = np.array([force, road_height, actuator_force], dtype=float)
+
+    def set_params(self, params: QuarterCarParams) -> None:
+        """New coefficients from now on, keeping positions and velocities."""
+        if params == self._params:
+            return
+        v1 = self._z[W] + self._params.k1 / self._params.m1 * self._u[1]
+        self._params = params
+        self._A, self._B, _ = state_matrices(params)
+        self._cache.clear()
+        self._z[W] = v1 - params.k1 / params.m1 * self._u[1]
+
+    def advance(self, dt: float) -> np.ndarray:
+        """Move the state forward by dt seconds under the held inputs; returns [x1, v1, x2, v2]."""
+        if not (dt >= 0.0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be finite and >= 0, got {dt}")
+        if dt > 0.0:
+            Phi, Gamma = self._discretization(dt)
+            self._z = Phi @ self._z + Gamma @ self._u
+        return self.state
+
+    def _discretization(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        hit = self._cache.get(dt)
+        if hit is None:
+            if len(self._cache) >= self._cache_size:
+                self._cache.pop(next(iter(self._cache)))
+            hit = self._cache[dt] = zoh_discretize(self._A, self._B, dt)
+        return hit

@@ -1,0 +1,1 @@
+"""Tire warm-up: temperature, pressure, stiffness and damping over a cold start (no ROS)."""

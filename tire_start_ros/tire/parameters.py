@@ -1,0 +1,151 @@
+"""Warm-up model parameters, registered in the shared schema (group ``warmup``).
+
+Defaults are the calibrated values (see thermal.py, pressure.py, coefficients.py, flat_spot.py
+for the calibration and its sources); assumptions are marked in the descriptions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
+
+from tire_start_ros.config.schema import ParamSpec, register
+from tire_start_ros.model.params import ParameterError
+
+G = "warmup"
+
+WARMUP_PARAMETERS: list[ParamSpec] = [
+    # Inflation (pressure.py)
+    ParamSpec("set_pressure", 0.24e6, "Pa", "gauge pressure the tire was set to (seed: 0.24 MPa)",
+              1.0e4, 1.0e6, group=G),
+    ParamSpec("set_temperature", 20.0, "degC", "tire air temperature when the pressure was set",
+              -60.0, 60.0, group=G),
+    ParamSpec("atmospheric_pressure", 101325.0, "Pa", "ambient absolute pressure (ISO 2533)",
+              5.0e4, 1.1e5, group=G),
+    ParamSpec("tire_volume_compliance", 7.26e-7, "1/Pa",
+              "relative tire volume change per Pa of gauge pressure; calibrated to the seed's "
+              "20 % cold-soak drop (0 = fixed-volume gas law)", 0.0, 5.0e-6, group=G),
+    # Thermal (thermal.py)
+    ParamSpec("tire_load", 7109.8, "N", "vertical wheel load, (25 + 700) kg * g (seed Table 2)",
+              0.0, 1.0e5, True, group=G),
+    ParamSpec("rolling_resistance_coefficient", 0.010, "1",
+              "C_rr; assumption inside the 0.007-0.014 range of TRB Special Report 286",
+              0.0, 0.1, group=G),
+    ParamSpec("tire_heat_capacity", 3.03e4, "J/K",
+              "lumped carcass+air heat capacity; calibrated (90 % of the rise in 18 min at 25 m/s)",
+              0.0, 1.0e7, True, group=G),
+    ParamSpec("tire_heat_loss_parked", 8.42, "W/K",
+              "heat-loss conductance when parked; calibrated (cooling time constant 60 min)",
+              0.0, 1.0e5, True, group=G),
+    ParamSpec("tire_heat_loss_per_speed", 2.25, "W/(K*m/s)",
+              "growth of the heat-loss conductance with speed; calibrated (27.5 K rise at 25 m/s)",
+              0.0, 1.0e5, group=G),
+    # Stiffness and damping laws (coefficients.py)
+    ParamSpec("normal_tire_stiffness", 1.5e6, "N/m", "c1 at the normal state (contract assumption)",
+              0.0, None, True, group=G),
+    ParamSpec("normal_tire_damping", 10.0, "N*s/m", "k1 at the normal state (contract assumption)",
+              0.0, None, True, group=G),
+    ParamSpec("normal_tire_temperature", 20.0, "degC", "tire temperature of the normal preset",
+              -60.0, 120.0, group=G),
+    ParamSpec("normal_tire_pressure", 0.24e6, "Pa", "gauge pressure of the normal preset",
+              0.0, 1.0e6, True, group=G),
+    ParamSpec("adverse_tire_stiffness", 1.7e6, "N/m", "c1 after 10 h at -30 degC (seed Table 2)",
+              0.0, None, True, group=G),
+    ParamSpec("adverse_tire_damping", 12.0, "N*s/m", "k1 after 10 h at -30 degC (seed Table 2)",
+              0.0, None, True, group=G),
+    ParamSpec("adverse_tire_temperature", -30.0, "degC", "tire temperature of the adverse preset",
+              -60.0, 120.0, group=G),
+    ParamSpec("adverse_tire_pressure", 0.192e6, "Pa",
+              "gauge pressure of the adverse preset: 20 % below 0.24 MPa (seed, measured)",
+              0.0, 1.0e6, True, group=G),
+    ParamSpec("stiffness_pressure_share", 0.7, "1",
+              "pneumatic share of c1 at the normal state (MF-Tyre PFZ1 ~ 0.7)", 0.0, 0.99, group=G),
+    ParamSpec("damping_pressure_share", 0.2, "1",
+              "pneumatic share of k1 at the normal state (assumption: damping changes slightly "
+              "with pressure)", 0.0, 0.99, group=G),
+    ParamSpec("speed_dependent_damping", False, "",
+              "scale k1 with the shape of the seed's formula (1)", group=G),
+    ParamSpec("damping_reference_speed", 15.0, "m/s",
+              "speed at which the presets' k1 holds (assumption); formula (1) range 1-25 m/s",
+              1.0, 25.0, group=G),
+    ParamSpec("damping_reference_frequency", 39.0, "Hz",
+              "excitation frequency for formula (1): wheel-hop sqrt(c1/m1)/(2 pi) of the normal "
+              "preset; range 5-100 Hz", 5.0, 100.0, group=G),
+    # Flat spot (flat_spot.py)
+    ParamSpec("tire_size", "265/70R16", "", "ISO metric size code (seed: Toyota Hilux)", group=G),
+    ParamSpec("rolling_circumference_factor", 3.05, "1",
+              "dynamic rolling circumference / overall diameter (ETRTO, radial tires)",
+              2.8, 3.1416, group=G),
+    ParamSpec("flat_spot_amplitude", 0.5e-3, "m",
+              "depth of the parked flat spot at the cold start (assumption)", 0.0, 0.02, group=G),
+    ParamSpec("flat_spot_length", 0.18, "m",
+              "length of the flat: the parked contact patch, ~ load / (pressure * tread width)",
+              0.0, 0.5, True, group=G),
+    ParamSpec("flat_spot_recovery_rise", 10.0, "K",
+              "temperature rise above the soaked state at which the flat spot is gone (assumption)",
+              0.0, 100.0, True, group=G),
+]
+register(WARMUP_PARAMETERS)
+
+WARMUP_PARAMETER_NAMES: tuple[str, ...] = tuple(spec.name for spec in WARMUP_PARAMETERS)
+
+
+@dataclass(frozen=True)
+class WarmupParams:
+    """Every warm-up parameter, checked against the schema. Build with :meth:`from_values`."""
+
+    set_pressure: float
+    set_temperature: float
+    atmospheric_pressure: float
+    tire_volume_compliance: float
+    tire_load: float
+    rolling_resistance_coefficient: float
+    tire_heat_capacity: float
+    tire_heat_loss_parked: float
+    tire_heat_loss_per_speed: float
+    normal_tire_stiffness: float
+    normal_tire_damping: float
+    normal_tire_temperature: float
+    normal_tire_pressure: float
+    adverse_tire_stiffness: float
+    adverse_tire_damping: float
+    adverse_tire_temperature: float
+    adverse_tire_pressure: float
+    stiffness_pressure_share: float
+    damping_pressure_share: float
+    speed_dependent_damping: bool
+    damping_reference_speed: float
+    damping_reference_frequency: float
+    tire_size: str
+    rolling_circumference_factor: float
+    flat_spot_amplitude: float
+    flat_spot_length: float
+    flat_spot_recovery_rise: float
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, object] | None = None) -> WarmupParams:
+        """Schema defaults overridden by ``values``; each value checked, the message names it.
+
+        Names outside the warm-up group (the quarter-car constants, node settings) are ignored,
+        so the node can pass its whole parameter dict.
+        """
+        values = dict(values or {})
+        specs = {spec.name: spec for spec in WARMUP_PARAMETERS}
+        checked = {name: spec.check(values.get(name, spec.default)) for name, spec in specs.items()}
+        return cls(**checked)
+
+    def __post_init__(self) -> None:
+        if self.normal_tire_temperature == self.adverse_tire_temperature:
+            raise ParameterError(
+                "adverse_tire_temperature: must differ from normal_tire_temperature"
+            )
+
+    def as_dict(self) -> dict[str, float | bool | str]:
+        return asdict(self)
+
+    def replace(self, **changes: object) -> WarmupParams:
+        """A copy with some values changed, checked like :meth:`from_values`."""
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ParameterError(f"unknown warm-up parameter(s): {', '.join(sorted(unknown))}")
+        return WarmupParams.from_values({**self.as_dict(), **changes})
