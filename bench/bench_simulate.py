@@ -45,6 +45,9 @@ GOAL_VS_LSIM = 20.0
 GOAL_VS_TOEPLITZ = 1000.0
 GOAL_MEMORY_EXPONENT = 1.2  # "O(N), not O(N^2)": fitted slope at most this
 AGREE_TOL = 1e-10
+# The goal sizes are timed a second time with BLAS held to one thread, to show how much of the
+# figure is thread oversubscription on a small, shared machine (diagnosis, not the goal).
+ONE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 def repeats_for(method: str, n: int, quick: bool) -> int:
@@ -148,8 +151,9 @@ def _log(msg: str) -> None:
     print(f"[simulate] {msg}", file=sys.stderr, flush=True)
 
 
-def measure(quick: bool = False) -> dict[str, Any]:
-    """Raw figures: {n: {"timing", "refused", "agree", "memory": {method: ...}}}."""
+def measure(quick: bool = False) -> tuple[dict[int, Any], dict[int, Any]]:
+    """Raw figures {n: {"timing", "refused", "agree", "memory": {method: ...}}}, and the goal
+    sizes timed again with one BLAS thread {n: {"timing", ...}}."""
     sizes = QUICK_SIZES if quick else FULL_SIZES
     tmax = TOEPLITZ_MAX_N_QUICK if quick else TOEPLITZ_MAX_N
     data: dict[int, dict[str, Any]] = {}
@@ -170,7 +174,18 @@ def measure(quick: bool = False) -> dict[str, Any]:
             _log(f"N = {n}: peak memory of {m}")
             res["memory"][m] = run_worker(MODULE, {"kind": "memory", "n": n, "method": m})
         data[n] = res
-    return data
+    one: dict[int, Any] = {}
+    for n, slow in ((min(tmax, max(sizes)), "toeplitz"), (max(sizes), "lsim")):
+        _log(f"N = {n}: timing {slow} and the fast forms again with one BLAS thread")
+        methods = [slow, *FAST]
+        res = run_worker(
+            MODULE,
+            {"kind": "time", "n": n, "methods": methods,
+             "repeats": {m: repeats_for(m, n, quick) for m in methods}, "toeplitz_max_n": tmax},
+            env_extra=ONE_THREAD_ENV,
+        )
+        one[n] = res | {"slow": slow}
+    return data, one
 
 
 def _timing_cell(res: dict[str, Any], m: str) -> str:
@@ -193,7 +208,7 @@ def _memory_cell(res: dict[str, Any], m: str) -> str:
 
 
 def run(quick: bool = False) -> dict[str, Any]:
-    data = measure(quick)
+    data, one = measure(quick)
     sizes = sorted(data)
     tables = []
 
@@ -251,6 +266,33 @@ def run(quick: bool = False) -> dict[str, Any]:
                 f"{fast} {fmt_seconds(t[fast]['median'])}",
                 r["median"] >= goal,
             ))
+
+    # Same goal sizes, one BLAS thread.
+    rows = []
+    for n, res in one.items():
+        if "error" in res:
+            rows.append([f"{n:,}", res["slow"], res["error"], "", "", "", ""])
+            continue
+        t, slow = res["timing"], res["slow"]
+        r = {f: ratio(t[slow], t[f]) for f in FAST if slow in t and f in t}
+        rows.append([f"{n:,}", slow] + [fmt_time_stats(t[m]) if m in t else "-"
+                                        for m in (slow, *FAST)]
+                    + [fmt_ratio(r[f]) if f in r else "-" for f in FAST])
+        goal = GOAL_VS_TOEPLITZ if slow == "toeplitz" else GOAL_VS_LSIM
+        for f in FAST:
+            if f in r:
+                checks.append(check(
+                    f"(diagnosis, one BLAS thread) {f} ≥ {goal:g}× faster than {slow} "
+                    f"at N = {n:,}", fmt_ratio(r[f]), r[f]["median"] >= goal))
+    tables.append({
+        "caption": "The goal sizes timed again in a fresh process with BLAS held to one thread "
+                   "(" + ", ".join(f"{k}={v}" for k, v in ONE_THREAD_ENV.items()) + "), "
+                   "side by side as above. For diagnosis: the goals are judged on the default "
+                   "configuration above.",
+        "header": ["N", "slow form", "slow form time", "convolution", "state-space",
+                   "slow / convolution", "slow / state-space"],
+        "rows": rows,
+    })
 
     # Memory growth exponents.
     exp_rows = []

@@ -1,15 +1,19 @@
 """Cost of one ``TireWarmup.step`` call (the node calls it once per sample).
 
-    python -m bench.bench_warmup
+    python -m bench.bench_warmup          # this table only
+    python -m bench.run --only warmup     # as a section of bench/RESULTS.md
 """
 
 from __future__ import annotations
 
 import statistics
 import time
+from typing import Any
 
 from tire_start_ros.tire.parameters import WarmupParams
 from tire_start_ros.tire.warmup import TireWarmup
+
+GOAL_US = 5.0  # "at most a few microseconds a call"
 
 
 def _time_calls(warm: TireWarmup, calls: int, speed: float) -> float:
@@ -20,7 +24,7 @@ def _time_calls(warm: TireWarmup, calls: int, speed: float) -> float:
     return (time.perf_counter() - start) / calls
 
 
-def run(calls: int = 100_000, repeats: int = 7) -> dict[str, dict[str, float]]:
+def measure(calls: int = 100_000, repeats: int = 7) -> dict[str, dict[str, float]]:
     """Median, min and max (µs per call) over ``repeats`` runs of ``calls`` steps, per variant."""
     variants = {
         "step (defaults)": WarmupParams.from_values(),
@@ -41,8 +45,27 @@ def run(calls: int = 100_000, repeats: int = 7) -> dict[str, dict[str, float]]:
     return results
 
 
+def run(quick: bool = False) -> dict[str, Any]:
+    """The ``bench.run`` section: a table of µs per call and the few-µs check."""
+    calls, repeats = (20_000, 3) if quick else (100_000, 7)
+    results = measure(calls, repeats)
+    rows = [[name, f"{r['median_us']:.2f}", f"{r['min_us']:.2f}–{r['max_us']:.2f}"]
+            for name, r in results.items()]
+    worst = max(r["median_us"] for r in results.values())
+    return {
+        "title": "Tire warm-up: cost per step() call",
+        "description": f"{repeats} repeats of {calls} calls of `TireWarmup.step(ambient, speed, dt)` "
+        "after a 10 h cold soak, timed with `time.perf_counter`.",
+        "tables": [{"caption": "µs per call", "header": ["call", "median µs", "min–max µs"],
+                    "rows": rows}],
+        "checks": [{"goal": f"median ≤ {GOAL_US:g} µs per call (\"a few microseconds\")",
+                    "value": f"{worst:.2f} µs", "passed": worst <= GOAL_US}],
+        "notes": ["Plain Python floats and math in the hot path; figures vary with machine load."],
+    }
+
+
 def main() -> None:
-    results = run()
+    results = measure()
     print(f"{'call':<28}{'median µs':>11}{'min µs':>9}{'max µs':>9}")
     for name, r in results.items():
         print(f"{name:<28}{r['median_us']:>11.2f}{r['min_us']:>9.2f}{r['max_us']:>9.2f}")

@@ -87,7 +87,10 @@ def time_interleaved(
 
 
 def ratio(slow: dict[str, Any], fast: dict[str, Any]) -> dict[str, float]:
-    """Ratio of medians, and the min-max of per-round ratios over rounds both ran in."""
+    """Median and min-max of the per-round ratios slow/fast, over the rounds both ran in.
+
+    Pairing by round keeps the comparison side by side: both calls of a pair ran seconds apart.
+    """
     fast_by_round = dict(zip(fast["rounds"], fast["samples"], strict=True))
     per_round = [
         s / fast_by_round[r]
@@ -95,7 +98,7 @@ def ratio(slow: dict[str, Any], fast: dict[str, Any]) -> dict[str, float]:
         if r in fast_by_round
     ]
     return {
-        "median": slow["median"] / fast["median"],
+        "median": stats(per_round)["median"] if per_round else math.nan,
         "min": min(per_round) if per_round else math.nan,
         "max": max(per_round) if per_round else math.nan,
         "n": len(per_round),
@@ -159,12 +162,16 @@ def loglog_slope(xs: list[float], ys: list[float]) -> float:
 # ----------------------------------------------------------------------------- subprocesses
 
 
-def run_worker(module: str, payload: dict[str, Any], timeout: float = 1800.0) -> dict[str, Any]:
+def run_worker(
+    module: str, payload: dict[str, Any], timeout: float = 1800.0,
+    env_extra: dict[str, str] | None = None,
+) -> dict[str, Any]:
     """Run ``python -m <module> --worker <json>`` in a fresh process; last stdout line is JSON.
 
     The worker should call :func:`worker_main`. Errors come back as ``{"error": message}``.
+    ``env_extra`` is added to the environment (e.g. ``OPENBLAS_NUM_THREADS``).
     """
-    env = dict(os.environ)
+    env = dict(os.environ) | (env_extra or {})
     env["PYTHONPATH"] = os.pathsep.join(
         [str(REPO_ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
     )

@@ -96,6 +96,12 @@ def _cell(x: Any) -> str:
     return str(x).replace("|", "\\|").replace("\n", " ")
 
 
+def _fmt(x: Any) -> str:
+    if isinstance(x, float):
+        return f"{x:.0f}" if x.is_integer() else f"{x:.4g}"
+    return str(x)
+
+
 def _table(header: list[Any], rows: list[list[Any]]) -> list[str]:
     out = ["| " + " | ".join(_cell(h) for h in header) + " |",
            "|" + "|".join("---" for _ in header) + "|"]
@@ -115,8 +121,14 @@ def render_section(name: str, sec: dict[str, Any], seconds: float) -> list[str]:
     known = {"title", "description", "tables", "checks", "notes", "rows", "header", "caption"}
     extra = {k: v for k, v in sec.items() if k not in known}
     if not tables and extra:
-        tables.append({"caption": "", "header": ["quantity", "value"],
-                       "rows": [[k, v] for k, v in extra.items()]})
+        if all(isinstance(v, dict) for v in extra.values()):  # {name: {column: value}}
+            cols = list(dict.fromkeys(c for v in extra.values() for c in v))
+            tables.append({"caption": "", "header": [""] + cols,
+                           "rows": [[k] + [_fmt(v.get(c, "")) for c in cols]
+                                    for k, v in extra.items()]})
+        else:
+            tables.append({"caption": "", "header": ["quantity", "value"],
+                           "rows": [[k, _fmt(v)] for k, v in extra.items()]})
     for t in tables:
         if t.get("caption"):
             lines += [t["caption"], ""]
@@ -143,10 +155,8 @@ def run_module(name: str, quick: bool) -> tuple[dict[str, Any], float]:
         return ({"title": name, "notes": [f"skipped: `bench/bench_{name}.py` does not exist "
                                           "yet"]}, 0.0)
     try:
-        if "quick" in inspect.signature(mod.run).parameters:
-            sec = mod.run(quick=quick)
-        else:
-            sec = mod.run()
+        kwargs = {"quick": quick} if "quick" in inspect.signature(mod.run).parameters else {}
+        sec = mod.run(**kwargs)
     except Exception:  # noqa: BLE001 - one failing benchmark must not lose the others
         sec = {"title": name, "checks": [{"goal": "benchmark ran", "value":
                                           traceback.format_exc(limit=3).strip().splitlines()[-1],

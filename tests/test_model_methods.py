@@ -8,17 +8,11 @@ from scipy import signal
 
 from tire_start_ros.config.params_file import load_model_params
 from tire_start_ros.model import laplace
+from tire_start_ros.model.accuracy import errors_for_dt, lsim_zoh
 from tire_start_ros.model.kernels import Kernel
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.simulate import METHODS, input_matrix, simulate
 from tire_start_ros.model.state_space import state_matrices
-
-
-def lsim_zoh(params: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
-    A, B, C = state_matrices(params)
-    t = np.arange(len(u)) * dt
-    _, y, _ = signal.lsim((A, B, C, np.zeros((2, 3))), u, t, interp=False)
-    return y
 
 
 def rel_err(a: np.ndarray, b: np.ndarray) -> float:
@@ -54,24 +48,6 @@ def test_convolution_equals_toeplitz_to_1e_10(preset_params):
     yt = simulate(preset_params, 1e-4, u, "toeplitz")
     yc = simulate(preset_params, 1e-4, u, "convolution")
     assert rel_err(yc, yt) < 1e-10
-
-
-def errors_for_dt(params: QuarterCarParams, dt: float, smooth: bool) -> dict[str, float]:
-    """Error at t = 0.2 s against a reference 64 times finer.
-
-    smooth=False: the input is a step, exactly piecewise constant on every grid.
-    smooth=True: the input is a smooth force, sampled and held on each grid; the reference is the
-    response to the smooth force itself.
-    """
-    T, fine = 0.2, dt / 64
-    def force(t):
-        return 1000.0 * np.sin(2 * np.pi * 7.0 * t) if smooth else np.full_like(t, 1000.0)
-    tf = np.arange(int(round(T / fine)) + 1) * fine
-    ref = lsim_zoh(params, fine, input_matrix(len(tf), force=force(tf + fine / 2)))[-1]
-    tc = np.arange(int(round(T / dt)) + 1) * dt
-    uc = input_matrix(len(tc), force=force(tc))
-    return {m: float(np.abs(simulate(params, dt, uc, m)[-1] - ref).max() / np.abs(ref).max())
-            for m in ("state-space", "convolution")}
 
 
 def test_error_shrinks_at_the_expected_order():

@@ -184,6 +184,12 @@ def test_cold_start_and_params_refuse_bad_values() -> None:
         WarmupParams.from_values({"set_pressure": math.nan})
     with pytest.raises(ParameterError, match="tire_heat_capacity"):
         WarmupParams.from_values({"tire_heat_capacity": 0.0})
+    with pytest.raises(ParameterError, match="adverse_tire_stiffness"):
+        WarmupParams.from_values({"adverse_tire_stiffness": 0.5e6})
+    with pytest.raises(ParameterError, match="adverse_tire_temperature"):
+        WarmupParams.from_values({"adverse_tire_temperature": 20.0})
+    with pytest.raises(ParameterError, match="soak_hours"):
+        TireWarmup.cold_start(-30.0, "long")
 
 
 @settings(max_examples=300, deadline=None)
@@ -225,9 +231,9 @@ def test_parameters_registered_in_schema() -> None:
 
 
 def test_benchmark_runs_and_step_is_cheap() -> None:
-    from bench.bench_warmup import run
+    from bench.bench_warmup import measure
 
-    results = run(calls=5000, repeats=3)
+    results = measure(calls=5000, repeats=3)
     for name, r in results.items():
         assert r["min_us"] <= r["median_us"] <= r["max_us"]
         assert r["median_us"] < 50.0, name  # a few µs on a desktop; lenient for loaded CI

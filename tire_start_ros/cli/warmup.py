@@ -1,4 +1,4 @@
-"""``tire-start warmup``: the tyre's temperature, pressure, c1 and k1 over a cold start (contract §4)."""
+"""``tire-start warmup``: the tire's temperature, pressure, c1 and k1 over a cold start (contract §4)."""
 
 from __future__ import annotations
 

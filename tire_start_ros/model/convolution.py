@@ -15,6 +15,7 @@ change; see :mod:`tire_start_ros.model.stepper`.
 from __future__ import annotations
 
 import numpy as np
+
 from tire_start_ros.model.kernels import Kernel
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.recursion import simulate_recursion

@@ -4,23 +4,25 @@ Forward, eq. 8 reads x = A F with A[n, k] = K(t_n - t_{k+1/2}) dt for k < n (zer
 x(t_n) depends on F_0 .. F_{n-1} only). Row 0 is identically zero and carries no information, so
 the inverse uses rows x_1 .. x_{N-1} against F_0 .. F_{N-1}. Shifted by one sample this is lower
 triangular with diagonal K(dt/2) dt, which is tiny: K_1(0) = 0 because X1/F has relative degree 2
-(K_1(t) ~ t / m1 near 0), so the small singular values of A fall below any measurement noise and
-a plain solve amplifies the noise by cond(A) (~1e9 for the adverse preset, dt = 1 ms, N = 800).
-Physically: force content above the wheel-hop mode is attenuated like 1 / (m1 w^2) and is lost in
-noise. Hence Tikhonov regularisation,
+(K_1(t) ~ t / m1 near 0), K_2(t) ~ t^2 (degree 3). Force content near the Nyquist frequency, far
+above the wheel-hop mode, reaches x only through such small values, so a plain solve amplifies the
+noise by cond(A): measured ~9.3e3 for x1 (adverse preset, dt = 1 ms, N = 200..1600, nearly
+independent of N) and, for x2, ~1e5 plus one singular value at rounding level (~1e-22 relative:
+the midpoint-sampled K_2 has a sampling zero outside the unit circle). With 1 % noise that is
+far too much, hence Tikhonov regularisation,
 
     F_lambda = argmin ||W (A F - x)||^2 + lambda^2 ||L F||^2,
 
 with L = I (order 0) or a first/second difference (order 1/2) and lambda chosen automatically by
 generalised cross-validation (GCV, default) or the corner of the L-curve. W scales each output by
-its noise level (or its RMS), so stacking x1 [m] with x2 [m] of very different size stays fair.
+its noise level (or its RMS), so stacking x1 with x2 of very different size stays fair.
 
 The last force sample F_{N-1} acts on no row at all and the last few act only through the tiny
 leading kernel values: they are set by the penalty (zero for order 0, smooth extrapolation for
 order 1/2), not by the data. Nothing is cut off; the returned force has the length of x.
 
-Cost: one dense SVD, O(N^3) time and O(N^2) memory (N = 1000: < 1 s; N = 4000: about a minute).
-Larger N is refused with a ValueError (MAX_SAMPLES).
+Cost: dense SVDs, O(N^3) time and O(N^2) memory (measured on a shared 2-core machine: N = 800
+about 0.5 s, N = 2000 about 20 s). N > MAX_SAMPLES is refused with a ValueError.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from scipy.linalg import solveh_banded
 from scipy.optimize import minimize_scalar
 
 from tire_start_ros.model.kernels import Kernel
@@ -36,8 +39,8 @@ from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.toeplitz import toeplitz_matrix
 
 Criterion = Literal["gcv", "lcurve"]
-MAX_SAMPLES = 4000
-"""Above this the O(N^3) SVD takes minutes and the matrices several hundred MB: refused."""
+MAX_SAMPLES = 3000
+"""Above this the O(N^3) SVDs take minutes: refused."""
 
 
 @dataclass(frozen=True)
@@ -47,7 +50,8 @@ class ForceEstimate:
     ``force`` (N,) at t_k = k dt held per sample (the input convention of ``simulate``);
     ``lam`` the regularisation parameter; ``residual_norm`` ||W (A F - x)||; ``solution_norm``
     ||L F||; ``lambdas`` with ``criterion`` (GCV function or L-curve curvature), ``residuals`` and
-    ``solution_norms`` on the scanned grid, for plotting; ``outputs`` the outputs used.
+    ``solution_norms`` on the scanned grid, for plotting; ``outputs`` the outputs used;
+    ``condition_number`` of the weighted stacked A (computed on demand).
     """
 
     force: np.ndarray
@@ -62,11 +66,14 @@ class ForceEstimate:
     solution_norms: np.ndarray
     outputs: tuple[str, ...]
     singular_values: np.ndarray = field(repr=False)
+    """Singular values of the standard-form matrix kept for the filter (numerical rank)."""
+    system_matrix: np.ndarray = field(repr=False)
+    """The weighted, stacked A (rows 1..N-1 of each output) that was inverted."""
 
     @property
     def condition_number(self) -> float:
-        """sigma_max / sigma_min of the (standard-form) system matrix that was inverted."""
-        s = self.singular_values
+        """sigma_max / sigma_min of the weighted, stacked A, before regularisation (one SVD)."""
+        s = np.linalg.svd(self.system_matrix, compute_uv=False)
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
@@ -89,6 +96,15 @@ def _null_space_basis(n: int, order: int) -> np.ndarray:
     return np.linalg.qr(W)[0]
 
 
+def _difference_pinv(L: np.ndarray, order: int) -> np.ndarray:
+    """L^+ = L^T (L L^T)^-1 for a full-row-rank difference operator; L L^T is banded, so O(N^2)."""
+    LLt = L @ L.T
+    bands = np.zeros((order + 1, LLt.shape[0]))
+    for d in range(order + 1):  # upper banded storage for solveh_banded
+        bands[order - d, d:] = np.diagonal(LLt, d)
+    return solveh_banded(bands, L).T
+
+
 def _stack_system(
     params: QuarterCarParams, dt: float, outputs: dict[str, np.ndarray],
     noise_std: dict[str, float | None],
@@ -102,7 +118,7 @@ def _stack_system(
     if n > MAX_SAMPLES:
         raise ValueError(
             f"recover_force: N = {n} samples needs an O(N^3) SVD of a {n} x {n} matrix "
-            f"(limit N = {MAX_SAMPLES}, about a minute); split the record into windows "
+            f"(limit N = {MAX_SAMPLES}, already about a minute); split the record into windows "
             "or decimate it"
         )
     kernel = Kernel(params)
@@ -130,7 +146,7 @@ def recover_force(
     x1: np.ndarray | None = None,
     x2: np.ndarray | None = None,
     method: Criterion = "gcv",
-    order: int = 0,
+    order: int = 1,
     lam: float | None = None,
     noise_std: tuple[float | None, float | None] = (None, None),
     n_lambdas: int = 200,
@@ -138,9 +154,10 @@ def recover_force(
     """Tikhonov solution of eq. 8 for F given x1 and/or x2 sampled at t_n = n dt (n = 0..N-1).
 
     ``method`` picks lambda by GCV or L-curve corner unless ``lam`` fixes it (``lam=0`` is the
-    unregularised pseudo-inverse). ``order`` 0/1/2 penalises F, its first or second difference;
-    order 1 suits steps and smooth forces (no bias towards zero force). ``noise_std`` (per
-    output, metres) weights the stacked rows; default is each output's RMS.
+    unregularised pseudo-inverse). ``order`` 0/1/2 penalises F, its first or second difference.
+    Default 1: a static load is not penalised, whereas order 0 pulls F towards zero (measured
+    ~8 % RMS error on a 1 kN step against ~2.5 % for order 1). ``noise_std`` (per output, metres)
+    weights the stacked rows; default is each output's RMS.
     """
     if not (dt > 0 and np.isfinite(dt)):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
@@ -166,7 +183,7 @@ def recover_force(
     else:
         AW = A @ Wn
         T = np.linalg.pinv(AW)  # (p, m)
-        L_pinv = np.linalg.pinv(L)  # (n, n - p)
+        L_pinv = _difference_pinv(L, order)  # (n, n - p)
         LA_pinv = L_pinv - Wn @ (T @ (A @ L_pinv))
         F0 = Wn @ (T @ b)
     Abar = A @ LA_pinv
@@ -239,4 +256,5 @@ def recover_force(
         solution_norms=np.array([seminorm(lmb) for lmb in lambdas]),
         outputs=tuple(given),
         singular_values=s,
+        system_matrix=A,
     )

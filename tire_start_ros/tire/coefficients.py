@@ -1,4 +1,4 @@
-"""Tyre radial stiffness c1(T, p) and damping k1(T, p, v) during warm-up.
+"""Tire radial stiffness c1(T, p) and damping k1(T, p, v) during warm-up.
 
 Physical form, for both coefficients (X = c1 or k1):
 
@@ -7,7 +7,7 @@ Physical form, for both coefficients (X = c1 or k1):
 * a·p, the pneumatic part, proportional to gauge pressure p (Pa). Its share of X at the normal
   state, a·p_n / X_n, is the pressure sensitivity d ln X / d ln p. For stiffness this is
   MF-Tyre/MF-Swift's PFZ1 (vertical stiffness C_z = C_z0·(1 + PFZ1·dp_i)); PFZ1 ≈ 0.7 is a typical
-  identified value (Besselink, Schmeitz & Pacejka 2010, "An improved Magic Formula/Swift tyre
+  identified value (Besselink, Schmeitz & Pacejka 2010, "An improved Magic Formula/Swift tire
   model that can handle inflation pressure changes", Veh. Syst. Dyn. 48 S1; Pacejka, "Tire and
   Vehicle Dynamics", 3rd ed.). For damping the seed's literature review ([4] in the seed) reports
   only a slight change with pressure: share 0.2 (assumption).
@@ -27,7 +27,7 @@ Speed dependence of k1 (optional), the shape of the seed's formula (1) (from the
 
 valid for 1 ≤ V ≤ 25 m/s and 5 ≤ f ≤ 100 Hz; inputs are clipped into that range. In particular
 below 1 m/s, including parked, the factor is held at its 1 m/s value (the formula says nothing
-about a tyre that is not rolling; holding it keeps k1 continuous).
+about a tire that is not rolling; holding it keeps k1 continuous).
 """
 
 from __future__ import annotations

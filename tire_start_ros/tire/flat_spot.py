@@ -1,6 +1,6 @@
-"""The parked flat spot: a once-per-revolution road-height dip that fades as the tyre warms.
+"""The parked flat spot: a once-per-revolution road-height dip that fades as the tire warms.
 
-The seed's Figure 1 shows the tyre after 10 h at −30 °C keeping its flattened contact patch when
+The seed's Figure 1 shows the tire after 10 h at −30 °C keeping its flattened contact patch when
 driving started. We model it as a road-height input of the quarter car (contract §1, zr):
 
     zr(φ) = −A · ½(1 + cos(π·ψ/θ))   for |ψ| < θ,   else 0                          (F1)
@@ -9,17 +9,17 @@ driving started. We model it as a road-height input of the quarter car (contract
 is at the start: the car was parked on it); θ = L/(2·r) the flat spot's angular half-width
 for a flat of length L; φ advances by v·dt/r, so the disturbance repeats at f = v/(2π·r).
 
-The amplitude fades with the warming (assumption, consistent with the tyre-industry observation
-that parking flat spots from nylon/polyester cords recover once the tyre is warm):
+The amplitude fades with the warming (assumption, consistent with the tire-industry observation
+that parking flat spots from nylon/polyester cords recover once the tire is warm):
 
     A = A_0 · max(0, 1 − ΔT_max / ΔT_recovery)                                      (F2)
 
 ΔT_max the largest rise above the soaked temperature so far, so the recovery is not undone if
-the tyre cools again (the flat spot does not re-form while driving).
+the tire cools again (the flat spot does not re-form while driving).
 
 Rolling radius: unloaded radius from the ISO/ETRTO size code, R_0 = D_rim/2 + W·(aspect/100);
-the dynamic rolling circumference of a radial tyre is ≈ 3.05·(2 R_0) (ETRTO Standards Manual's
-factor for radial passenger tyres), so r = 3.05/π · R_0 = 0.9708 · R_0. For 265/70R16:
+the dynamic rolling circumference of a radial tire is ≈ 3.05·(2 R_0) (ETRTO Standards Manual's
+factor for radial passenger tires), so r = 3.05/π · R_0 = 0.9708 · R_0. For 265/70R16:
 R_0 = 0.2032 + 0.1855 = 0.3887 m, r = 0.3774 m.
 """
 
@@ -61,7 +61,7 @@ def revolution_frequency(speed_mps: float, rolling_radius_m: float) -> float:
 
 
 def remaining_fraction(max_rise: float, recovery_rise: float) -> float:
-    """(F2) without A_0: 1 when cold, 0 once the tyre has warmed by ``recovery_rise`` K."""
+    """(F2) without A_0: 1 when cold, 0 once the tire has warmed by ``recovery_rise`` K."""
     if recovery_rise <= 0.0:
         return 0.0
     fraction = 1.0 - max_rise / recovery_rise
@@ -69,7 +69,7 @@ def remaining_fraction(max_rise: float, recovery_rise: float) -> float:
 
 
 def flat_spot_height(phase: float, amplitude: float, half_width: float) -> float:
-    """(F1): road height (m, ≤ 0) under the tyre at revolution phase ``phase`` (rad)."""
+    """(F1): road height (m, ≤ 0) under the tire at revolution phase ``phase`` (rad)."""
     psi = math.remainder(phase, 2.0 * math.pi)  # wraps to [−π, π]
     if amplitude == 0.0 or abs(psi) >= half_width:
         return 0.0

@@ -139,6 +139,20 @@ class WarmupParams:
             raise ParameterError(
                 "adverse_tire_temperature: must differ from normal_tire_temperature"
             )
+        # The laws must pass through both presets with a positive rubber part: check it here,
+        # so a bad parameter file is refused when it is read, naming the parameter.
+        from tire_start_ros.tire.coefficients import CoefficientLaw
+
+        CoefficientLaw.through_presets(
+            "adverse_tire_stiffness", self.stiffness_pressure_share,
+            self.normal_tire_stiffness, self.normal_tire_temperature, self.normal_tire_pressure,
+            self.adverse_tire_stiffness, self.adverse_tire_temperature, self.adverse_tire_pressure,
+        )  # fmt: skip
+        CoefficientLaw.through_presets(
+            "adverse_tire_damping", self.damping_pressure_share,
+            self.normal_tire_damping, self.normal_tire_temperature, self.normal_tire_pressure,
+            self.adverse_tire_damping, self.adverse_tire_temperature, self.adverse_tire_pressure,
+        )  # fmt: skip
 
     def as_dict(self) -> dict[str, float | bool | str]:
         return asdict(self)

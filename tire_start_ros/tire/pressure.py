@@ -1,12 +1,12 @@
 """Inflation pressure from the gas law, in absolute pressure.
 
 People set and read *gauge* pressure; the gas law holds for *absolute* pressure
-(gauge + atmosphere). A tyre filled to ``set_pressure`` (gauge, Pa) at ``set_temperature`` (°C)
-holds n·R = p_abs,set·V_set / T_set of air. At a tyre-air temperature T:
+(gauge + atmosphere). A tire filled to ``set_pressure`` (gauge, Pa) at ``set_temperature`` (°C)
+holds n·R = p_abs,set·V_set / T_set of air. At a tire-air temperature T:
 
     p_abs · V(p) / T = p_abs,set · V_set / T_set                                   (P1)
 
-with the tyre volume V(p) = V_set · (1 + β·(p_gauge − p_set)), β the carcass volume
+with the tire volume V(p) = V_set · (1 + β·(p_gauge − p_set)), β the carcass volume
 compliance (1/Pa). β = 0 is the textbook fixed-volume law. The final model's β is calibrated on
 the seed's one measured point (20 % drop after 10 h at −30 °C, set 0.24 MPa at +20 °C); see
 :func:`calibrate_volume_compliance` and docs/warmup.md for why.
@@ -29,12 +29,12 @@ def gauge_pressure(
     atmospheric_pressure: float = STANDARD_ATMOSPHERE_PA,
     volume_compliance: float = 0.0,
 ) -> float:
-    """Gauge pressure (Pa) of the tyre air at ``temperature_c`` from (P1).
+    """Gauge pressure (Pa) of the tire air at ``temperature_c`` from (P1).
 
     (P1) with V(p) is a quadratic in the gauge pressure x:
     β·x² + (1 + β(a − s))·x + a(1 − β·s) − R = 0, with a the atmosphere, s the set pressure and
     R = (s + a)·T/T_set. The root is taken in the cancellation-free form 2c/(−b − √(b²−4βc)),
-    which is also right for β = 0. A tyre cannot hold a vacuum, so the result is floored at 0.
+    which is also right for β = 0. A tire cannot hold a vacuum, so the result is floored at 0.
     """
     a = atmospheric_pressure
     s = set_pressure

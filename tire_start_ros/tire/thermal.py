@@ -1,35 +1,35 @@
-"""Lumped tyre temperature: one heat capacity heated by rolling loss, cooled to the air and road.
+"""Lumped tire temperature: one heat capacity heated by rolling loss, cooled to the air and road.
 
     C · dT/dt = P(v) − G(v) · (T − T_amb)                                           (T1)
     P(v) = C_rr · F_z · v              rolling-resistance power, W (all of it is hysteresis heat)
     G(v) = G_0 + G_v · v               heat-loss conductance to air and road, W/K
 
-T is the tyre (carcass + air) temperature in °C; the inflation air is taken to follow the carcass
+T is the tire (carcass + air) temperature in °C; the inflation air is taken to follow the carcass
 (assumption: the air's own heat capacity, ~60 J/K, is negligible beside the carcass's ~30 kJ/K).
-Parked (v = 0) the tyre only cools towards ambient. Rolling, it settles at
+Parked (v = 0) the tire only cools towards ambient. Rolling, it settles at
 T_eq = T_amb + P/G with the time constant τ = C/G, so 90 % of the rise takes τ·ln 10.
 
 For a piecewise-constant speed and ambient temperature over a step dt the exact solution is
 T(t+dt) = T_eq + (T − T_eq)·exp(−dt/τ): stable and exact for any dt (:func:`step_temperature`).
 
 Calibration (:func:`calibrate_thermal`), to published facts:
-  * A highway run raises the tyre temperature by the order of 25–30 °C (tyre-industry consumer
+  * A highway run raises the tire temperature by the order of 25–30 °C (tire-industry consumer
     guidance, as cited in issue 3). We take 27.5 K at 25 m/s = 90 km/h.
   * Most of the rise happens in the first 15–30 min of driving (same guidance; it is why
     NHTSA, Bridgestone and Michelin say to check pressures "cold"). We take 90 % of the rise in
     18 min at 25 m/s; 15 m/s then follows from G(v) (≈ 28 min).
-  * A tyre counts as "cold" after about 3 h parked (NHTSA tyre-safety guidance; Tire Industry
+  * A tire counts as "cold" after about 3 h parked (NHTSA tire-safety guidance; Tire Industry
     Association). Assumption built on it: parked cooling time constant 60 min, so 95 % of a
     rise is gone after 3 h.
-  * Check, not input: a passenger tyre rises roughly 2–4 psi (14–28 kPa) from a cold start
+  * Check, not input: a passenger tire rises roughly 2–4 psi (14–28 kPa) from a cold start
     (same guidance); the model gives 25–27 kPa from −30 °C at 15–25 m/s.
-  * C_rr = 0.010: assumption, inside the 0.007–0.014 range of passenger/light-truck tyres
+  * C_rr = 0.010: assumption, inside the 0.007–0.014 range of passenger/light-truck tires
     (Transportation Research Board Special Report 286, "Tires and Passenger Vehicle Fuel Economy",
     2006). F_z = (25 + 700) kg · g, the seed's Table 2 masses.
 The result, C ≈ 30 kJ/K (≈ 17 kg of rubber at c_p ≈ 1.8 kJ/(kg·K)) and G_0 ≈ 8 W/K
-(≈ 6 W/(m²·K) over the tyre's ≈ 1.35 m² outer surface, natural convection plus radiation), is
+(≈ 6 W/(m²·K) over the tire's ≈ 1.35 m² outer surface, natural convection plus radiation), is
 physically plausible, which is a check on the calibration rather than a further input.
-Assumption: the heating does not depend on ambient or tyre temperature (cold rubber is lossier,
+Assumption: the heating does not depend on ambient or tire temperature (cold rubber is lossier,
 which would speed up the first minutes; not modelled).
 """
 
@@ -42,7 +42,7 @@ STANDARD_GRAVITY = 9.80665  # m/s², ISO 80000-3
 
 
 def heating_power(speed_mps: float, rolling_resistance_coefficient: float, tire_load: float) -> float:
-    """Rolling-loss power P = C_rr·F_z·v (W) that heats the tyre."""
+    """Rolling-loss power P = C_rr·F_z·v (W) that heats the tire."""
     return rolling_resistance_coefficient * tire_load * speed_mps
 
 

@@ -35,9 +35,9 @@ TWO_PI = 2.0 * math.pi
 
 
 class TireState(NamedTuple):
-    """The tyre at one instant (a NamedTuple: immutable and cheap to build per sample)."""
+    """The tire at one instant (a NamedTuple: immutable and cheap to build per sample)."""
 
-    temperature_c: float  # tyre air/carcass temperature, °C
+    temperature_c: float  # tire air/carcass temperature, °C
     pressure_pa: float  # gauge, Pa
     tire_stiffness: float  # c1, N/m
     tire_damping: float  # k1, N·s/m
@@ -69,7 +69,7 @@ def _check_inputs(ambient_c: object, speed_mps: object, dt: object) -> tuple[flo
 
 
 class TireWarmup:
-    """Tyre temperature, pressure, c1, k1 and flat spot as a state advanced sample by sample."""
+    """Tire temperature, pressure, c1, k1 and flat spot as a state advanced sample by sample."""
 
     def __init__(
         self,
@@ -77,7 +77,7 @@ class TireWarmup:
         temperature_c: float | None = None,
         flat_spot_fraction: float = 0.0,
     ) -> None:
-        """A tyre at ``temperature_c`` (default: ``set_temperature``, i.e. just inflated).
+        """A tire at ``temperature_c`` (default: ``set_temperature``, i.e. just inflated).
 
         ``flat_spot_fraction`` (0..1) is the flat spot's depth as a fraction of
         ``flat_spot_amplitude``; :meth:`cold_start` sets it from the soak.
@@ -85,12 +85,12 @@ class TireWarmup:
         p = _as_params(params)
         self.params = p
         self._stiffness_law = CoefficientLaw.through_presets(
-            "tire_stiffness", p.stiffness_pressure_share,
+            "adverse_tire_stiffness", p.stiffness_pressure_share,
             p.normal_tire_stiffness, p.normal_tire_temperature, p.normal_tire_pressure,
             p.adverse_tire_stiffness, p.adverse_tire_temperature, p.adverse_tire_pressure,
         )  # fmt: skip
         self._damping_law = CoefficientLaw.through_presets(
-            "tire_damping", p.damping_pressure_share,
+            "adverse_tire_damping", p.damping_pressure_share,
             p.normal_tire_damping, p.normal_tire_temperature, p.normal_tire_pressure,
             p.adverse_tire_damping, p.adverse_tire_temperature, p.adverse_tire_pressure,
         )  # fmt: skip
@@ -134,13 +134,16 @@ class TireWarmup:
         soak_hours: float,
         params: WarmupParams | Mapping[str, object] | None = None,
     ) -> TireWarmup:
-        """The tyre after parking ``soak_hours`` in ``ambient_c`` air, set at ``set_temperature``.
+        """The tire after parking ``soak_hours`` in ``ambient_c`` air, set at ``set_temperature``.
 
         The flat spot sets as the parked carcass cools in its deformed shape: its depth fraction
         is 1 − exp(−t_soak/τ_parked) (assumption; 1.0 after the seed's 10 h).
         """
         p = _as_params(params)
-        soak_s = float(soak_hours) * 3600.0
+        try:
+            soak_s = float(soak_hours) * 3600.0
+        except (TypeError, ValueError):
+            raise ParameterError(f"soak_hours must be a number, got {soak_hours!r}") from None
         if not 0.0 <= soak_s <= MAX_DT_S:
             raise ParameterError(f"soak_hours must be finite and >= 0, got {soak_hours!r}")
         warm = cls(p, temperature_c=p.set_temperature)
@@ -150,7 +153,7 @@ class TireWarmup:
         return warm
 
     def reset(self, temperature_c: float, flat_spot_fraction: float = 0.0, phase: float = 0.0) -> None:
-        """Restart from a tyre temperature (°C); the flat spot (if any) is in the contact patch."""
+        """Restart from a tire temperature (°C); the flat spot (if any) is in the contact patch."""
         t = float(temperature_c)
         if not -100.0 <= t <= 200.0:
             raise ParameterError(f"tire temperature must be in [-100, 200] degC, got {temperature_c!r}")
@@ -246,7 +249,7 @@ class TireWarmup:
         return stiffness, damping
 
     def pressure_at(self, temperature_c: float) -> float:
-        """Gauge pressure (Pa) at a tyre temperature (reference form of step)."""
+        """Gauge pressure (Pa) at a tire temperature (reference form of step)."""
         p = self.params
         return pressure.gauge_pressure(
             temperature_c, p.set_pressure, p.set_temperature, p.atmospheric_pressure,
@@ -258,7 +261,7 @@ class TireWarmup:
         return flat_spot.revolution_frequency(speed_mps, self.rolling_radius)
 
     def settled(self, ambient_c: float, speed_mps: float) -> TireState:
-        """The equilibrium this tyre approaches at a steady speed (state unchanged)."""
+        """The equilibrium this tire approaches at a steady speed (state unchanged)."""
         ambient_c, speed_mps, _ = _check_inputs(ambient_c, speed_mps, 0.0)
         p = self.params
         t_eq = thermal.equilibrium_temperature(
