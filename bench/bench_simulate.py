@@ -22,6 +22,7 @@ from bench.common import (
     measure_peak,
     ratio,
     run_worker,
+    time_call,
     time_interleaved,
     worker_main,
 )
@@ -124,7 +125,8 @@ def _time_worker(p: dict[str, Any]) -> dict[str, Any]:
                 refused[m] = str(e)
             continue
         fns[m] = (lambda c: lambda: c(u))(call)
-    timing, last = time_interleaved(fns, {m: p["repeats"][m] for m in fns}, warmup=1)
+    timing, last = time_interleaved(fns, {m: p["repeats"][m] for m in fns}, warmup=1,
+                                    settle=frozenset({"convolution", "state-space"}))
     agree = {}
     if "convolution" in last and "toeplitz" in last:
         agree["convolution vs toeplitz"] = _max_rel_diff(last["convolution"], last["toeplitz"])
@@ -137,10 +139,58 @@ def _memory_worker(p: dict[str, Any]) -> dict[str, Any]:
     n, method = p["n"], p["method"]
     params, make_inputs = _setup(n)
     call = _method_call(method, params, n)
+    # One tiny call first, so lazy imports (the convolution form imports scipy.signal on first
+    # use, ~50 MiB) and first-call caches fall before the RSS baseline, not into the figure.
+    _, tiny_inputs = _setup(16)
+    _method_call(method, params, 16)(tiny_inputs())
     return measure_peak(lambda: call(make_inputs()))
 
 
+def _breakdown_worker(p: dict[str, Any]) -> dict[str, Any]:
+    """Time the parts of the two fast forms separately (same input as the timing worker)."""
+    import numpy as np
+    from scipy.signal import lfilter
+
+    from tire_start_ros.model.kernels import Kernel
+    from tire_start_ros.model.recursion import DEFAULT_BLOCK, simulate_recursion
+    from tire_start_ros.model.state_space import state_matrices, zoh_discretize
+
+    n = p["n"]
+    params, make_inputs = _setup(n)
+    u = make_inputs()
+    reps = p["repeats"]
+    kernel = Kernel(params)
+    lam = np.exp(kernel.poles * DT)
+    A, B, C = state_matrices(params)
+    Phi, Gamma = zoh_discretize(A, B, DT)
+    nb = -(-n // DEFAULT_BLOCK)
+    PhiL = np.linalg.matrix_power(Phi, DEFAULT_BLOCK)
+    drive = np.zeros((nb, Phi.shape[0]))
+
+    def block_loop():
+        s = np.zeros(Phi.shape[0])
+        for b in range(nb):
+            s = PhiL @ s + drive[b]
+
+    def complex_passes():
+        for lm in lam:
+            lfilter([0.0, 1.0], [1.0, -lm], u[:, 0].astype(complex))
+
+    parts = {
+        "convolution: Kernel(params) (poles, residues)": lambda: Kernel(params),
+        f"convolution: {len(lam)} complex lfilter passes (one per pole)": complex_passes,
+        "state-space: simulate_recursion, all 3 input columns": (
+            lambda: simulate_recursion(Phi, Gamma, C, u)),
+        "state-space: simulate_recursion, force column only": (
+            lambda: simulate_recursion(Phi, Gamma[:, :1], C, u[:, :1])),
+        f"state-space: the Python loop over the {nb:,} block starts": block_loop,
+    }
+    return {name: time_call(fn, repeats=reps, warmup=1) for name, fn in parts.items()}
+
+
 def _worker(p: dict[str, Any]) -> dict[str, Any]:
+    if p["kind"] == "breakdown":
+        return _breakdown_worker(p)
     return _time_worker(p) if p["kind"] == "time" else _memory_worker(p)
 
 
@@ -185,6 +235,10 @@ def measure(quick: bool = False) -> tuple[dict[int, Any], dict[int, Any]]:
             env_extra=ONE_THREAD_ENV,
         )
         one[n] = res | {"slow": slow}
+    for n in sorted({min(tmax, max(sizes)), max(sizes)}):
+        _log(f"N = {n}: where the fast forms spend their time")
+        one.setdefault(n, {})["breakdown"] = run_worker(
+            MODULE, {"kind": "breakdown", "n": n, "repeats": 3 if quick else 9})
     return data, one
 
 
@@ -215,7 +269,9 @@ def run(quick: bool = False) -> dict[str, Any]:
     rows = [[f"{n:,}"] + [_timing_cell(data[n], m) for m in METHODS] for n in sizes]
     tables.append({
         "caption": "Time per call, median (min–max) over n repeats, all four timed round-robin "
-                   "on the same input in one fresh process per N.",
+                   "on the same input in one fresh process per N. The fast forms get one untimed "
+                   "call right before each timed one, so they do not pay for the pages the "
+                   "Toeplitz form just freed.",
         "header": ["N"] + list(METHODS),
         "rows": rows,
     })
@@ -246,7 +302,8 @@ def run(quick: bool = False) -> dict[str, Any]:
             cells.append(fmt_ratio(r) if r else "-")
         ratio_rows.append([f"{n:,}"] + cells)
     tables.append({
-        "caption": "Speed-ups: ratio of medians (min–max of the per-round ratios).",
+        "caption": "Speed-ups: median (min–max) of the per-round ratios, over the rounds "
+                   "both forms ran in.",
         "header": ["N", "lsim / convolution", "lsim / state-space",
                    "toeplitz / convolution", "toeplitz / state-space"],
         "rows": ratio_rows,
@@ -270,6 +327,8 @@ def run(quick: bool = False) -> dict[str, Any]:
     # Same goal sizes, one BLAS thread.
     rows = []
     for n, res in one.items():
+        if "slow" not in res:
+            continue
         if "error" in res:
             rows.append([f"{n:,}", res["slow"], res["error"], "", "", "", ""])
             continue
@@ -279,8 +338,9 @@ def run(quick: bool = False) -> dict[str, Any]:
                                         for m in (slow, *FAST)]
                     + [fmt_ratio(r[f]) if f in r else "-" for f in FAST])
         goal = GOAL_VS_TOEPLITZ if slow == "toeplitz" else GOAL_VS_LSIM
+        goal_n = SPEED_N_TOEPLITZ if slow == "toeplitz" else SPEED_N_LSIM
         for f in FAST:
-            if f in r:
+            if f in r and n == goal_n:
                 checks.append(check(
                     f"(diagnosis, one BLAS thread) {f} ≥ {goal:g}× faster than {slow} "
                     f"at N = {n:,}", fmt_ratio(r[f]), r[f]["median"] >= goal))
@@ -293,6 +353,24 @@ def run(quick: bool = False) -> dict[str, Any]:
                    "slow / convolution", "slow / state-space"],
         "rows": rows,
     })
+
+    # Where the time goes.
+    bd = {n: res["breakdown"] for n, res in one.items() if "breakdown" in res}
+    if bd:
+        names = list(dict.fromkeys(k for b in bd.values() if "error" not in b for k in b))
+        rows = []
+        for name in names:
+            rows.append([name] + [fmt_time_stats(bd[n][name]) if name in bd[n] else "-"
+                                  for n in sorted(bd)])
+        for n in sorted(bd):
+            if "error" in bd[n]:
+                rows.append([f"error at N = {n:,}", bd[n]["error"]])
+        tables.append({
+            "caption": "Where the fast forms spend their time: their parts timed separately "
+                       "(default BLAS threads, fresh process per N, same input).",
+            "header": ["part"] + [f"N = {n:,}" for n in sorted(bd)],
+            "rows": rows,
+        })
 
     # Memory growth exponents.
     exp_rows = []
@@ -362,10 +440,30 @@ def run(quick: bool = False) -> dict[str, Any]:
         "state-space; convolution and toeplitz are the seed's midpoint sum). Each timed call "
         "includes its own setup (matrices, discretisation, kernel).",
         "Memory: tracemalloc counts numpy's buffers byte-exactly but not BLAS/LAPACK internal "
-        "workspace; the RSS delta counts everything, but at small N it is dominated by one-off "
-        "costs of a first call (lazy imports, caches: ~1–2 MiB) and by memory the allocator "
-        "reuses, so the exponents are fitted on tracemalloc.",
+        "workspace; the RSS delta counts everything (after one tiny warm-up call, so lazy imports "
+        "are excluded), but at small N it reads ~1–2 MiB of allocator and first-touch noise, "
+        "so the exponents are fitted on tracemalloc.",
     ]
+    speed_fail = [c for c in checks if c["passed"] is False and "faster" in c["goal"]
+                  and not c["goal"].startswith("(diagnosis")]
+    if speed_fail:
+        notes.append(
+            "Why speed goals fail (see the parts table): ≥ 1000× over toeplitz at N = 20,000 "
+            "needs the fast forms at about toeplitz/1000, i.e. ~1 ms here. convolution spends "
+            "most of its time in one complex lfilter pass per pole plus an astype(complex) copy "
+            "and an np.outer(...).real per pole; the poles are two conjugate pairs, so half of "
+            "that only recomputes conjugates. state-space is fast with one BLAS thread but slow "
+            "and noisy with the default threads on this shared 2-core machine (compare the "
+            "one-thread table): the block matmul in recursion.py starts OpenBLAS workers that "
+            "compete with the main thread; it also multiplies the all-zero road and actuator "
+            "columns. Suggestions for tire_start_ros/model: (1) convolution: filter one pole of "
+            "each conjugate pair and take 2·Re, or use one real second-order section per pair "
+            "(scipy.signal.sosfilt, real arithmetic), and cast to complex once per input; "
+            "(2) recursion: drop all-zero input columns before the block products (as the "
+            "toeplitz and convolution forms already do), and keep its small BLAS calls on one "
+            "thread (e.g. threadpoolctl.threadpool_limits(1) around them); (3) if the block-start "
+            "loop shows in the parts table at 1e6, use a larger block at large N."
+        )
     errors = [f"N = {n}: {data[n]['error']}" for n in sizes if "error" in data[n]]
     notes += errors
     return {

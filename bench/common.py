@@ -56,9 +56,14 @@ def time_call(fn: Callable[[], Any], repeats: int = 5, warmup: int = 1) -> dict[
 
 
 def time_interleaved(
-    fns: dict[str, Callable[[], Any]], repeats: dict[str, int] | int, warmup: int = 1
+    fns: dict[str, Callable[[], Any]], repeats: dict[str, int] | int, warmup: int = 1,
+    settle: frozenset[str] = frozenset(),
 ) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
     """Time several callables side by side: warm up each, then rounds of one call of each.
+
+    Names in ``settle`` get one untimed call right before each timed one, so a fast form does
+    not pay for the page faults left by the slow form that ran just before it (the Toeplitz
+    form frees ~3 GB at N = 2e4; the next small allocation then faults its pages back in).
 
     ``repeats`` may differ per callable (an expensive one drops out after its count). Returns the
     :func:`stats` per name (with ``rounds``: the round index of each sample, for per-round ratios)
@@ -75,6 +80,8 @@ def time_interleaved(
         for name, fn in fns.items():
             if r >= reps[name]:
                 continue
+            if name in settle:
+                fn()
             t0 = time.perf_counter()
             last[name] = fn()
             samples[name].append(time.perf_counter() - t0)

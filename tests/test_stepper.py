@@ -38,7 +38,8 @@ def test_state_is_carried_across_a_coefficient_change():
         p = cold if k < switch else warm
         stepper.set_params(p)
         stepper.set_inputs(*u[k])
-        got.append(stepper.advance(dt))
+        stepper.advance(dt)
+        got.append(stepper.state)
         sol = solve_ivp(physical_rhs(p, u[k]), (0, dt), x_ref, method="DOP853", rtol=1e-12, atol=1e-18)
         x_ref = sol.y[:, -1]
         ref.append(x_ref)

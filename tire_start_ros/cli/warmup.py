@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from tire_start_ros.cli.main import UserError, print_json
+from tire_start_ros.cli.common import UserError, print_json
 from tire_start_ros.tire.parameters import WarmupParams
 from tire_start_ros.tire.warmup import (
     AMBIENT_RANGE_C,
@@ -23,9 +23,8 @@ from tire_start_ros.tire.warmup import (
 DT_S = 1.0  # offline step; the update is exact, 1 s only sets the output resolution
 
 
-class WarmupInputError(UserError, ValueError):
-    """A user mistake. Also a ValueError, so ``python -m tire_start_ros.cli.main`` (where main.py
-    runs as ``__main__`` and its ``UserError`` is a second class) still reports it in one line."""
+class WarmupInputError(UserError):
+    """A mistake in the warm-up command's options or speed profile."""
 
 
 def register(subparsers: Any) -> None:

@@ -75,6 +75,7 @@ def register(specs: Iterable[ParamSpec]) -> None:
 
 def all_specs() -> dict[str, ParamSpec]:
     """Every registered parameter. Importing the groups here keeps the table complete."""
+    import tire_start_ros.config.node_parameters  # noqa: F401  (registers the node group)
     import tire_start_ros.tire.parameters  # noqa: F401  (registers the warm-up group)
 
     return dict(_REGISTRY)

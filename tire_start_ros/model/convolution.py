@@ -22,26 +22,41 @@ from tire_start_ros.model.recursion import simulate_recursion
 from tire_start_ros.model.state_space import midpoint_discretize, state_matrices
 
 
-def simulate_convolution(params: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
-    """(N, 2) outputs [x1, x2] for inputs u (N, 3), identical in value to the Toeplitz form."""
+def modal_sum(kernel: Kernel, step_weight: np.ndarray, dt: float, u: np.ndarray) -> np.ndarray:
+    """y[n] = sum_j r_j g_j S_j[n], S_j[n] = exp(s_j dt) S_j[n-1] + u[n-1], for every input.
+
+    ``step_weight`` g_j is what one held sample contributes per pole: dt exp(s_j dt/2) for the
+    seed's midpoint rectangles, (exp(s_j dt) - 1)/s_j for the exact zero-order hold. Poles come in
+    conjugate pairs and the inputs are real, so one pole of each pair is filtered and doubled.
+    """
     from scipy.signal import lfilter  # scipy.signal costs ~0.5 s to import: only when used
 
+    lam = np.exp(kernel.poles * dt)
+    upper = np.flatnonzero(kernel.poles.imag >= 0)  # one of each pair, and any real pole
+    factor = np.where(kernel.poles.imag[upper] > 0, 2.0, 1.0)
+    y = np.zeros((u.shape[0], 2))
+    for j in range(u.shape[1]):
+        uj = u[:, j]
+        if not uj.any():
+            continue
+        uj = uj.astype(complex)
+        for pole, f in zip(upper, factor, strict=True):
+            S = lfilter([0.0, 1.0], [1.0, -lam[pole]], uj)
+            w = f * kernel.weights[:, j, pole] * step_weight[pole]  # (2,) complex
+            # Re(w S) for both outputs as one real (N, 2) @ (2, 2) product
+            y += S.view(float).reshape(-1, 2) @ np.array([w.real, -w.imag])
+    return y
+
+
+def simulate_convolution(params: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
+    """(N, 2) outputs [x1, x2] for inputs u (N, 3), identical in value to the Toeplitz form."""
     u = np.asarray(u, dtype=float)
     kernel = Kernel(params)
     if kernel.form == "matrix":  # repeated poles: the confluent limit of the same sum
         A, B, C = state_matrices(params)
         Phi, Gamma = midpoint_discretize(A, B, dt)
         return simulate_recursion(Phi, Gamma, C, u)[0]
-    lam = np.exp(kernel.poles * dt)
-    gain = dt * np.exp(kernel.poles * dt / 2)  # (4,)
-    y = np.zeros((u.shape[0], 2))
-    for j in range(u.shape[1]):
-        if not np.any(u[:, j]):
-            continue
-        for pole in range(len(lam)):
-            S = lfilter([0.0, 1.0], [1.0, -lam[pole]], u[:, j].astype(complex))
-            y += np.outer(S, kernel.weights[:, j, pole] * gain[pole]).real
-    return y
+    return modal_sum(kernel, dt * np.exp(kernel.poles * dt / 2), dt, u)
 
 
 class RecursiveConvolution:

@@ -7,8 +7,9 @@ triangular with diagonal K(dt/2) dt, which is tiny: K_1(0) = 0 because X1/F has 
 (K_1(t) ~ t / m1 near 0), K_2(t) ~ t^2 (degree 3). Force content near the Nyquist frequency, far
 above the wheel-hop mode, reaches x only through such small values, so a plain solve amplifies the
 noise by cond(A): measured ~9.3e3 for x1 (adverse preset, dt = 1 ms, N = 200..1600, nearly
-independent of N) and, for x2, ~1e5 plus one singular value at rounding level (~1e-22 relative:
-the midpoint-sampled K_2 has a sampling zero outside the unit circle). With 1 % noise that is
+independent of N: the midpoint-sampled K_1 has its sampling zero at z = -1) and, for x2, ~1e5
+plus one singular value at rounding level (~1e-22 relative: the midpoint-sampled K_2 has a
+sampling zero at z = -5.8, outside the unit circle). With 1 % noise that is
 far too much, hence Tikhonov regularisation,
 
     F_lambda = argmin ||W (A F - x)||^2 + lambda^2 ||L F||^2,
@@ -72,8 +73,11 @@ class ForceEstimate:
 
     @property
     def condition_number(self) -> float:
-        """sigma_max / sigma_min of the weighted, stacked A, before regularisation (one SVD)."""
-        s = np.linalg.svd(self.system_matrix, compute_uv=False)
+        """sigma_max / sigma_min of the weighted, stacked A, before regularisation (one SVD).
+
+        Taken over F_0 .. F_{N-2}: the column of F_{N-1} is identically zero (no row sees it).
+        """
+        s = np.linalg.svd(self.system_matrix[:, :-1], compute_uv=False)
         return float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 

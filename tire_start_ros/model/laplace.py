@@ -91,9 +91,8 @@ def residues(p: QuarterCarParams, s: np.ndarray | None = None) -> dict[tuple[str
     s = poles(p) if s is None else s
     if not poles_are_distinct(s):
         raise ValueError("poles are (nearly) repeated: residues A(s_j)/B'(s_j) are undefined")
-    dB = P.polyder(characteristic_polynomial(p))
-    dB_at = P.polyval(s, dB)
-    return {key: P.polyval(s, num) / dB_at for key, num in numerators(p).items()}
+    dB_at = np.polyval(P.polyder(characteristic_polynomial(p))[::-1], s)
+    return {key: np.polyval(num[::-1], s) / dB_at for key, num in numerators(p).items()}
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ from typing import Literal
 
 import numpy as np
 
-from tire_start_ros.model.convolution import simulate_convolution
+from tire_start_ros.model.convolution import modal_sum, simulate_convolution
+from tire_start_ros.model.kernels import Kernel
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.recursion import simulate_recursion
 from tire_start_ros.model.state_space import state_matrices, zoh_discretize
@@ -36,6 +37,16 @@ def input_matrix(
 
 
 def simulate_state_space(params: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
+    """Exact zero-order hold for constant coefficients.
+
+    With distinct poles this is the convolution form's modal sum with the exact weight of one
+    held sample, int_0^dt exp(s_j tau) dtau = (exp(s_j dt) - 1)/s_j, in place of the midpoint
+    rule's dt exp(s_j dt/2): the two methods differ only in that weight. With (nearly) repeated
+    poles, or a pole at s = 0, it is the blocked state recursion, which needs no residues.
+    """
+    kernel = Kernel(params)
+    if kernel.form == "residue" and np.all(np.abs(kernel.poles) * dt > 1e-8):
+        return modal_sum(kernel, np.expm1(kernel.poles * dt) / kernel.poles, dt, u)
     A, B, C = state_matrices(params)
     Phi, Gamma = zoh_discretize(A, B, dt)
     return simulate_recursion(Phi, Gamma, C, u)[0]

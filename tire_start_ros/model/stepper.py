@@ -27,14 +27,18 @@ from tire_start_ros.model.state_space import (
 
 
 class StateSpaceStepper:
-    """Quarter-car state with held inputs; ``advance(dt)`` moves it forward exactly."""
+    """Quarter-car state with held inputs; ``advance(dt)`` moves it forward exactly.
+
+    The per-sample path works on plain Python floats (a 4x4 product in Python costs less than
+    numpy's call overhead at this size); the matrices come from numpy once per (params, dt).
+    """
 
     def __init__(self, params: QuarterCarParams, cache_size: int = 8) -> None:
         self._params = params
         self._A, self._B, _ = state_matrices(params)
-        self._z = np.zeros(4)
-        self._u = np.zeros(3)
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._z = [0.0, 0.0, 0.0, 0.0]  # [x1, w, x2, v2]
+        self._u = (0.0, 0.0, 0.0)
+        self._cache: dict[float, tuple[tuple[float, ...], ...]] = {}
         self._cache_size = cache_size
 
     @property
@@ -44,21 +48,28 @@ class StateSpaceStepper:
     @property
     def inputs(self) -> tuple[float, float, float]:
         """The held (force, road_height, actuator_force)."""
-        return float(self._u[0]), float(self._u[1]), float(self._u[2])
+        return self._u
 
     @property
     def state(self) -> np.ndarray:
         """Physical state [x1, v1, x2, v2] (m, m/s)."""
-        return physical_state(self._z, self._params, self._u[1])
+        return physical_state(np.array(self._z), self._params, self._u[1])
+
+    @property
+    def physical(self) -> tuple[float, float, float, float]:
+        """The same as :attr:`state`, as plain floats (the hot path)."""
+        x1, w, x2, v2 = self._z
+        return x1, w + self._params.k1 / self._params.m1 * self._u[1], x2, v2
 
     def reset(self, state: np.ndarray | None = None) -> None:
         """Back to rest (or to a given physical state), inputs zero."""
-        self._u = np.zeros(3)
-        self._z = np.zeros(4) if state is None else internal_state(state, self._params, 0.0)
+        self._u = (0.0, 0.0, 0.0)
+        z = np.zeros(4) if state is None else internal_state(state, self._params, 0.0)
+        self._z = [float(v) for v in z]
 
     def set_inputs(self, force: float, road_height: float = 0.0, actuator_force: float = 0.0) -> None:
         """Hold new input values from now on. A road step makes v1 jump by (k1/m1) dzr."""
-        self._u = np.array([force, road_height, actuator_force], dtype=float)
+        self._u = (float(force), float(road_height), float(actuator_force))
 
     def set_params(self, params: QuarterCarParams) -> None:
         """New coefficients from now on, keeping positions and velocities."""
@@ -70,19 +81,25 @@ class StateSpaceStepper:
         self._cache.clear()
         self._z[W] = v1 - params.k1 / params.m1 * self._u[1]
 
-    def advance(self, dt: float) -> np.ndarray:
-        """Move the state forward by dt seconds under the held inputs; returns [x1, v1, x2, v2]."""
+    def advance(self, dt: float) -> None:
+        """Move the state forward by dt seconds under the held inputs."""
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be finite and >= 0, got {dt}")
-        if dt > 0.0:
-            Phi, Gamma = self._discretization(dt)
-            self._z = Phi @ self._z + Gamma @ self._u
-        return self.state
+        if dt == 0.0:
+            return
+        rows = self._cache.get(dt)
+        if rows is None:
+            rows = self._discretization(dt)
+        z0, z1, z2, z3 = self._z
+        u0, u1, u2 = self._u
+        self._z = [r[0] * z0 + r[1] * z1 + r[2] * z2 + r[3] * z3 + r[4] * u0 + r[5] * u1 + r[6] * u2
+                   for r in rows]
 
-    def _discretization(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        hit = self._cache.get(dt)
-        if hit is None:
-            if len(self._cache) >= self._cache_size:
-                self._cache.pop(next(iter(self._cache)))
-            hit = self._cache[dt] = zoh_discretize(self._A, self._B, dt)
-        return hit
+    def _discretization(self, dt: float) -> tuple[tuple[float, ...], ...]:
+        """Rows of [Phi | Gamma] for this dt, cached (a steady rate needs one entry)."""
+        if len(self._cache) >= self._cache_size:
+            self._cache.pop(next(iter(self._cache)))
+        Phi, Gamma = zoh_discretize(self._A, self._B, dt)
+        rows = tuple(tuple(float(v) for v in row) for row in np.hstack([Phi, Gamma]))
+        self._cache[dt] = rows
+        return rows

@@ -1,0 +1,232 @@
+"""The quarter car sample by sample with a warming tire: the node's, the replay's and the analysis's
+one model code path (no ROS).
+
+Inputs arrive as events with integer nanosecond stamps. Each wheel-force sample at t_n advances the
+exact state-space stepper from t_{n-1} to t_n under the inputs held since t_{n-1}, reports the state
+at t_n, then holds the new inputs (contract §1's sampling convention). Speed, road height, actuator
+force and ambient temperature are held at their latest value and take effect at the next force
+sample. The tire model (started cold-soaked at the first ambient temperature) advances with every
+force sample; with ``warmup`` on, its c1, k1 are handed to the stepper every
+``coefficient_update_period`` seconds of stamp time (0: every sample) and its flat spot is added to
+the road height; with ``warmup`` off the stepper keeps the parameters' c1, k1 and the tire model
+only reports temperature and pressure. The answer depends only on stamps and values, never on
+wall time.
+
+Bad input never raises and never reaches the state; what happened is counted in ``counters``:
+
+- ``non_finite``: a NaN or Inf value on any input (the sample is dropped);
+- ``stamp_repeated``: a force stamp equal to the previous one (dropped);
+- ``stamp_backwards``: a force stamp before the previous one, as when a bag restarts in a loop:
+  everything is reset to the initial state and the sample starts a new run;
+- ``gap``: a force stamp more than ``max_input_gap`` after the previous one: the state is advanced
+  across the gap under the held inputs (exact for the zero-order hold) and the gap is counted;
+- ``temperature_out_of_range``: ambient outside -60..+60 °C (a kelvin value, say): dropped;
+- ``speed_out_of_range``: speed below 0 or above 100 m/s: dropped;
+- ``no_temperature``: force samples integrated before any ambient temperature arrived (they use
+  the parameters' tire_stiffness and tire_damping, as with ``warmup`` off).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from tire_start_ros.config.params_file import model_params
+from tire_start_ros.config.schema import all_specs
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.stepper import StateSpaceStepper
+from tire_start_ros.tire.parameters import WarmupParams
+from tire_start_ros.tire.warmup import TireWarmup
+
+COUNTERS = ("non_finite", "stamp_repeated", "stamp_backwards", "gap", "temperature_out_of_range",
+            "speed_out_of_range", "no_temperature")
+AMBIENT_RANGE_C = (-60.0, 60.0)
+MAX_SPEED_MPS = 100.0
+
+
+@dataclass(frozen=True)
+class SampleOutput:
+    """What the node publishes for one wheel-force sample (SI units, gauge pressure)."""
+
+    stamp_ns: int
+    x1: float  # wheel displacement, m
+    x2: float  # body displacement, m
+    v1: float  # wheel velocity, m/s
+    v2: float  # body velocity, m/s
+    tire_force: float  # dynamic road force on the wheel, c1 (zr - x1) - k1 x1', N (up +)
+    strut_force: float  # spring + damper force on the body, c2 (x1 - x2) + k2 (x1' - x2'), N
+    tire_temperature_c: float
+    tire_pressure_pa: float
+    tire_stiffness: float
+    tire_damping: float
+    road_height: float  # zr actually applied, including the flat spot, m
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(value)
+
+
+class RealtimeSuspension:
+    """Event-driven quarter car with tire warm-up; see the module docstring for the policy."""
+
+    def __init__(self, values: Mapping[str, Any] | None = None) -> None:
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
+        self.last_problem = ""
+        self.set_parameters(values or {}, reset=True)
+
+    # --- configuration ----------------------------------------------------------------------
+
+    def set_parameters(self, values: Mapping[str, Any], reset: bool = False) -> None:
+        """Apply a full parameter dict (schema names; missing ones take defaults).
+
+        The dynamic state, the held inputs and the tire temperature are kept unless ``reset``.
+        Raises ParameterError (naming the parameter) and changes nothing if a value is invalid.
+        """
+        specs = all_specs()
+        merged = {name: spec.default for name, spec in specs.items()}
+        for name, value in values.items():
+            if name in specs:
+                merged[name] = specs[name].check(value)
+        base = model_params(merged)
+        warm_params = WarmupParams.from_values(merged)
+        self.values = merged
+        self.base = base
+        self.warm_params = warm_params
+        self.use_warmup = bool(merged["warmup"])
+        self.update_period_ns = int(round(float(merged["coefficient_update_period"]) * 1e9))
+        self.max_gap_ns = int(round(float(merged["max_input_gap"]) * 1e9))
+        if reset or not hasattr(self, "stepper"):
+            self.reset()
+            return
+        if self.tire is not None:
+            state = self.tire.state
+            amplitude = warm_params.flat_spot_amplitude
+            fraction = min(1.0, state.flat_spot_amplitude / amplitude) if amplitude > 0 else 0.0
+            self.tire = TireWarmup(warm_params, temperature_c=state.temperature_c,
+                                   flat_spot_fraction=fraction)
+        self._tire_state = self.tire.state if self.tire is not None else None
+        self._apply_coefficients()
+
+    def reset(self) -> None:
+        """Back to the start: body and wheel at rest, inputs zero, no tire state yet."""
+        self.stepper = StateSpaceStepper(self.base)
+        self.tire: TireWarmup | None = None
+        self.ambient_c: float | None = None
+        self.speed = 0.0
+        self.road_height = 0.0
+        self.actuator_force = 0.0
+        self.last_stamp_ns: int | None = None
+        self._last_update_ns: int | None = None
+        self._tire_state = None
+
+    # --- inputs -------------------------------------------------------------------------------
+
+    def _reject(self, counter: str, message: str) -> bool:
+        self.counters[counter] += 1
+        self.last_problem = message
+        return False
+
+    def on_ambient_temperature(self, celsius: float) -> bool:
+        if not _finite(celsius):
+            return self._reject("non_finite", f"ambient temperature is not finite ({celsius})")
+        if not AMBIENT_RANGE_C[0] <= celsius <= AMBIENT_RANGE_C[1]:
+            hint = " (kelvin? the topic is in degC)" if 213.0 <= celsius <= 333.0 else ""
+            return self._reject("temperature_out_of_range",
+                                f"ambient temperature {celsius:g} degC outside -60..60{hint}")
+        self.ambient_c = float(celsius)
+        if self.tire is None:
+            self.tire = TireWarmup.cold_start(self.ambient_c, self.values["soak_hours"], self.warm_params)
+            self._tire_state = self.tire.state
+            self._apply_coefficients()
+        return True
+
+    def on_speed(self, speed_mps: float) -> bool:
+        if not _finite(speed_mps):
+            return self._reject("non_finite", f"speed is not finite ({speed_mps})")
+        if not 0.0 <= speed_mps <= MAX_SPEED_MPS:
+            return self._reject("speed_out_of_range", f"speed {speed_mps:g} m/s outside 0..100")
+        self.speed = float(speed_mps)
+        return True
+
+    def on_road_height(self, height_m: float) -> bool:
+        if not _finite(height_m):
+            return self._reject("non_finite", f"road height is not finite ({height_m})")
+        self.road_height = float(height_m)
+        return True
+
+    def on_actuator_force(self, force_n: float) -> bool:
+        if not _finite(force_n):
+            return self._reject("non_finite", f"actuator force is not finite ({force_n})")
+        self.actuator_force = float(force_n)
+        return True
+
+    def on_force(self, stamp_ns: int, force_n: float) -> SampleOutput | None:
+        """Advance to this wheel-force sample and return the state at its stamp (None: dropped)."""
+        if not _finite(force_n):
+            self._reject("non_finite", f"wheel force is not finite ({force_n})")
+            return None
+        stamp_ns = int(stamp_ns)
+        last = self.last_stamp_ns
+        if last is not None and stamp_ns == last:
+            self._reject("stamp_repeated", f"wheel force stamp {stamp_ns} ns repeats the previous one")
+            return None
+        if last is not None and stamp_ns < last:
+            self._reject("stamp_backwards",
+                         f"wheel force stamp went back by {(last - stamp_ns) / 1e9:.3f} s: state reset")
+            ambient, speed = self.ambient_c, self.speed
+            self.reset()
+            self.speed = speed
+            if ambient is not None:
+                self.on_ambient_temperature(ambient)
+            last = None
+        if last is not None:
+            gap = stamp_ns - last
+            if gap > self.max_gap_ns:
+                self._reject("gap", f"wheel force gap of {gap / 1e9:.3f} s")
+            self._advance(stamp_ns, gap * 1e-9)
+        else:
+            self._last_update_ns = stamp_ns
+        if self.ambient_c is None:
+            self.counters["no_temperature"] += 1
+        self.last_stamp_ns = stamp_ns
+        out = self._output(stamp_ns)
+        self.stepper.set_inputs(float(force_n), out.road_height, self.actuator_force)
+        return out
+
+    # --- internals ----------------------------------------------------------------------------
+
+    def _advance(self, stamp_ns: int, dt: float) -> None:
+        self.stepper.advance(dt)
+        if self.tire is not None:
+            self._tire_state = self.tire.step(self.ambient_c, self.speed, dt)
+            if self._last_update_ns is None or stamp_ns - self._last_update_ns >= self.update_period_ns:
+                self._apply_coefficients()
+                self._last_update_ns = stamp_ns
+
+    def _apply_coefficients(self) -> None:
+        """Hand the tire's current c1, k1 to the integrator (the parameters' with warm-up off)."""
+        state = self._tire_state
+        if state is None or not self.use_warmup:
+            self.stepper.set_params(self.base)
+        else:
+            self.stepper.set_params(self.base.with_tire(state.tire_stiffness, state.tire_damping))
+
+    def _output(self, stamp_ns: int) -> SampleOutput:
+        x1, v1, x2, v2 = self.stepper.physical
+        p: QuarterCarParams = self.stepper.params
+        state = self._tire_state
+        if state is None:  # no ambient temperature yet: the tire as set, no flat spot
+            temperature, pressure, flat = self.warm_params.set_temperature, self.warm_params.set_pressure, 0.0
+        else:
+            temperature, pressure = state.temperature_c, state.pressure_pa
+            flat = state.flat_spot_height if self.use_warmup else 0.0
+        zr = self.road_height + flat
+        return SampleOutput(
+            stamp_ns=stamp_ns, x1=x1, x2=x2, v1=v1, v2=v2,
+            tire_force=p.c1 * (zr - x1) - p.k1 * v1,
+            strut_force=p.c2 * (x1 - x2) + p.k2 * (v1 - v2),
+            tire_temperature_c=temperature, tire_pressure_pa=pressure,
+            tire_stiffness=p.c1, tire_damping=p.k1, road_height=zr,
+        )
