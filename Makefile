@@ -26,8 +26,12 @@ $(STAMP): $(DEPS_STAMP) $(SOURCES) $(wildcard scripts/*) setup.cfg setup.py pack
 	rm -rf build
 	touch $(STAMP)
 
+# The main job: the node's model over the bundled cold-start drive (-30 degC), then the paper.
 demo: $(STAMP)
-	$(VENV)/bin/tire-start reproduce --out demo_out
+	rm -rf demo_out
+	$(VENV)/bin/tire-start replay bags/cold_start_drive --params normal \
+	    --out demo_out/cold_start_outputs --plot demo_out/cold_start.png
+	$(VENV)/bin/tire-start reproduce --out demo_out/reproduce
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check tire_start_ros tests bench

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# The model's matrices are 4x4 to 7x7: BLAS worker threads only spin and take the second core
+# from the rest of the stack. One thread unless the user says otherwise (before numpy loads).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from collections.abc import Sequence
 
 from tire_start_ros import __version__
@@ -19,7 +24,7 @@ from tire_start_ros.model.params import ParameterError
 __all__ = ["UserError", "main", "print_json"]
 
 # Subcommand modules, in the order `--help` lists them.
-SUBCOMMANDS = ("simulate", "reproduce", "warmup")
+SUBCOMMANDS = ("simulate", "reproduce", "warmup", "record", "play", "replay", "import_csv", "info", "monitor")
 
 
 def build_parser() -> argparse.ArgumentParser:

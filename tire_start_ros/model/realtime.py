@@ -22,6 +22,8 @@ Bad input never raises and never reaches the state; what happened is counted in 
   across the gap under the held inputs (exact for the zero-order hold) and the gap is counted;
 - ``temperature_out_of_range``: ambient outside -60..+60 °C (a kelvin value, say): dropped;
 - ``speed_out_of_range``: speed below 0 or above 100 m/s: dropped;
+- ``value_out_of_range``: a force above 10 MN or a road height above 10 m in magnitude, which no
+  car produces (a unit or encoding error): dropped;
 - ``no_temperature``: force samples integrated before any ambient temperature arrived (they use
   the parameters' tire_stiffness and tire_damping, as with ``warmup`` off).
 """
@@ -41,9 +43,11 @@ from tire_start_ros.tire.parameters import WarmupParams
 from tire_start_ros.tire.warmup import TireWarmup
 
 COUNTERS = ("non_finite", "stamp_repeated", "stamp_backwards", "gap", "temperature_out_of_range",
-            "speed_out_of_range", "no_temperature")
+            "speed_out_of_range", "value_out_of_range", "no_temperature")
 AMBIENT_RANGE_C = (-60.0, 60.0)
 MAX_SPEED_MPS = 100.0
+MAX_FORCE_N = 1e7
+MAX_ROAD_HEIGHT_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -153,12 +157,16 @@ class RealtimeSuspension:
     def on_road_height(self, height_m: float) -> bool:
         if not _finite(height_m):
             return self._reject("non_finite", f"road height is not finite ({height_m})")
+        if abs(height_m) > MAX_ROAD_HEIGHT_M:
+            return self._reject("value_out_of_range", f"road height {height_m:g} m is not plausible")
         self.road_height = float(height_m)
         return True
 
     def on_actuator_force(self, force_n: float) -> bool:
         if not _finite(force_n):
             return self._reject("non_finite", f"actuator force is not finite ({force_n})")
+        if abs(force_n) > MAX_FORCE_N:
+            return self._reject("value_out_of_range", f"actuator force {force_n:g} N is not plausible")
         self.actuator_force = float(force_n)
         return True
 
@@ -166,6 +174,9 @@ class RealtimeSuspension:
         """Advance to this wheel-force sample and return the state at its stamp (None: dropped)."""
         if not _finite(force_n):
             self._reject("non_finite", f"wheel force is not finite ({force_n})")
+            return None
+        if abs(force_n) > MAX_FORCE_N:
+            self._reject("value_out_of_range", f"wheel force {force_n:g} N is not plausible")
             return None
         stamp_ns = int(stamp_ns)
         last = self.last_stamp_ns

@@ -1,0 +1,174 @@
+"""Helpers of the suspension_node tests: an in-process harness and the `ros2 run` lookup.
+
+In process: the node and a test node spin in one SingleThreadedExecutor; the test publishes with
+reliable QoS (the node's ``input_qos`` is set to ``reliable`` with a deep history, so no sample is
+lost) and collects every output. Waits are event-driven with timeouts, never fixed sleeps.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+
+LOOKUP = (
+    "import os\n"
+    "from ament_index_python.packages import get_package_prefix\n"
+    "print(os.path.join(get_package_prefix('tire_start_ros'), 'lib', 'tire_start_ros'))\n"
+)
+
+
+def ros2_run_executable(name: str = "suspension_node", prefix: str | None = None) -> Path:
+    """What `ros2 run tire_start_ros NAME` starts: get_package_prefix, then lib/tire_start_ros/NAME."""
+    env = {**os.environ, "AMENT_PREFIX_PATH": prefix or sys.prefix}
+    out = subprocess.run([sys.executable, "-c", LOOKUP], env=env, capture_output=True, text=True,
+                         check=True, cwd="/")
+    exe = Path(out.stdout.strip()) / name
+    assert exe.is_file() and os.access(exe, os.X_OK), f"{exe} is not an executable (make venv?)"
+    return exe
+
+
+def stamp_of(msg: Any) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def set_stamp(msg: Any, stamp_ns: int) -> Any:
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return msg
+
+
+def wait_for(cond, spin, timeout: float = 10.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        spin()
+
+
+def diag_values(array_msg: Any, suffix: str) -> tuple[Any, dict[str, str]]:
+    """(status, {key: value}) of the status whose name ends with ``suffix``."""
+    for s in array_msg.status:
+        if s.name.endswith(suffix):
+            return s, {kv.key: kv.value for kv in s.values}
+    raise KeyError(suffix)
+
+
+class Harness:
+    """SuspensionNode + a test node in one executor."""
+
+    def __init__(self, overrides: dict[str, Any] | None = None, sim_time: bool = False) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import FluidPressure, Temperature
+        from std_msgs.msg import Float64
+
+        from tire_start_ros.node.suspension_node import SuspensionNode
+
+        values = {"input_qos": "reliable", "input_depth": 5000, "output_depth": 5000,
+                  "diagnostics_period": 0.2, **(overrides or {})}
+        params = [Parameter(k, value=v) for k, v in values.items()]
+        if sim_time:
+            params.append(Parameter("use_sim_time", value=True))
+        self.node = SuspensionNode(parameter_overrides=params)
+        import rclpy
+
+        self.test = rclpy.create_node(f"node_test_{os.getpid()}_{id(self)}")
+        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        t = self.test
+        self.pub = {
+            "wheel/force": t.create_publisher(WrenchStamped, "wheel/force", qos),
+            "ambient/temperature": t.create_publisher(Temperature, "ambient/temperature", qos),
+            "vehicle/speed": t.create_publisher(Float64, "vehicle/speed", qos),
+            "road/height": t.create_publisher(Float64, "road/height", qos),
+            "suspension/actuator_force": t.create_publisher(Float64, "suspension/actuator_force", qos),
+        }
+        self.clock_pub = t.create_publisher(Clock, "/clock", 10)
+        self.got: dict[str, list] = {}
+        types = {"suspension/x1": Float64, "suspension/x2": Float64, "suspension/tire_wrench": WrenchStamped,
+                 "suspension/strut_wrench": WrenchStamped, "tire/temperature": Temperature,
+                 "tire/pressure": FluidPressure, "tire/stiffness": Float64, "tire/damping": Float64}
+        self.subs = []
+        for topic, cls in types.items():
+            self.got[topic] = []
+            self.subs.append(t.create_subscription(cls, topic, self.got[topic].append, qos))
+        self.got["diagnostics"] = []
+        self.subs.append(t.create_subscription(DiagnosticArray, "/diagnostics",
+                                               self.got["diagnostics"].append, 100))
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.executor.add_node(t)
+        self.wait(lambda: all(p.get_subscription_count() > 0 for p in self.pub.values())
+                  and all(s.get_publisher_count() > 0 for s in self.subs), what="discovery")
+
+    def spin(self) -> None:
+        self.executor.spin_once(timeout_sec=0.01)
+
+    def wait(self, cond, timeout: float = 10.0, what: str = "condition") -> None:
+        wait_for(cond, self.spin, timeout, what)
+
+    # -- inputs ------------------------------------------------------------------------------
+    def force(self, stamp_ns: int, value: float) -> None:
+        from geometry_msgs.msg import WrenchStamped
+
+        msg = set_stamp(WrenchStamped(), stamp_ns)
+        msg.wrench.force.z = float(value)
+        self.pub["wheel/force"].publish(msg)
+
+    def temperature(self, celsius: float, stamp_ns: int = 0) -> None:
+        from sensor_msgs.msg import Temperature
+
+        msg = set_stamp(Temperature(), stamp_ns)
+        msg.temperature = float(celsius)
+        self.pub["ambient/temperature"].publish(msg)
+
+    def value(self, topic: str, value: float) -> None:
+        from std_msgs.msg import Float64
+
+        self.pub[topic].publish(Float64(data=float(value)))
+
+    def clock(self, stamp_ns: int) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        self.clock_pub.publish(msg)
+
+    def forces(self, samples: list[tuple[int, float]]) -> None:
+        """Publish samples and wait until the node has received all of them and published."""
+        target = self.node.received["wheel/force"] + len(samples)
+        for stamp, value in samples:
+            self.force(stamp, value)
+        self.wait(lambda: self.node.received["wheel/force"] >= target, what="the node to take the forces")
+
+    def settle_outputs(self, n: int, topic: str = "suspension/x1") -> None:
+        self.wait(lambda: len(self.got[topic]) >= n, what=f"{n} messages on {topic}")
+
+    def next_diagnostics(self) -> Any:
+        n = len(self.got["diagnostics"])
+        self.wait(lambda: len(self.got["diagnostics"]) > n, timeout=5.0, what="/diagnostics")
+        return self.got["diagnostics"][-1]
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.close()
+        self.node.destroy_node()
+        self.test.destroy_node()
+
+
+def all_finite(values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def dumps(obj: Any) -> str:
+    return json.dumps(obj, indent=1, default=str)

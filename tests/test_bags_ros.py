@@ -1,0 +1,147 @@
+"""record and play with real rclpy across processes: counts, stamps and /clock survive the trip."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from tire_start_ros.bags import BagReader, BagWriter  # noqa: E402
+from tire_start_ros.bags.topics import make_message, stamp_ns  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+T0 = 1_700_000_000_000_000_000
+
+
+def cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "tire_start_ros.cli.main", *args]
+
+
+def test_play_with_clock_is_recorded(tmp_path):
+    src = tmp_path / "src"
+    with BagWriter(src) as w:
+        w.add_topic("wheel/force", "geometry_msgs/msg/WrenchStamped")
+        w.add_topic("vehicle/speed", "std_msgs/msg/Float64")
+        for i in range(200):  # 2 s at 100 Hz; stamps 3 ms before the log time
+            log = T0 + i * 10_000_000
+            w.write("wheel/force", make_message("wheel/force", float(i), log - 3_000_000), log)
+            if i % 10 == 0:
+                w.write("vehicle/speed", make_message("vehicle/speed", i / 10, log), log)
+    out = tmp_path / "rec"
+    rec = subprocess.Popen(cmd("record", str(out), "wheel/force", "/vehicle/speed", "clock", "--json"),
+                           cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)
+        play = subprocess.run(cmd("play", str(src), "--clock", "--wait-for-subscribers", "20", "--rate", "2",
+                                  "--json"),
+                              cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=60)
+        assert play.returncode == 0, play.stderr
+        assert "Traceback" not in play.stderr and "[play]" in play.stderr and "rate" in play.stderr
+        import json
+
+        doc = json.loads(play.stdout)
+        assert doc["published"] == 220
+        assert 0.8 < doc["wall_seconds"] < 3.0  # 2 s of bag at rate 2, plus scheduling
+        time.sleep(1.0)
+    finally:
+        rec.send_signal(signal.SIGINT)
+        stdout, stderr = rec.communicate(timeout=30)
+    assert rec.returncode == 0, stderr
+    assert "Traceback" not in stderr
+    r = BagReader(out)
+    assert r.warnings == []
+    topics = r.topics()
+    assert topics["/wheel/force"] == ("geometry_msgs/msg/WrenchStamped", 200)
+    assert topics["/vehicle/speed"] == ("std_msgs/msg/Float64", 20)
+    assert topics["/clock"][0] == "rosgraph_msgs/msg/Clock" and topics["/clock"][1] >= 220
+    stamps = [stamp_ns(m.message) for m in r.messages(["wheel/force"])]
+    assert stamps == [T0 + i * 10_000_000 - 3_000_000 for i in range(200)]
+    assert [m.message.wrench.force.z for m in r.messages(["wheel/force"])] == [float(i) for i in range(200)]
+    clocks = [stamp for stamp in (m.message.clock.sec * 10**9 + m.message.clock.nanosec
+                                  for m in r.messages(["clock"]))]
+    assert min(clocks) >= T0 and max(clocks) <= T0 + 199 * 10_000_000
+    assert clocks == sorted(clocks)
+
+
+def test_record_duration_and_sigterm(tmp_path):
+    import json
+
+    p = subprocess.run(cmd("record", str(tmp_path / "quiet"), "nobody/publishes", "--duration", "1",
+                           "--json"),
+                       cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["never_seen"] == ["/nobody/publishes"]
+    r = BagReader(tmp_path / "quiet")
+    assert r.warnings == [] and r.message_count == 0
+    rec = subprocess.Popen(cmd("record", str(tmp_path / "term"), "x"), cwd=ROOT, env=ENV,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.5)
+    rec.send_signal(signal.SIGTERM)
+    out, err = rec.communicate(timeout=30)
+    assert rec.returncode == 0 and "Traceback" not in err
+    assert "never published" in out
+    assert (tmp_path / "term" / "metadata.yaml").is_file()
+    again = subprocess.run(cmd("record", str(tmp_path / "term"), "x"), cwd=ROOT, env=ENV,
+                           capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "already exists" in again.stderr
+
+
+def test_play_loop_topics_and_ctrl_c(tmp_path):
+    import json
+
+    src = tmp_path / "short"
+    with BagWriter(src) as w:
+        w.add_topic("wheel/force", "geometry_msgs/msg/WrenchStamped")
+        w.add_topic("vehicle/speed", "std_msgs/msg/Float64")
+        for i in range(20):  # 0.2 s
+            log = T0 + i * 10_000_000
+            w.write("wheel/force", make_message("wheel/force", float(i), log), log)
+            w.write("vehicle/speed", make_message("vehicle/speed", 1.0, log), log)
+    p = subprocess.Popen(cmd("play", str(src), "--loop", "--topics", "vehicle/speed", "--json"), cwd=ROOT,
+                         env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # process start-up (imports, DDS) can take a second or two on a busy machine
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    assert p.returncode == 0 and "Traceback" not in err
+    doc = json.loads(out)
+    assert doc["stopped"] and doc["loops"] >= 2 and doc["published"] >= 40
+    bad = subprocess.run(cmd("play", str(src), "--topics", "no/such"), cwd=ROOT, env=ENV,
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "no topic" in bad.stderr
+
+
+def test_record_ten_topics_at_1khz_loses_nothing(tmp_path):
+    """10 topics at 1 kHz for 3 s through DDS: every message is recorded."""
+    src = tmp_path / "ten"
+    names = [f"load/t{k}" for k in range(10)]
+    with BagWriter(src) as w:
+        for n in names:
+            w.add_topic(n, "std_msgs/msg/Float64")
+        for i in range(3000):
+            log = T0 + i * 1_000_000
+            for n in names:
+                w.write(n, make_message("vehicle/speed", float(i), log), log)
+    out = tmp_path / "rec10"
+    rec = subprocess.Popen(cmd("record", str(out), *names), cwd=ROOT, env=ENV, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(1.0)
+        play = subprocess.run(cmd("play", str(src), "--wait-for-subscribers", "20", "--quiet"), cwd=ROOT,
+                              env=ENV, capture_output=True, text=True, timeout=60)
+        assert play.returncode == 0, play.stderr
+        time.sleep(1.0)
+    finally:
+        rec.send_signal(signal.SIGINT)
+        rec.communicate(timeout=30)
+    r = BagReader(out)
+    assert {t: n for t, (_, n) in r.topics().items()} == {"/" + n: 3000 for n in names}
+    for n in names[:2]:
+        assert [m.message.data for m in r.messages([n])] == [float(i) for i in range(3000)]

@@ -1,0 +1,200 @@
+"""suspension_node in process (real rclpy): the same numbers as the offline model, to 1e-9.
+
+The node and a test node spin in one executor; inputs go out over DDS with reliable QoS.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from node_helpers import Harness, diag_values, stamp_of  # noqa: E402
+
+from tire_start_ros.config.params_file import load_model_params, load_params_file  # noqa: E402
+from tire_start_ros.model.realtime import RealtimeSuspension  # noqa: E402
+from tire_start_ros.model.simulate import simulate  # noqa: E402
+
+MS = 1_000_000
+T0 = 5_000_000_000  # first stamp, 5 s of sim time
+
+
+@pytest.fixture(scope="module", autouse=True)
+def ros_context():
+    owned = not rclpy.ok()  # another module may have initialised the default context already
+    if owned:
+        rclpy.init()
+    yield
+    if owned:
+        rclpy.try_shutdown()
+
+
+def _forces(n: int, start: int = 0) -> list[float]:
+    return [0.0 if k < 5 else 1000.0 + 300.0 * math.sin(0.05 * k) for k in range(start, start + n)]
+
+
+def test_step_force_matches_offline_simulate_state_space():
+    """warmup false: a 1 kN step, x1/x2 against simulate(method='state-space') on the same grid."""
+    values = {**load_params_file("adverse"), "warmup": False}
+    h = Harness(values)
+    try:
+        n = 300
+        u = np.zeros(n)
+        u[10:] = 1000.0
+        h.forces([(T0 + k * MS, u[k]) for k in range(n)])
+        h.settle_outputs(n, "tire/damping")
+        x1 = np.array([m.data for m in h.got["suspension/x1"]])
+        x2 = np.array([m.data for m in h.got["suspension/x2"]])
+        ref = simulate(load_model_params("adverse"), 1e-3, u, method="state-space")
+        assert len(x1) == n
+        assert np.max(np.abs(x1 - ref[:, 0])) <= 1e-9
+        assert np.max(np.abs(x2 - ref[:, 1])) <= 1e-9
+        assert np.max(np.abs(ref[:, 0])) > 1e-4  # the step moved the wheel
+        assert {m.data for m in h.got["tire/stiffness"]} == {1.7e6}
+    finally:
+        h.close()
+
+
+def test_sim_time_run_matches_realtime_suspension_offline():
+    """use_sim_time with /clock, warm-up on, held speed, road height and actuator force:
+    every published x1, x2 (and c1, k1, tire temperature) equals RealtimeSuspension fed the same."""
+    values = {**load_params_file("adverse"), "coefficient_update_period": 0.0}
+    h = Harness(values, sim_time=True)
+    offline = RealtimeSuspension(values)
+    stamps: list[int] = []
+    forces: list[float] = []
+    try:
+        h.clock(T0 - MS)
+        h.temperature(-30.0, T0 - MS)
+        h.wait(lambda: h.node.model.ambient_c == -30.0, what="ambient temperature")
+        offline.on_ambient_temperature(-30.0)
+        # phase 1: forces only; dt varies (1 ms and 2 ms)
+        f1 = _forces(150)
+        s1 = [T0 + k * MS + (k // 50) * k * MS for k in range(150)]
+        for s in s1:
+            h.clock(s)
+        h.forces(list(zip(s1, f1, strict=True)))
+        stamps += s1
+        forces += f1
+        expected = [offline.on_force(s, f) for s, f in zip(s1, f1, strict=True)]
+        # held inputs change between force samples
+        h.value("vehicle/speed", 20.0)
+        h.value("road/height", 0.01)
+        h.value("suspension/actuator_force", -50.0)
+        m = h.node.model
+        h.wait(lambda: (m.speed, m.road_height, m.actuator_force) == (20.0, 0.01, -50.0), what="held inputs")
+        offline.on_speed(20.0)
+        offline.on_road_height(0.01)
+        offline.on_actuator_force(-50.0)
+        f2 = _forces(150, 150)
+        s2 = [s1[-1] + (k + 1) * MS for k in range(150)]
+        h.forces(list(zip(s2, f2, strict=True)))
+        stamps += s2
+        forces += f2
+        expected += [offline.on_force(s, f) for s, f in zip(s2, f2, strict=True)]
+        n = len(stamps)
+        h.settle_outputs(n, "tire/damping")
+        got = {t: [getattr(mm, "data", None) for mm in h.got[t]] for t in
+               ("suspension/x1", "suspension/x2", "tire/stiffness", "tire/damping")}
+        assert len(got["suspension/x1"]) == n
+        for k, e in enumerate(expected):
+            assert abs(got["suspension/x1"][k] - e.x1) <= 1e-9
+            assert abs(got["suspension/x2"][k] - e.x2) <= 1e-9
+            assert got["tire/stiffness"][k] == pytest.approx(e.tire_stiffness, rel=1e-12)
+            assert got["tire/damping"][k] == pytest.approx(e.tire_damping, rel=1e-12)
+        temps = [mm.temperature for mm in h.got["tire/temperature"]]
+        assert temps == pytest.approx([e.tire_temperature_c for e in expected], abs=1e-9)
+        wrench_stamps = [mm.header.stamp.sec * 10**9 + mm.header.stamp.nanosec
+                         for mm in h.got["suspension/tire_wrench"]]
+        assert wrench_stamps == stamps  # outputs carry the sample stamp
+        strut = [mm.wrench.force.z for mm in h.got["suspension/strut_wrench"]]
+        assert strut == pytest.approx([e.strut_force for e in expected], abs=1e-6)
+        pressure = [mm.fluid_pressure for mm in h.got["tire/pressure"]]
+        assert pressure == pytest.approx([e.tire_pressure_pa for e in expected], abs=1e-6)
+        assert max(abs(v) for v in got["suspension/x1"]) > 1e-4
+        # the real-time lag follows the sim clock, the clock is reported as sim
+        _, timing = diag_values(h.next_diagnostics(), ": timing")
+        assert timing["clock"] == "sim (/clock)"
+    finally:
+        h.close()
+
+
+def test_cold_start_stiffness_moves_from_adverse_towards_normal():
+    """-30 degC, 10 h soak, 30 m/s: tire/stiffness starts at the adverse 1.7e6 and falls towards 1.5e6
+    while tire/temperature rises."""
+    values = {**load_params_file("adverse"), "coefficient_update_period": 0.0, "max_input_gap": 10.0,
+              "soak_hours": 10.0}
+    h = Harness(values)
+    try:
+        h.temperature(-30.0)
+        h.value("vehicle/speed", 30.0)
+        h.wait(lambda: h.node.model.ambient_c == -30.0 and h.node.model.speed == 30.0, what="inputs")
+        n = 301
+        h.forces([(T0 + k * 1_000_000_000, 1000.0) for k in range(n)])  # 300 s of stamp time
+        h.settle_outputs(n, "tire/damping")
+        c1 = [m.data for m in h.got["tire/stiffness"]]
+        k1 = [m.data for m in h.got["tire/damping"]]
+        temp = [m.temperature for m in h.got["tire/temperature"]]
+        assert c1[0] == pytest.approx(1.7e6, rel=1e-3)
+        assert k1[0] == pytest.approx(12.0, rel=1e-3)
+        assert temp[0] == pytest.approx(-30.0, abs=0.1)
+        assert all(b <= a for a, b in zip(c1[:-1], c1[1:], strict=True))  # monotonic towards normal
+        assert 1.5e6 < c1[-1] < 1.7e6 - 5e4
+        assert k1[-1] < k1[0]
+        assert temp[-1] > temp[0] + 10.0
+        _, tire = diag_values(h.next_diagnostics(), ": tire")
+        assert tire["warmup"] == "on"
+        assert float(tire["c1 tire_stiffness (N/m)"]) == pytest.approx(c1[-1], rel=1e-5)
+    finally:
+        h.close()
+
+
+def test_output_decimation_and_warmup_switch():
+    """output_decimation 5 publishes every 5th sample; warmup false keeps c1 at tire_stiffness."""
+    h = Harness({**load_params_file("adverse"), "output_decimation": 5, "warmup": False})
+    try:
+        h.temperature(-30.0)
+        h.wait(lambda: h.node.model.ambient_c == -30.0, what="temperature")
+        h.forces([(T0 + k * MS, 100.0) for k in range(50)])
+        h.wait(lambda: h.node.accepted == 50, what="50 samples")
+        h.settle_outputs(10, "tire/damping")
+        offline = RealtimeSuspension({**load_params_file("adverse"), "warmup": False})
+        offline.on_ambient_temperature(-30.0)
+        expected = [offline.on_force(T0 + k * MS, 100.0) for k in range(50)][::5]
+        stamps = [stamp_of(m) for m in h.got["suspension/tire_wrench"]]
+        assert stamps == [e.stamp_ns for e in expected]
+        assert [m.data for m in h.got["suspension/x1"]] == pytest.approx([e.x1 for e in expected], abs=1e-12)
+        assert {m.data for m in h.got["tire/stiffness"]} == {1.7e6}
+        # at run time: every sample again
+        from rclpy.parameter import Parameter
+
+        result = h.node.set_parameters([Parameter("output_decimation", value=1)])[0]
+        assert result.successful
+        h.forces([(T0 + (50 + k) * MS, 100.0) for k in range(10)])
+        h.settle_outputs(20)
+        assert len(h.got["suspension/x1"]) == 20
+    finally:
+        h.close()
+
+
+def test_local_parameter_refusals_name_the_parameter():
+    from rclpy.parameter import Parameter
+
+    h = Harness({})
+    try:
+        cases = {"tire_stiffness": -1.0, "wheel_mass": 0.0, "soak_hours": "ten", "input_qos": "fast",
+                 "record": "/tmp/x", "output_decimation": 0}
+        for name, value in cases.items():
+            r = h.node.set_parameters([Parameter(name, value=value)])[0]
+            assert not r.successful, name
+            assert name in r.reason, (name, r.reason)
+        assert h.node.get_parameter("tire_stiffness").value == 1.5e6
+        # an integer for a double is accepted (ParamSpec.check converts it)
+        r = h.node.set_parameters([Parameter("soak_hours", value=12)])[0]
+        assert r.successful, r.reason
+        assert h.node.model.values["soak_hours"] == 12.0
+    finally:
+        h.close()

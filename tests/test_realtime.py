@@ -1,0 +1,208 @@
+"""The node's model code path without ROS: equivalence, warm-up, and the bad-input policy."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tire_start_ros.config.params_file import load_params_file, model_params
+from tire_start_ros.model.params import ParameterError
+from tire_start_ros.model.realtime import RealtimeSuspension
+from tire_start_ros.model.simulate import input_matrix, simulate
+
+MS = 1_000_000  # ns
+
+
+def run(rt: RealtimeSuspension, forces, dt_ns=MS, t0=0):
+    return [rt.on_force(t0 + k * dt_ns, f) for k, f in enumerate(forces)]
+
+
+def test_constant_coefficients_equal_the_offline_state_space():
+    values = load_params_file("adverse") | {"warmup": False}
+    rng = np.random.default_rng(4)
+    force = rng.normal(0, 800, 3000)
+    road = np.repeat(rng.normal(0, 0.01, 300), 10)
+    rt = RealtimeSuspension(values)
+    out = []
+    for k in range(len(force)):
+        rt.on_road_height(float(road[k]))
+        out.append(rt.on_force(k * MS, float(force[k])))
+    x = np.array([[o.x1, o.x2] for o in out])
+    y = simulate(model_params(values), 1e-3, input_matrix(len(force), force=force, road_height=road))
+    assert np.max(np.abs(x - y)) < 1e-9 * np.max(np.abs(y))
+
+
+def test_cold_start_moves_from_the_adverse_towards_the_normal_tire():
+    rt = RealtimeSuspension({"warmup": True})
+    assert rt.on_ambient_temperature(-30.0)
+    assert rt.on_speed(25.0)
+    first = rt.on_force(0, 0.0)
+    assert first.tire_stiffness == pytest.approx(1.7e6, rel=1e-5)
+    assert first.tire_damping == pytest.approx(12.0, rel=1e-5)
+    assert first.tire_temperature_c == pytest.approx(-30.0, abs=0.01)
+    last = None
+    for k in range(1, 601):  # ten minutes at 1 Hz force samples
+        last = rt.on_force(k * 1_000_000_000, 0.0)
+    assert 1.5e6 < last.tire_stiffness < 1.68e6
+    assert 10.0 < last.tire_damping < 11.8
+    assert last.tire_temperature_c > -20.0
+    assert last.tire_pressure_pa > first.tire_pressure_pa + 10e3
+
+
+def test_warmup_off_keeps_the_parameters_coefficients_but_reports_the_tire():
+    rt = RealtimeSuspension(load_params_file("normal") | {"warmup": False})
+    rt.on_ambient_temperature(-30.0)
+    rt.on_speed(20.0)
+    outs = run(rt, [0.0] * 2000)
+    assert {o.tire_stiffness for o in outs} == {1.5e6}
+    assert outs[-1].tire_temperature_c > outs[0].tire_temperature_c
+    assert all(o.road_height == 0.0 for o in outs)  # no flat spot in the seed's model
+
+
+def test_flat_spot_is_a_once_per_revolution_road_input_that_fades():
+    rt = RealtimeSuspension({"warmup": True})
+    rt.on_ambient_temperature(-30.0)
+    rt.on_speed(15.0)
+    zr = np.array([o.road_height for o in run(rt, [0.0] * 2000)])  # 2 s at 1 kHz
+    assert zr.min() < -1e-4  # the dip of the flattened tire
+    dips = np.flatnonzero((zr[1:] < -1e-5) & (zr[:-1] >= -1e-5))
+    period = np.median(np.diff(dips)) * 1e-3
+    assert period == pytest.approx(2 * math.pi * 0.3774 / 15.0, rel=0.02)
+
+
+def test_non_finite_values_are_dropped_and_counted():
+    rt = RealtimeSuspension({"warmup": False})
+    run(rt, [100.0] * 10)
+    before = rt.stepper.physical
+    assert rt.on_force(10 * MS, math.nan) is None
+    assert rt.on_force(10 * MS, math.inf) is None
+    assert not rt.on_road_height(math.nan)
+    assert not rt.on_speed(-math.inf)
+    assert not rt.on_actuator_force(math.nan)
+    assert not rt.on_ambient_temperature(math.nan)
+    assert rt.counters["non_finite"] == 6
+    assert rt.stepper.physical == before
+    out = rt.on_force(10 * MS, 100.0)
+    assert all(math.isfinite(v) for v in (out.x1, out.x2, out.tire_force, out.strut_force))
+
+
+def test_repeated_stamp_is_dropped():
+    rt = RealtimeSuspension({"warmup": False})
+    run(rt, [100.0] * 5)
+    assert rt.on_force(4 * MS, 100.0) is None
+    assert rt.counters["stamp_repeated"] == 1
+    assert "repeats" in rt.last_problem
+
+
+def test_stamp_going_back_resets_cleanly_as_a_looping_bag():
+    rt = RealtimeSuspension({"warmup": False})
+    first = run(rt, [500.0] * 200)
+    again = run(rt, [500.0] * 200)  # the same stamps again: a bag restarting
+    assert rt.counters["stamp_backwards"] == 1
+    assert [o.x1 for o in again] == [o.x1 for o in first]
+
+
+def test_a_gap_is_counted_and_bridged_exactly():
+    rt = RealtimeSuspension({"warmup": False, "max_input_gap": 0.1})
+    run(rt, [1000.0] * 10)
+    out = rt.on_force(10 * MS + 5_000_000_000, 1000.0)  # 5 s later
+    assert rt.counters["gap"] == 1
+    assert out.x1 == pytest.approx(1000.0 / 1.5e6, rel=1e-3)  # settled under the held force
+
+
+@pytest.mark.parametrize(("value", "hint"), [(243.15, "kelvin"), (-80.0, "outside"), (75.0, "outside")])
+def test_temperature_out_of_range_is_dropped(value, hint):
+    rt = RealtimeSuspension({"warmup": True})
+    assert not rt.on_ambient_temperature(value)
+    assert rt.counters["temperature_out_of_range"] == 1
+    assert hint in rt.last_problem
+    assert rt.tire is None
+
+
+def test_speed_out_of_range_is_dropped():
+    rt = RealtimeSuspension()
+    assert not rt.on_speed(-1.0)
+    assert not rt.on_speed(150.0)
+    assert rt.counters["speed_out_of_range"] == 2
+    assert rt.speed == 0.0
+
+
+def test_samples_before_any_temperature_are_counted_and_use_the_parameters():
+    rt = RealtimeSuspension(load_params_file("adverse"))
+    outs = run(rt, [0.0] * 3)
+    assert rt.counters["no_temperature"] == 3
+    assert outs[-1].tire_stiffness == 1.7e6
+
+
+def test_parameter_change_keeps_the_motion():
+    rt = RealtimeSuspension(load_params_file("adverse") | {"warmup": False})
+    outs = run(rt, [1000.0] * 50)
+    x_before = rt.stepper.physical
+    rt.set_parameters(load_params_file("normal") | {"warmup": False})
+    assert rt.stepper.physical == x_before
+    nxt = rt.on_force(50 * MS, 1000.0)
+    assert nxt.tire_stiffness == 1.5e6
+    assert abs(nxt.x1 - outs[-1].x1) < 0.2 * abs(outs[-1].x1)
+
+
+def test_invalid_parameters_are_refused_and_change_nothing():
+    rt = RealtimeSuspension(load_params_file("adverse"))
+    with pytest.raises(ParameterError, match="wheel_mass"):
+        rt.set_parameters({"wheel_mass": -1.0})
+    assert rt.base.wheel_mass == 25.0
+
+
+def test_same_inputs_give_identical_outputs():
+    def one():
+        rt = RealtimeSuspension({"warmup": True})
+        rt.on_ambient_temperature(-30.0)
+        rt.on_speed(12.0)
+        rng = np.random.default_rng(9)
+        return [rt.on_force(k * MS, float(f)) for k, f in enumerate(rng.normal(0, 300, 1500))]
+
+    assert one() == one()
+
+
+events = st.lists(
+    st.tuples(
+        st.sampled_from(["force", "temp", "speed", "road", "act"]),
+        st.integers(min_value=-5, max_value=50),
+        st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e4, 1e4)),  # any float
+    ),
+    max_size=80,
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(events)
+def test_no_input_sequence_crashes_or_poisons_the_state(seq):
+    rt = RealtimeSuspension({"warmup": True, "max_input_gap": 0.01})
+    stamp = 0
+    for kind, step, value in seq:
+        if kind == "force":
+            stamp += step * MS
+            rt.on_force(stamp, value)
+        elif kind == "temp":
+            rt.on_ambient_temperature(value)
+        elif kind == "speed":
+            rt.on_speed(value)
+        elif kind == "road":
+            rt.on_road_height(value)
+        else:
+            rt.on_actuator_force(value)
+    assert all(math.isfinite(v) for v in rt.stepper.physical)
+    if rt.last_stamp_ns is not None:
+        out = rt._output(rt.last_stamp_ns)
+        assert all(math.isfinite(v) for v in (out.x1, out.x2, out.tire_force, out.strut_force))
+
+
+def test_implausible_magnitudes_are_dropped():
+    rt = RealtimeSuspension({"warmup": False})
+    assert rt.on_force(0, 1e12) is None
+    assert not rt.on_road_height(1e300)
+    assert not rt.on_actuator_force(-1e9)
+    assert rt.counters["value_out_of_range"] == 3

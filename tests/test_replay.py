@@ -1,0 +1,124 @@
+"""`tire-start replay`: the node's model over a bag, deterministic and equal to the offline model."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from tire_start_ros.bags import cdr
+from tire_start_ros.bags.reader import BagReader
+from tire_start_ros.bags.replay import replay
+from tire_start_ros.bags.synthetic import START_NS as T0
+from tire_start_ros.bags.synthetic import write_input_bag as make_input_bag
+from tire_start_ros.bags.writer import BagWriter
+from tire_start_ros.config.params_file import load_params_file, model_params
+from tire_start_ros.model.realtime import RealtimeSuspension
+from tire_start_ros.model.simulate import input_matrix, simulate
+
+REPO = Path(__file__).resolve().parents[1]
+BUNDLED = REPO / "bags" / "cold_start_drive"
+
+
+def outputs(bag: Path, topic: str) -> np.ndarray:
+    r = BagReader(bag)
+    from tire_start_ros.bags.topics import message_value
+
+    return np.array([message_value(topic, m.message) for m in r.messages([topic])])
+
+
+def test_constant_coefficients_equal_the_offline_state_space_to_1e_9(tmp_path):
+    force, road = make_input_bag(tmp_path / "in")
+    values = load_params_file("adverse") | {"warmup": False}
+    replay(tmp_path / "in", values, tmp_path / "out")
+    x1 = outputs(tmp_path / "out", "suspension/x1")
+    x2 = outputs(tmp_path / "out", "suspension/x2")
+    y = simulate(model_params(values), 1e-3, input_matrix(len(force), force=force, road_height=road))
+    assert len(x1) == len(force)
+    assert np.max(np.abs(x1 - y[:, 0])) < 1e-9 * np.max(np.abs(y[:, 0]))
+    assert np.max(np.abs(x2 - y[:, 1])) < 1e-9 * np.max(np.abs(y[:, 1]))
+
+
+def test_warm_up_replay_equals_the_model_fed_by_hand(tmp_path):
+    force, road = make_input_bag(tmp_path / "in", seconds=3.0)
+    replay(tmp_path / "in", {"warmup": True}, tmp_path / "out")
+    model = RealtimeSuspension({"warmup": True})
+    expected = []
+    for m in BagReader(tmp_path / "in").messages():
+        topic = m.topic.strip("/")
+        if topic == "ambient/temperature":
+            model.on_ambient_temperature(m.message.temperature)
+        elif topic == "vehicle/speed":
+            model.on_speed(m.message.data)
+        elif topic == "road/height":
+            model.on_road_height(m.message.data)
+        else:
+            stamp = m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec
+            expected.append(model.on_force(stamp, m.message.wrench.force.z))
+    c1 = outputs(tmp_path / "out", "tire/stiffness")
+    assert np.array_equal(c1, [o.tire_stiffness for o in expected])
+    assert np.array_equal(outputs(tmp_path / "out", "suspension/x1"), [o.x1 for o in expected])
+    assert c1[0] == pytest.approx(1.7e6, rel=1e-4) and c1[-1] < c1[0]
+
+
+def test_the_same_bag_twice_gives_identical_payloads(tmp_path):
+    make_input_bag(tmp_path / "in", seconds=2.0)
+    replay(tmp_path / "in", {"warmup": True}, tmp_path / "a")
+    replay(tmp_path / "in", {"warmup": True}, tmp_path / "b")
+    a = [(m.topic, m.log_time_ns, m.message) for m in BagReader(tmp_path / "a").raw_messages()]
+    b = [(m.topic, m.log_time_ns, m.message) for m in BagReader(tmp_path / "b").raw_messages()]
+    assert a == b and len(a) > 2000 * 9
+
+
+def test_output_bag_reads_with_rosbags_and_holds_inputs_and_outputs(tmp_path):
+    make_input_bag(tmp_path / "in", seconds=1.0)
+    result = replay(tmp_path / "in", {"warmup": True}, tmp_path / "out")
+    with AnyReader([tmp_path / "out"]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        types = {c.topic: c.msgtype for c in reader.connections}
+        wrench = next(c for c in reader.connections if c.topic == "/suspension/tire_wrench")
+        first = next(reader.messages(connections=[wrench]))
+        msg = reader.deserialize(first[2], wrench.msgtype)
+    assert counts["/wheel/force"] == counts["/suspension/x1"] == counts["/tire/pressure"] == 1000
+    assert types["/tire/pressure"] == "sensor_msgs/msg/FluidPressure"
+    assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == T0
+    assert result.outputs == 1000
+
+
+def test_decimation_writes_every_nth_sample(tmp_path):
+    make_input_bag(tmp_path / "in", seconds=1.0)
+    replay(tmp_path / "in", {"output_decimation": 10}, tmp_path / "out")
+    assert BagReader(tmp_path / "out").topics()["/suspension/x1"][1] == 100
+
+
+def tire_start(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tire_start_ros.cli.main", *args],
+                          capture_output=True, text=True, cwd=REPO)
+
+
+def test_cli_replays_the_bundled_cold_start_with_a_plot(tmp_path):
+    res = tire_start("replay", str(BUNDLED), "--params", "normal", "--out", str(tmp_path / "out"),
+                     "--plot", str(tmp_path / "p.png"), "--json")
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["inputs"]["wheel/force"] == doc["output_samples"] == 120_000
+    assert (tmp_path / "p.png").read_bytes()[:4] == b"\x89PNG"
+    c1 = outputs(tmp_path / "out", "tire/stiffness")
+    assert c1[0] == pytest.approx(1.7e6, rel=1e-4) and c1[-1] < 1.69e6
+
+
+@pytest.mark.parametrize(("setup", "message"), [("missing", "no such bag"), ("no_force", "no wheel/force")])
+def test_cli_errors_are_one_line(tmp_path, setup, message):
+    bag = tmp_path / "in"
+    if setup == "no_force":
+        with BagWriter(bag) as w:
+            w.add_topic("vehicle/speed", "std_msgs/msg/Float64")
+            w.write("vehicle/speed", cdr.float64(1.0), T0)
+    res = tire_start("replay", str(bag), "--params", "normal", "--out", str(tmp_path / "out"))
+    assert res.returncode == 2
+    assert message in res.stderr and "Traceback" not in res.stderr

@@ -1,0 +1,159 @@
+"""Run the node's model over a bag's inputs with no DDS: fast, deterministic, same numbers.
+
+The inputs are fed in log-time order (the order ``tire-start play`` would deliver them) to the
+same :class:`~tire_start_ros.model.realtime.RealtimeSuspension` the node uses; each wheel-force
+sample's outputs are written with log time = the sample stamp. The input messages are copied to
+the output bag unchanged, so it holds what the live node would record. Output payloads come
+from :mod:`tire_start_ros.bags.cdr` (zero padding), so the same bag twice gives identical bytes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tire_start_ros.bags import cdr
+from tire_start_ros.bags.reader import BagReader, relative_topic, sample_time_ns
+from tire_start_ros.bags.samples import SAMPLE_TOPICS, output_cdr
+from tire_start_ros.bags.schemas import message_class
+from tire_start_ros.bags.topics import INPUT_TOPICS, OUTPUT_TOPICS, message_value
+from tire_start_ros.bags.writer import BagWriter
+from tire_start_ros.model.realtime import RealtimeSuspension
+
+# Kept for the plot: every n-th sample so that at most this many points are drawn.
+PLOT_POINTS = 20_000
+
+
+@dataclass
+class ReplayResult:
+    """What a replay did, for the command line's summary and --json."""
+
+    inputs: dict[str, int]
+    outputs: int
+    counters: dict[str, int]
+    bag_duration_s: float
+    wall_s: float
+    warnings: list[str]
+    trace: dict[str, list[float]] = field(default_factory=dict)
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.bag_duration_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+def replay(
+    bag: str | Path,
+    values: Mapping[str, Any],
+    out: str | Path,
+    compression: str = "zstd",
+    frame_id: str = "",
+    namespace: str | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> ReplayResult:
+    """Replay ``bag`` through the model with parameters ``values`` and write ``out``.
+
+    ``progress(done, total)`` is called every 10 000 input messages.
+    Raises BagError for an unreadable bag and ValueError when it has no wheel force.
+    """
+    t_wall = time.perf_counter()
+    reader = BagReader(bag)
+    present = {relative_topic(t, namespace): t for t in reader.topics()}
+    inputs = [t for t in INPUT_TOPICS if t in present]
+    if "wheel/force" not in inputs:
+        raise ValueError(f"{bag}: no wheel/force topic to integrate (topics: {', '.join(present) or 'none'})")
+    model = RealtimeSuspension(values)
+    decimation = int(model.values["output_decimation"])
+    handlers: dict[str, Callable[[float], bool]] = {
+        "ambient/temperature": model.on_ambient_temperature,
+        "vehicle/speed": model.on_speed,
+        "road/height": model.on_road_height,
+        "suspension/actuator_force": model.on_actuator_force,
+    }
+    counts = dict.fromkeys(inputs, 0)
+    trace: dict[str, list[float]] = {k: [] for k in ("t", "x1", "x2", "tire_stiffness", "tire_temperature_c")}
+    every = max(1, reader.topics()[present["wheel/force"]][1] // PLOT_POINTS)
+    n_out = 0
+    t_first = t_last = None
+    with BagWriter(out, compression=compression, wall_clock=False) as writer:
+        for t in inputs:
+            writer.add_topic(t, INPUT_TOPICS[t], reader.offered_qos(present[t]) or None)
+        for t in SAMPLE_TOPICS:
+            writer.add_topic(t, OUTPUT_TOPICS[t])
+        done = 0
+        total = sum(reader.topics()[present[t]][1] for t in inputs)
+        for topic, type_name, log_ns, data in reader.raw_messages([present[t] for t in inputs]):
+            name = relative_topic(topic, namespace)
+            counts[name] += 1
+            done += 1
+            if progress is not None and done % 10_000 == 0:
+                progress(done, total)
+            writer.write(name, data, log_ns)
+            value, stamp = _decode(name, type_name, data, log_ns)
+            if name != "wheel/force":
+                handlers[name](value)
+                continue
+            sample = model.on_force(stamp, value)
+            if sample is None:
+                continue
+            t_first = stamp if t_first is None else t_first
+            t_last = stamp
+            k = counts[name] - 1
+            if k % decimation == 0:
+                writer.write_many(output_cdr(sample, frame_id), stamp)
+                n_out += 1
+            if k % every == 0:
+                trace["t"].append(stamp * 1e-9)
+                trace["x1"].append(sample.x1)
+                trace["x2"].append(sample.x2)
+                trace["tire_stiffness"].append(sample.tire_stiffness)
+                trace["tire_temperature_c"].append(sample.tire_temperature_c)
+    duration = 0.0 if t_first is None else (t_last - t_first) * 1e-9
+    return ReplayResult(counts, n_out, dict(model.counters), duration, time.perf_counter() - t_wall,
+                        list(reader.warnings), trace)
+
+
+def _decode(topic: str, type_name: str, data: bytes, log_ns: int) -> tuple[float, int]:
+    """(value, sample time): header.stamp where the type has one, else the log time (§2)."""
+    fast = cdr.decode_value(type_name, data)
+    if fast is not None:
+        value, stamp = fast
+        return value, log_ns if stamp is None else stamp
+    from rclpy.serialization import deserialize_message
+
+    msg = deserialize_message(data, message_class(type_name))
+    return message_value(topic, msg), sample_time_ns(msg, log_ns)
+
+
+def plot_replay(result: ReplayResult, path: Path, title: str = "") -> Path:
+    """x1, x2, tire stiffness c1 and tire temperature over the replay."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr = {k: np.asarray(v) for k, v in result.trace.items()}
+    t = tr["t"] - tr["t"][0] if len(tr["t"]) else tr["t"]
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    axes[0].plot(t, tr["x1"] * 1e3, lw=0.6, color="red")
+    axes[0].set_ylabel("x1 wheel [mm]")
+    axes[1].plot(t, tr["x2"] * 1e3, lw=0.6, color="blue")
+    axes[1].set_ylabel("x2 body [mm]")
+    axes[2].plot(t, tr["tire_stiffness"] / 1e6, color="black")
+    axes[2].set_ylabel("c1 [MN/m]")
+    axes[3].plot(t, tr["tire_temperature_c"], color="darkorange")
+    axes[3].set_ylabel("tire temperature [°C]")
+    axes[3].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    if title:
+        axes[0].set_title(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

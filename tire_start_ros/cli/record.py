@@ -1,0 +1,155 @@
+"""``tire-start record``: record live topics to a rosbag2 MCAP bag (contract §3)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import signal
+import sys
+import time
+
+from tire_start_ros.cli.common import UserError, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "record", help="record live topics to a rosbag2 MCAP bag",
+        description="Record topics to BAG/ (metadata.yaml + BAG_0.mcap). Each topic's type is "
+        "discovered from the ROS graph; a topic is subscribed as soon as a publisher appears, "
+        "with a QoS compatible with every publisher. Stops on Ctrl-C, SIGTERM or --duration, "
+        "and closes the bag cleanly; chunks are closed every second, so even a killed recorder "
+        "leaves a readable bag.")
+    p.add_argument("bag", help="bag directory to create")
+    p.add_argument("topics", nargs="+", metavar="TOPIC", help="topics to record (relative names "
+                   "are resolved in the root namespace)")
+    p.add_argument("--compression", choices=("zstd", "none"), default="zstd",
+                   help="MCAP chunk compression (default zstd)")
+    p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    p.add_argument("--chunk-interval", type=float, default=1.0,
+                   help="close a chunk at least every S seconds (default 1)")
+    p.add_argument("--json", action="store_true", help="print the counts as JSON on exit")
+    p.set_defaults(func=run)
+
+
+def _qos_for(publishers: list) -> object:
+    """A subscription QoS every publisher can serve (best effort if any offers only that)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    profiles = [p.qos_profile for p in publishers]
+    best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in profiles)
+    latched = bool(profiles) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in profiles)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=10000,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _source_time(info: object) -> int | None:
+    """The publisher's source timestamp from rclpy's MessageInfo, as the publish time."""
+    try:
+        t = int(info["source_timestamp"])  # type: ignore[index]
+    except (TypeError, KeyError, ValueError):
+        return None
+    return t if t > 0 else None
+
+
+def _drain(sub: object, topic: str, writer: object, limit: int = 20000) -> None:
+    """Take every queued message of a subscription without a wait-set round per message.
+
+    The executor's spin_once costs far more than a take; draining keeps up with 10 kHz and more.
+    """
+    handle = sub.handle  # type: ignore[attr-defined]
+    take = handle.take_message
+    msg_type = sub.msg_type  # type: ignore[attr-defined]
+    write = writer.write  # type: ignore[attr-defined]
+    with handle:
+        for _ in range(limit):
+            got = take(msg_type, True)
+            if got is None:
+                return
+            write(topic, got[0], time.time_ns(), _source_time(got[1]))
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if os.path.exists(args.bag):
+        raise UserError(f"{args.bag} already exists; choose a new bag path")
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from tire_start_ros.bags.schemas import SchemaError, message_class
+    from tire_start_ros.bags.topics import qualify
+    from tire_start_ros.bags.writer import BagWriteError, BagWriter
+
+    wanted = [qualify(t) for t in args.topics]
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):  # noqa: ANN001, ARG001
+        stop["flag"] = True
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    writer = None
+    error: str | None = None
+    try:
+        node = rclpy.create_node(f"tire_start_recorder_{os.getpid()}", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        writer = BagWriter(args.bag, compression=args.compression, chunk_interval_s=args.chunk_interval)
+        subs = {}
+        pending = list(wanted)
+        t_end = None if args.duration is None else time.monotonic() + args.duration
+        last_look = 0.0
+        while not stop["flag"] and (t_end is None or time.monotonic() < t_end):
+            if pending and time.monotonic() - last_look > 0.1:
+                last_look = time.monotonic()
+                graph = dict(node.get_topic_names_and_types())
+                for topic in list(pending):
+                    types = graph.get(topic)
+                    if not types:
+                        continue
+                    try:
+                        cls = message_class(types[0])
+                    except SchemaError as exc:
+                        print(f"tire-start record: warning: {topic}: {exc}; not recorded", file=sys.stderr)
+                        pending.remove(topic)
+                        continue
+                    pubs = node.get_publishers_info_by_topic(topic)
+                    writer.add_topic(topic, types[0], [p.qos_profile for p in pubs] or None)
+
+                    def callback(data: bytes, info: object, _topic: str = topic) -> None:
+                        writer.write(_topic, data, time.time_ns(), _source_time(info))
+
+                    subs[topic] = node.create_subscription(cls, topic, callback, _qos_for(pubs), raw=True)
+                    pending.remove(topic)
+                    print(f"tire-start record: recording {topic} ({types[0]})", file=sys.stderr)
+            executor.spin_once(timeout_sec=0.05)
+            for topic, sub in subs.items():
+                _drain(sub, topic, writer)
+    except BagWriteError as exc:
+        error = str(exc)
+    finally:
+        try:
+            if writer is not None:
+                writer.close()
+        except BagWriteError as exc:
+            error = error or str(exc)
+        with contextlib.suppress(Exception):  # shutting down after an error
+            context.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+    if error:
+        raise UserError(error)
+    counts = writer.counts if writer is not None else {}
+    missing = [t for t in wanted if t not in counts]
+    if args.json:
+        print_json({"bag": args.bag, "counts": counts, "never_seen": missing})
+    else:
+        for t in wanted:
+            print(f"{t}: {counts.get(t, 0)} messages" + ("" if t in counts else " (never published)"))
+    return 0

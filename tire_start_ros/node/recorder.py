@@ -1,0 +1,84 @@
+"""The ``record`` parameter: every subscribed and published message into a rosbag2 MCAP bag.
+
+The bag itself is :class:`tire_start_ros.bags.writer.BagWriter` (shared with ``tire-start record``).
+Callbacks only append CDR bytes to a deque; a background thread writes them in batches every
+``BATCH_PERIOD_S`` (one wake-up per batch rather than per message, so the thread takes the GIL
+from the callbacks rarely), and chunk compression never runs in a callback. :meth:`close` writes
+what is left and finalises the bag (idempotent).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from typing import Any
+
+from tire_start_ros.bags.writer import BagWriteError, BagWriter
+
+BATCH_PERIOD_S = 0.05
+
+
+class Recorder:
+    def __init__(self, path: str, logger: Any = None) -> None:
+        self.writer = BagWriter(path)
+        self.path = path
+        self._logger = logger
+        self._queue: deque = deque()
+        self._stop = threading.Event()
+        self.error: str | None = None
+        self.written = 0
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="suspension-recorder", daemon=True)
+        self._thread.start()
+
+    def add_topic(self, name: str, type_name: str, qos: Any = None) -> str:
+        return self.writer.add_topic(name, type_name, qos)
+
+    def write(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        if not self._closed:
+            self._queue.append((topic, data, log_time_ns))
+
+    def write_many(self, messages: list[tuple[str, bytes]], log_time_ns: int) -> None:
+        """One sample's outputs (topic, CDR) sharing a log time, written under one writer lock."""
+        if not self._closed:
+            self._queue.append((messages, log_time_ns))
+
+    def _drain(self) -> None:
+        q = self._queue
+        write, write_many = self.writer.write, self.writer.write_many
+        while q:
+            item = q.popleft()
+            if self.error is not None:
+                continue
+            try:
+                if len(item) == 2:
+                    write_many(*item)
+                    self.written += len(item[0])
+                else:
+                    write(*item)
+                    self.written += 1
+            except (BagWriteError, ValueError) as exc:
+                self.error = str(exc)
+                if self._logger is not None:
+                    self._logger.error(f"recording stopped: {exc}")
+
+    def _run(self) -> None:
+        while not self._stop.wait(BATCH_PERIOD_S):
+            self._drain()
+        self._drain()
+
+    @property
+    def backlog(self) -> int:
+        return len(self._queue)
+
+    def close(self) -> None:
+        """Write what is queued, then finish the MCAP summary and metadata.yaml."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        self._thread.join()
+        try:
+            self.writer.close()
+        except BagWriteError as exc:
+            self.error = str(exc)

@@ -1,0 +1,380 @@
+"""``suspension_node``: the quarter car with a warming tire as a real-time ROS 2 node (issue 4).
+
+A thin adapter: every wheel-force sample goes to :class:`RealtimeSuspension.on_force` with its
+``header.stamp`` (the node clock, which follows ``/clock`` with ``use_sim_time``, when the stamp is
+zero); ambient temperature, speed, road height and actuator force are handed to the model as they
+arrive and are held until the next force sample. The model's output for each accepted sample is
+published on the contract's topics (every ``output_decimation``-th sample). Bad input is the
+model's policy (see :mod:`tire_start_ros.model.realtime`): counted, logged with throttling,
+reported in ``/diagnostics``; the node never stops on it.
+
+    ros2 run tire_start_ros suspension_node --ros-args --params-file adverse.yaml
+    python -m tire_start_ros.node.suspension_node --ros-args -p warmup:=false
+"""
+
+from __future__ import annotations
+
+import gc
+import signal
+import sys
+import time
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import FluidPressure, Temperature
+from std_msgs.msg import Float64
+
+from tire_start_ros.bags.samples import SAMPLE_TOPICS, output_cdr
+from tire_start_ros.bags.topics import INPUT_TOPICS, OUTPUT_TOPICS
+from tire_start_ros.config.params_file import NODE_NAME
+from tire_start_ros.model.params import ParameterError
+from tire_start_ros.model.realtime import COUNTERS, RealtimeSuspension
+from tire_start_ros.node import diagnostics as diag
+from tire_start_ros.node.parameters import declare_all, validate
+from tire_start_ros.node.qos import input_qos, output_qos
+
+INPUTS = ("wheel/force", "ambient/temperature", "vehicle/speed", "road/height", "suspension/actuator_force")
+# Counters that mean a rejected or specially handled sample (no_temperature is informative).
+PROBLEMS = tuple(c for c in COUNTERS if c != "no_temperature")
+LOG_THROTTLE_S = 2.0
+GIL_SWITCH_INTERVAL_S = 0.0005
+
+
+class SuspensionNode(Node):
+    """The real-time node; ``SuspensionNode(parameter_overrides=[...])`` in tests."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        values = declare_all(self)
+        self._values = validate(values, {})  # ParameterError: main() reports it and exits
+        self.model = RealtimeSuspension(self._values)
+        self._apply_settings()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._problem_loggers = {c: self.get_logger().get_child(c) for c in PROBLEMS}
+        self._seen = dict.fromkeys(PROBLEMS, 0)
+
+        # statistics for /diagnostics
+        self.received = dict.fromkeys(INPUTS, 0)
+        self._received_at_report = dict(self.received)
+        self._last_rx: dict[str, float | None] = dict.fromkeys(INPUTS, None)
+        self.accepted = 0
+        self.published = 0
+        self.unstamped = 0
+        self.lag_ns = 0
+        self._max_lag_ns = 0
+        self._proc_s = 0.0
+        self._proc_n = 0
+        self._problems_at_report = 0
+        self._last_report = time.monotonic()
+        self.last_output = None
+
+        v = self._values
+        in_qos = input_qos(v["input_qos"], int(v["input_depth"]))
+        out_qos = output_qos(v["output_reliability"], int(v["output_depth"]))
+        out_types = {"std_msgs/msg/Float64": Float64, "geometry_msgs/msg/WrenchStamped": WrenchStamped,
+                     "sensor_msgs/msg/Temperature": Temperature,
+                     "sensor_msgs/msg/FluidPressure": FluidPressure}
+        # one publisher per output topic, in the order samples.output_cdr encodes them
+        self._pub = {t: self.create_publisher(out_types[OUTPUT_TOPICS[t]], t, out_qos)
+                     for t in SAMPLE_TOPICS}
+        self._pub_list = list(self._pub.values())
+        self._diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
+        types = {"wheel/force": WrenchStamped, "ambient/temperature": Temperature,
+                 "vehicle/speed": Float64, "road/height": Float64, "suspension/actuator_force": Float64}
+        callbacks = {"wheel/force": self._on_force, "ambient/temperature": self._on_temperature,
+                     "vehicle/speed": self._on_speed, "road/height": self._on_road_height,
+                     "suspension/actuator_force": self._on_actuator_force}
+        self._sub = {t: self.create_subscription(types[t], t, callbacks[t], in_qos) for t in INPUTS}
+        self._topic_name = {t: s.topic_name for t, s in self._sub.items()}
+        self._topic_name.update({t: p.topic_name for t, p in self._pub.items()})
+        self._topic_name["diagnostics"] = self._diag_pub.topic_name
+
+        self.recorder = None
+        if v["record"]:
+            from tire_start_ros.node.recorder import Recorder
+
+            self.recorder = Recorder(v["record"], self.get_logger())
+            type_of = {**{t: INPUT_TOPICS[t] for t in INPUTS}, **{t: OUTPUT_TOPICS[t] for t in SAMPLE_TOPICS},
+                       "diagnostics": OUTPUT_TOPICS["diagnostics"]}
+            for t, type_name in type_of.items():
+                qos = in_qos if t in INPUTS else (out_qos if t != "diagnostics" else None)
+                self.recorder.add_topic(self._topic_name[t], type_name, qos)
+            self.get_logger().info(f"recording to {v['record']}")
+        self._record_names = [self._topic_name[t] for t in SAMPLE_TOPICS]
+
+        self._diag_timer = self.create_timer(float(v["diagnostics_period"]), self._publish_diagnostics,
+                                             clock=self._steady)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self.get_logger().info(
+            f"ready: warmup={'on' if self.model.use_warmup else 'off'}, c1={self.model.base.c1:g} N/m, "
+            f"k1={self.model.base.k1:g} N*s/m, inputs {v['input_qos']} depth {v['input_depth']}, "
+            f"outputs {v['output_reliability']} depth {v['output_depth']}")
+
+    # --- parameters ---------------------------------------------------------------------------
+
+    @property
+    def executor_kind(self) -> str:
+        return str(self._values["executor"])
+
+    def _apply_settings(self) -> None:
+        self.decimation = int(self._values["output_decimation"])
+        self.stale_timeout = float(self._values["stale_timeout"])
+        self.frame_id = str(self._values["frame_id"])
+        self._since_publish = 0
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        """Refuse impossible values with a reason naming the parameter; nothing changes then."""
+        try:
+            validate(self._values, {p.name: p.value for p in params})
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list) -> None:
+        """Apply accepted changes at run time, keeping the state (x1, x2, the tire temperature)."""
+        self._values = validate(self._values, {p.name: p.value for p in params})
+        self.model.set_parameters(self._values, reset=False)
+        self._apply_settings()
+        names = ", ".join(p.name for p in params)
+        self.get_logger().info(f"parameters changed ({names}); state kept")
+
+    # --- inputs -------------------------------------------------------------------------------
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _received(self, topic: str, msg: Any, now_ns: int) -> None:
+        self.received[topic] += 1
+        self._last_rx[topic] = time.monotonic()
+        if self.recorder is not None:
+            self.recorder.write(self._topic_name[topic], serialize_message(msg), now_ns)
+
+    def _problem_count(self) -> int:
+        c = self.model.counters
+        return sum(c[k] for k in PROBLEMS)
+
+    def _report(self) -> None:
+        """Log each new rejection, throttled per kind (one child logger per counter)."""
+        counters, seen = self.model.counters, self._seen
+        for kind in PROBLEMS:
+            if counters[kind] != seen[kind]:
+                seen[kind] = counters[kind]
+                self._problem_loggers[kind].warning(
+                    f"{self.model.last_problem} (counts: {self._counter_text()})",
+                    throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _counter_text(self) -> str:
+        return ", ".join(f"{k}={v}" for k, v in self.model.counters.items() if v)
+
+    def _on_force(self, msg: WrenchStamped) -> None:
+        t0 = time.perf_counter()
+        now = self._now_ns()
+        self._received("wheel/force", msg, now)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp == 0:
+            self.unstamped += 1
+            stamp = now
+        out = self.model.on_force(stamp, msg.wrench.force.z)
+        self._report()
+        if out is None:
+            return
+        self.accepted += 1
+        self.last_output = out
+        self.lag_ns = now - stamp
+        self._max_lag_ns = max(self._max_lag_ns, self.lag_ns)
+        if self._since_publish == 0:
+            self._publish(out, now)
+        self._since_publish += 1
+        if self._since_publish >= self.decimation:
+            self._since_publish = 0
+        self._proc_s += time.perf_counter() - t0
+        self._proc_n += 1
+
+    def _on_temperature(self, msg: Temperature) -> None:
+        self._received("ambient/temperature", msg, self._now_ns())
+        if not self.model.on_ambient_temperature(msg.temperature):
+            self._report()
+
+    def _on_speed(self, msg: Float64) -> None:
+        self._received("vehicle/speed", msg, self._now_ns())
+        if not self.model.on_speed(msg.data):
+            self._report()
+
+    def _on_road_height(self, msg: Float64) -> None:
+        self._received("road/height", msg, self._now_ns())
+        if not self.model.on_road_height(msg.data):
+            self._report()
+
+    def _on_actuator_force(self, msg: Float64) -> None:
+        self._received("suspension/actuator_force", msg, self._now_ns())
+        if not self.model.on_actuator_force(msg.data):
+            self._report()
+
+    # --- outputs ------------------------------------------------------------------------------
+
+    def _publish(self, out: Any, now_ns: int) -> None:
+        """The sample's outputs as CDR (the same bytes replay writes), published and recorded."""
+        encoded = output_cdr(out, self.frame_id)
+        for pub, (_topic, data) in zip(self._pub_list, encoded, strict=True):
+            pub.publish(data)
+        if self.recorder is not None:
+            self.recorder.write_many(
+                [(name, data) for name, (_t, data) in zip(self._record_names, encoded, strict=True)], now_ns)
+        self.published += 1
+
+    # --- diagnostics --------------------------------------------------------------------------
+
+    def diagnostics(self) -> diag.DiagnosticArray:
+        """The /diagnostics message for the period since the last call."""
+        name = self.get_name()
+        now = time.monotonic()
+        period = max(now - self._last_report, 1e-9)
+        self._last_report = now
+
+        rates, stale = [], []
+        for t in INPUTS:
+            n = self.received[t] - self._received_at_report[t]
+            rates.append((f"{t} rate (Hz)", n / period))
+            rates.append((f"{t} received", self.received[t]))
+            last = self._last_rx[t]
+            rates.append((f"{t} age (s)", "never" if last is None else now - last))
+            if t == "wheel/force" and last is not None and now - last > self.stale_timeout:
+                stale.append(f"{t} stopped {now - last:.1f} s ago")
+        self._received_at_report = dict(self.received)
+        if self._last_rx["wheel/force"] is None:
+            stale.append("no wheel/force yet")
+        if self.model.ambient_c is None:
+            stale.append("no ambient/temperature yet (c1, k1 at their parameter values)")
+        inputs = diag.status(f"{name}: inputs", name, diag.WARN if stale else diag.OK,
+                             "; ".join(stale) if stale else "all inputs live",
+                             [("stale", ", ".join(stale) or "none"), *rates])
+
+        counters = self.model.counters
+        problems = self._problem_count()
+        new = problems - self._problems_at_report
+        self._problems_at_report = problems
+        rejected = [f"{k} {counters[k]}" for k in PROBLEMS if counters[k]]
+        samples = diag.status(
+            f"{name}: samples", name, diag.WARN if new else diag.OK,
+            (f"{new} bad samples in the last {period:.1f} s: {self.model.last_problem}" if new
+             else "no bad samples" + (f" (since start: {', '.join(rejected)})" if rejected else "")),
+            [("accepted", self.accepted), ("published", self.published),
+             ("output_decimation", self.decimation), ("unstamped (node clock used)", self.unstamped),
+             *((k, counters[k]) for k in COUNTERS), ("last problem", self.model.last_problem or "none")])
+
+        proc_us = self._proc_s / self._proc_n * 1e6 if self._proc_n else 0.0
+        self._proc_s, self._proc_n = 0.0, 0
+        max_lag = self._max_lag_ns
+        self._max_lag_ns = 0
+        timing_values = [("lag (ms)", self.lag_ns / 1e6), ("max lag in period (ms)", max_lag / 1e6),
+                         ("processing per sample (us)", proc_us),
+                         ("clock", "sim (/clock)" if self.get_parameter("use_sim_time").value else "ros")]
+        if self.recorder is not None:
+            timing_values += [("record", self.recorder.path), ("record backlog", self.recorder.backlog),
+                              ("record error", self.recorder.error or "none")]
+        level = diag.ERROR if self.recorder is not None and self.recorder.error else diag.OK
+        timing = diag.status(f"{name}: timing", name, level,
+                             f"lag {self.lag_ns / 1e6:.3f} ms" if self.accepted else "no samples yet",
+                             timing_values)
+
+        m = self.model
+        state = m._tire_state  # noqa: SLF001 - read-only look at the warm-up state for diagnostics
+        out = self.last_output
+        tire_values = [("warmup", "on" if m.use_warmup else "off"),
+                       ("ambient (degC)", "none" if m.ambient_c is None else m.ambient_c),
+                       ("speed (m/s)", m.speed)]
+        if out is not None:
+            tire_values += [("tire temperature (degC)", out.tire_temperature_c),
+                            ("tire pressure (Pa gauge)", out.tire_pressure_pa),
+                            ("c1 tire_stiffness (N/m)", out.tire_stiffness),
+                            ("k1 tire_damping (N*s/m)", out.tire_damping)]
+        if state is not None:
+            tire_values.append(("flat spot (m)", state.flat_spot_amplitude))
+        msg_text = ("constant coefficients" if not m.use_warmup else
+                    "waiting for ambient temperature" if state is None else
+                    f"tire at {state.temperature_c:.1f} degC")
+        tire = diag.status(f"{name}: tire", name, diag.OK, msg_text, tire_values)
+        return diag.array(self.get_clock().now().to_msg(), [inputs, samples, timing, tire])
+
+    def _publish_diagnostics(self) -> None:
+        msg = self.diagnostics()
+        self._diag_pub.publish(msg)
+        if self.recorder is not None:
+            self.recorder.write(self._topic_name["diagnostics"], serialize_message(msg), self._now_ns())
+
+    # --- shutdown -----------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Finalise the bag (idempotent); called on every way out of main(), maybe after rclpy's
+        shutdown, so it reports on stderr rather than through the node's (rosout) logger."""
+        if self.recorder is not None:
+            self.recorder.close()
+            if self.recorder.error:
+                print(f"[{NODE_NAME}] bag {self.recorder.path}: {self.recorder.error}", file=sys.stderr)
+            else:
+                print(f"[{NODE_NAME}] bag {self.recorder.path} finalised ({self.recorder.written} "
+                      "messages)", file=sys.stderr)
+
+
+def make_executor(kind: str) -> Any:
+    """rclpy's EventsExecutor (``events``) or the SingleThreadedExecutor."""
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except ImportError:  # an rclpy without it: fall back
+            pass
+    return SingleThreadedExecutor()
+
+
+def _ignore_signal(signum: int, frame: Any) -> None:
+    """Python-level handler under rclpy's: the shutdown itself is rclpy's."""
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run tire_start_ros suspension_node`` (ROS arguments after --ros-args)."""
+    # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down and spin() raises
+    # ExternalShutdownException; the finally block then closes the bag. They chain to the Python
+    # handlers installed before them: no-ops here, so no KeyboardInterrupt can arrive later, in the
+    # middle of finalising the bag.
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _ignore_signal)
+    # The recorder thread shares the GIL with the callbacks: hand it back within 0.5 ms, not 5 ms.
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SuspensionNode()
+        gc.freeze()  # start-up objects out of the collector's sight: shorter GC pauses per sample
+        executor = make_executor(node.executor_kind)
+        executor.add_node(node)
+        while rclpy.ok():  # spin() of the EventsExecutor does not return on shutdown: poll
+            executor.spin_once(timeout_sec=0.2)
+        raise ExternalShutdownException
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ParameterError, ParameterException, OSError) as exc:
+        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+__all__ = ["SuspensionNode", "main"]
