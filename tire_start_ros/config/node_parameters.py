@@ -18,14 +18,15 @@ NODE_PARAMETERS = [
     ParamSpec("record", "", "path", "a bag path: record every input and output topic there "
               "(empty: no recording)", group="node"),
     # ROS transport settings of suspension_node (read-only once the node runs, except stale_timeout
-    # and frame_id). The choices of the two string settings are listed in QOS_CHOICES.
+    # and frame_id).
     ParamSpec("input_qos", "sensor_data", "-", "QoS of the input subscriptions: sensor_data "
-              "(best effort, volatile), reliable or best_effort", group="node"),
+              "(best effort, volatile), reliable or best_effort", group="node",
+              choices=("sensor_data", "reliable", "best_effort")),
     ParamSpec("input_depth", 1000, "-", "history depth (keep last) of each input subscription "
               "(1000: a 1 s stall at 1 kHz delays samples rather than dropping them)",
               1, 100_000, group="node"),
     ParamSpec("output_reliability", "reliable", "-", "reliability of the output publishers: "
-              "reliable or best_effort", group="node"),
+              "reliable or best_effort", group="node", choices=("reliable", "best_effort")),
     ParamSpec("output_depth", 10, "-", "history depth (keep last) of each output publisher",
               1, 100_000, group="node"),
     ParamSpec("diagnostics_period", 1.0, "s", "period of /diagnostics (wall time)", 0.0, 3600.0, True,
@@ -35,22 +36,6 @@ NODE_PARAMETERS = [
     ParamSpec("frame_id", "", "-", "header.frame_id of the stamped outputs", group="node"),
     ParamSpec("executor", "events", "-", "rclpy executor of the node process: events (rclpy's "
               "C++ EventsExecutor, experimental in Jazzy, much less CPU per message) or single_threaded",
-              group="node"),
+              group="node", choices=("events", "single_threaded")),
 ]
-QOS_CHOICES = {
-    "input_qos": ("sensor_data", "reliable", "best_effort"),
-    "output_reliability": ("reliable", "best_effort"),
-    "executor": ("events", "single_threaded"),
-}
-
-
-def check_choice(name: str, value: object) -> None:
-    """Raise ParameterError naming the parameter when a string setting is not one of its choices."""
-    from tire_start_ros.model.params import ParameterError
-
-    choices = QOS_CHOICES.get(name)
-    if choices is not None and value not in choices:
-        raise ParameterError(f"{name}: must be one of {', '.join(choices)}, got {value!r}")
-
-
 register(NODE_PARAMETERS)

@@ -26,6 +26,7 @@ class ParamSpec:
     maximum: float | None = None
     exclusive_minimum: bool = False
     group: str = "model"
+    choices: tuple[str, ...] = ()  # the allowed values of a string setting (empty: any string)
 
     @property
     def kind(self) -> type:
@@ -41,6 +42,8 @@ class ParamSpec:
         if kind is str:
             if not isinstance(value, str):
                 raise ParameterError(f"{self.name}: expected a string, got {value!r}")
+            if self.choices and value not in self.choices:
+                raise ParameterError(f"{self.name}: must be one of {', '.join(self.choices)}, got {value!r}")
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"{self.name}: expected a number ({self.unit}), got {value!r}")

@@ -25,6 +25,24 @@ from tire_start_ros.model.state_space import (
     zoh_discretize,
 )
 
+# Eigenvector matrices worse conditioned than this fall back to the block exponential.
+MODAL_CONDITION_LIMIT = 1e6
+
+
+def _modal_form(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    """(V, lambda, V^-1, V^-1 B) of A = V diag(lambda) V^-1, or None where that is not safe.
+
+    Then Phi(dt) = V diag(e^(lambda dt)) V^-1 and Gamma(dt) = V diag((e^(lambda dt) - 1)/lambda)
+    V^-1 B exactly, a few microseconds for any dt instead of a 7x7 matrix exponential. Repeated
+    poles (ill-conditioned V) or a pole at 0 use :func:`zoh_discretize`.
+    """
+    lam, V = np.linalg.eig(A)
+    tiny_pole = np.min(np.abs(lam)) < 1e-9 * max(1.0, np.max(np.abs(lam)))
+    if tiny_pole or np.linalg.cond(V) > MODAL_CONDITION_LIMIT:
+        return None
+    Vinv = np.linalg.inv(V)
+    return V, lam, Vinv, Vinv @ B
+
 
 class StateSpaceStepper:
     """Quarter-car state with held inputs; ``advance(dt)`` moves it forward exactly.
@@ -36,6 +54,7 @@ class StateSpaceStepper:
     def __init__(self, params: QuarterCarParams, cache_size: int = 8) -> None:
         self._params = params
         self._A, self._B, _ = state_matrices(params)
+        self._modal = _modal_form(self._A, self._B)
         self._z = [0.0, 0.0, 0.0, 0.0]  # [x1, w, x2, v2]
         self._u = (0.0, 0.0, 0.0)
         self._cache: dict[float, tuple[tuple[float, ...], ...]] = {}
@@ -78,6 +97,7 @@ class StateSpaceStepper:
         v1 = self._z[W] + self._params.k1 / self._params.m1 * self._u[1]
         self._params = params
         self._A, self._B, _ = state_matrices(params)
+        self._modal = _modal_form(self._A, self._B)
         self._cache.clear()
         self._z[W] = v1 - params.k1 / params.m1 * self._u[1]
 
@@ -99,7 +119,12 @@ class StateSpaceStepper:
         """Rows of [Phi | Gamma] for this dt, cached (a steady rate needs one entry)."""
         if len(self._cache) >= self._cache_size:
             self._cache.pop(next(iter(self._cache)))
-        Phi, Gamma = zoh_discretize(self._A, self._B, dt)
+        if self._modal is not None:  # jittery stamps: every dt is new, so this runs per sample
+            V, lam, Vinv, VinvB = self._modal
+            Phi = ((V * np.exp(lam * dt)) @ Vinv).real
+            Gamma = ((V * (np.expm1(lam * dt) / lam)) @ VinvB).real
+        else:
+            Phi, Gamma = zoh_discretize(self._A, self._B, dt)
         rows = tuple(tuple(float(v) for v in row) for row in np.hstack([Phi, Gamma]))
         self._cache[dt] = rows
         return rows

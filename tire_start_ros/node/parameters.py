@@ -14,7 +14,6 @@ from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-from tire_start_ros.config.node_parameters import QOS_CHOICES, check_choice
 from tire_start_ros.config.schema import ParamSpec, all_specs
 from tire_start_ros.model.params import ParameterError
 from tire_start_ros.model.realtime import RealtimeSuspension
@@ -30,8 +29,8 @@ _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEG
 
 def range_text(spec: ParamSpec) -> str:
     """``> 0``, ``0 .. 60``, ``>= 1``, or "" for an unbounded value."""
-    if spec.kind is str and spec.name in QOS_CHOICES:
-        return " | ".join(QOS_CHOICES[spec.name])
+    if spec.choices:
+        return " | ".join(spec.choices)
     lo, hi = spec.minimum, spec.maximum
     if lo is None and hi is None:
         return ""
@@ -82,9 +81,6 @@ def validate(current: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str
         if spec is None:
             continue  # use_sim_time and other rclpy parameters
         merged[name] = spec.check(value)
-        check_choice(name, merged[name])
-    for name in QOS_CHOICES:
-        check_choice(name, merged.get(name, specs[name].default))
     RealtimeSuspension(merged)  # cross-field checks of the model and the warm-up (throw-away)
     return merged
 

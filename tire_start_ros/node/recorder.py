@@ -15,7 +15,7 @@ from typing import Any
 
 from tire_start_ros.bags.writer import BagWriteError, BagWriter
 
-BATCH_PERIOD_S = 0.05
+BATCH_PERIOD_S = 0.01
 
 
 class Recorder:
