@@ -79,14 +79,29 @@ def cold_start_drive(out: Path) -> Path:
     return bag
 
 
+MEASURED_DEMO = {"effect": "tire_warmup", "strength": 1.0, "seed": SEED, "duration": 60.0, "rate": 200.0}
+
+
+def measured_demo(out: Path) -> Path:
+    """Measured-style data for `tire-start diagnose`: the normal car on a cold start at -30 degC with
+    the tire warm-up effect at moderate strength (tire_start_ros/analysis/synth.py), TPMS included."""
+    from tire_start_ros.analysis.synth import generate, write_bag
+
+    bag = out / "measured_demo"
+    if bag.exists():
+        shutil.rmtree(bag)
+    syn = generate(params="normal", tpms=True, **MEASURED_DEMO)
+    return write_bag(syn.data, bag)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
                     help="where to write the bags (default: bags/)")
     args = ap.parse_args(argv)
-    bag = cold_start_drive(args.out)
-    size = sum(p.stat().st_size for p in bag.iterdir())
-    print(f"{bag}: {size / 1e6:.2f} MB")
+    for bag in (cold_start_drive(args.out), measured_demo(args.out)):
+        size = sum(p.stat().st_size for p in bag.iterdir())
+        print(f"{bag}: {size / 1e6:.2f} MB")
     return 0
 
 

@@ -24,7 +24,8 @@ from tire_start_ros.model.params import ParameterError
 __all__ = ["UserError", "main", "print_json"]
 
 # Subcommand modules, in the order `--help` lists them.
-SUBCOMMANDS = ("simulate", "reproduce", "warmup", "record", "play", "replay", "import_csv", "info", "monitor")
+SUBCOMMANDS = ("simulate", "reproduce", "warmup", "record", "play", "replay", "import_csv", "info", "monitor",
+               "diagnose", "synth")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,387 @@
+"""``tire-start diagnose`` end to end: JSON of contract §5, predictions CSV, HTML report, rig data."""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.analysis.report import write_report
+from tire_start_ros.bags import cdr
+from tire_start_ros.bags.topics import topic_type
+from tire_start_ros.bags.writer import BagWriter
+from tire_start_ros.cli.main import main
+
+REPO = Path(__file__).resolve().parents[1]
+RIG = REPO.parent / "shared" / "datasets" / "quanser_rig"
+EPOCH_NS = 946_684_800 * 1_000_000_000
+EFFECTS = (
+    "none",
+    "parameter_mismatch",
+    "tire_warmup",
+    "speed_damping",
+    "progressive_stiffness",
+    "tire_liftoff",
+    "flat_spot",
+    "sensor_delay",
+    "damper_friction",
+)
+
+
+def fit_percent(y, yhat):
+    y, yhat = np.asarray(y, float), np.asarray(yhat, float)
+    return 100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - y.mean()))
+
+
+def write_dataset_bag(path, data: Dataset):
+    """A bag of a Dataset's inputs and measured outputs (what a vehicle logger would record)."""
+    topics = {
+        "wheel/force": data.force,
+        "road/height": data.road_height,
+        "measured/x1": data.x1,
+        "measured/x2": data.x2,
+        "vehicle/speed": data.speed,
+        "ambient/temperature": data.ambient_c,
+        "measured/tire_temperature": data.tire_temperature_c,
+        "measured/tire_pressure": data.tire_pressure_pa,
+    }
+    with BagWriter(path, wall_clock=False) as w:
+        names = {
+            k: (w.add_topic(k, topic_type(k)), topic_type(k), v) for k, v in topics.items() if v is not None
+        }
+        for i, ti in enumerate(data.t):
+            ns = EPOCH_NS + int(round(ti * 1e9))
+            w.write_many(
+                [(name, cdr.encode_value(ty, float(v[i]), ns)) for name, ty, v in names.values()], ns
+            )
+    return path
+
+
+def plain_bag(path, duration=40.0, rate=200.0, seed=0):
+    """Before the generator: the constant-coefficient model's response plus 1 % white noise."""
+    from tire_start_ros.config.params_file import load_model_params
+    from tire_start_ros.model.simulate import simulate
+
+    rng = np.random.default_rng(seed)
+    n = int(duration * rate)
+    t = np.arange(n) / rate
+    force = np.repeat(rng.normal(0, 300, n // 20 + 1), 20)[:n]
+    road = np.cumsum(rng.normal(0, 2e-4, n))
+    road -= np.convolve(road, np.ones(200) / 200, mode="same")
+    y = simulate(load_model_params("normal"), 1 / rate, np.column_stack([force, road, 0 * t]))
+    y = y + rng.normal(0, 1, y.shape) * 0.01 * y.std(axis=0)
+    d = Dataset(t, force, road, 0 * t, y[:, 0], y[:, 1])
+    return write_dataset_bag(path, d)
+
+
+def generated_bag(path, effect="tire_warmup", seed=3, duration=60.0):
+    """A bag from engineer A's generator when it is there, else the plain model's response."""
+    try:
+        from tire_start_ros.analysis import synth
+    except ImportError:
+        return plain_bag(path)
+    return synth.write_bag(synth.generate(effect, 1.0, seed, duration=duration, rate=200.0).data, path)
+
+
+# -- the report on a hand-made diagnosis (no dependence on the method) --------------------------------
+@dataclass
+class FakeDiagnosis:
+    baseline: dict
+    recalibrated: dict
+    cause: str
+    detail: dict
+    candidates: list
+    extended: dict
+    validation: str
+    predictions: dict
+    residual_analysis: dict
+    notes: list = field(default_factory=list)
+
+
+def fake_diagnosis(cause="tire_warmup", n=3000, dt=0.01):
+    rng = np.random.default_rng(0)
+    t = np.arange(n) * dt
+    x2 = 0.01 * np.sin(2 * np.pi * 1.2 * t) * np.exp(-t / 20)
+    x1 = 0.002 * np.sin(2 * np.pi * 9 * t + 0.3)
+    pred = {
+        "t": t,
+        "x1_measured": x1 + rng.normal(0, 1e-5, n),
+        "x2_measured": x2 + rng.normal(0, 1e-4, n),
+        "x1_baseline": 0.8 * x1,
+        "x2_baseline": 1.1 * x2,
+        "x1_extended": 0.99 * x1,
+        "x2_extended": 1.01 * x2,
+    }
+    lags = np.arange(0, 31)
+    acf = {"x1": np.r_[1.0, 0.8 ** lags[1:]], "x2": np.r_[1.0, rng.normal(0, 0.02, 30)]}
+    ccf = {k: {i: rng.normal(0, 0.05, 61) for i in ("force", "road_height")} for k in ("x1", "x2")}
+    sig = {
+        "title": "residual envelope against tire temperature",
+        "xlabel": "tire temperature (°C)",
+        "ylabel": "RMS residual (mm)",
+        "x": list(np.linspace(-30, 20, 20)),
+        "y": list(np.linspace(3, 0.5, 20)),
+        "note": "the residual shrinks as the tire warms",
+    }
+    cands = [
+        {
+            "effect": e,
+            "params": {"scale": 1.0 - 0.1 * i},
+            "uncertainty": {"scale": 0.05},
+            "criterion": -1e4 + 50 * i,
+            "delta_criterion": -200.0 + 50 * i,
+            "fit_percent": {"x1": 95.0 - i, "x2": 97.0 - i},
+            "signature": {**sig, "title": f"{e} signature"},
+        }
+        for i, e in enumerate(EFFECTS[2:])
+    ]
+    if cause in EFFECTS[2:]:
+        cands.sort(key=lambda c: c["effect"] != cause)
+    return FakeDiagnosis(
+        baseline={
+            "fit_percent": {"x1": 60.2, "x2": -12.5},
+            "whiteness_p": {"x1": 1e-12, "x2": 0.3},
+            "cross_correlation_max": {
+                "x1": {"force": 0.4, "road_height": 0.02},
+                "x2": {"force": 0.01, "road_height": 0.3},
+            },
+            "cross_correlation_bound": 0.047,
+        },
+        recalibrated={
+            "params": {"tire_stiffness": 1.7e6, "wheel_mass": 25.0},
+            "fit_percent": {"x1": 80.0, "x2": 90.0},
+            "moved": {"tire_stiffness": {"nominal": 1.5e6, "fitted": 1.7e6, "change_percent": 13.3}},
+        },
+        cause=cause,
+        detail={"effect": cause, "params": {"scale": 1.0}},
+        candidates=cands,
+        extended={"fit_percent": {"x1": 95.0, "x2": 97.0}},
+        validation="the last 30 % of fit.bag (t ≥ 42 s)",
+        predictions=pred,
+        residual_analysis={
+            "lags": lags,
+            "acf": acf,
+            "ccf": ccf,
+            "bound": 0.047,
+            "ccf_lags": np.arange(-30, 31),
+        },
+        notes=["decimated 1000 Hz → 100 Hz with block-averaged inputs"],
+    )
+
+
+def _referenced_images(index: Path) -> list[str]:
+    return re.findall(r"<img src='([^']+)'", index.read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("cause", ["tire_warmup", "none", "parameter_mismatch"])
+def test_report_from_a_hand_made_diagnosis(tmp_path, cause):
+    diag = fake_diagnosis(cause)
+    fit = Dataset(np.arange(10.0), *(np.zeros(10),) * 5, source="fit.bag", notes=["fit note: resampled"])
+    index = write_report(diag, fit, None, tmp_path / "rep")
+    text = index.read_text(encoding="utf-8")
+    imgs = _referenced_images(index)
+    for name in (
+        "fit.png",
+        "fit_zoom.png",
+        "residuals.png",
+        "acf.png",
+        "ccf.png",
+        "signature.png",
+        "signatures.png",
+    ):
+        assert name in imgs
+    for name in imgs:
+        assert (index.parent / name).stat().st_size > 2000
+    assert "How far is the seed" in text and "Which physical effect" in text and "How much better" in text
+    assert "60.2 %" in text and "-12.5 %" in text and "95.0 %" in text  # the numbers in the summary
+    assert "fit note: resampled" in text and "decimated 1000 Hz" in text
+    assert "tire_stiffness" in text and "+13.3 %" in text
+    assert "http" not in text.replace("http-equiv", "")  # self-contained: no external resources
+    if cause == "none":
+        assert "None of the 7 candidate effects" in text
+        assert "not significant" in text
+    elif cause == "parameter_mismatch":
+        assert "cause is <span class='cause'>parameter_mismatch</span>" in text
+
+
+def test_report_with_one_output_and_no_candidates(tmp_path):
+    diag = fake_diagnosis("none")
+    for k in ("x2_measured", "x2_baseline", "x2_extended"):
+        diag.predictions[k] = np.full(len(diag.predictions["t"]), np.nan)
+    diag.candidates = []
+    diag.residual_analysis = {}
+    index = write_report(diag, None, None, tmp_path / "rep")
+    imgs = _referenced_images(index)
+    assert "fit.png" in imgs and "signature.png" not in imgs
+    assert "No candidate effect was fitted" in index.read_text(encoding="utf-8")
+
+
+# -- the command ------------------------------------------------------------------------------------
+def run_cli(argv, capsys):
+    rc = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_bad_input_is_one_line_exit_2(tmp_path, capsys):
+    t = np.arange(1000) / 250
+    with BagWriter(tmp_path / "noout", wall_clock=False) as w:
+        w.add_topic("wheel/force", topic_type("wheel/force"))
+        for ti in t:
+            ns = EPOCH_NS + int(ti * 1e9)
+            w.write("/wheel/force", cdr.wrench_stamped(ns, 1.0), ns)
+    rc, out, err = run_cli(["diagnose", tmp_path / "noout", "--params", "normal", "--json"], capsys)
+    assert rc == 2 and out == ""
+    assert err.count("\n") == 1 and "no measured/x1 or measured/x2 topic: nothing to compare" in err
+    rc, out, err = run_cli(["diagnose", tmp_path / "missing", "--params", "normal"], capsys)
+    assert rc == 2 and "cannot read the bag" in err and "Traceback" not in err
+    rc, out, err = run_cli(["diagnose", tmp_path / "noout", "--params", "no_such_preset"], capsys)
+    assert rc == 2 and "parameter file 'no_such_preset' not found" in err
+
+
+def test_predictions_writer_recomputes(tmp_path):
+    from tire_start_ros.cli.diagnose import PREDICTION_COLUMNS, write_predictions
+
+    diag = fake_diagnosis()
+    del diag.predictions["x2_extended"]
+    path = write_predictions(diag.predictions, tmp_path / "p.csv")
+    with open(path) as f:
+        assert next(csv.reader(f)) == list(PREDICTION_COLUMNS)
+    a = np.genfromtxt(path, delimiter=",", names=True)
+    assert np.all(np.isnan(a["x2_extended"]))
+    assert fit_percent(a["x1_measured"], a["x1_baseline"]) == pytest.approx(
+        fit_percent(diag.predictions["x1_measured"], diag.predictions["x1_baseline"]), abs=1e-6
+    )
+
+
+needs_method = pytest.mark.skipif(
+    not (REPO / "tire_start_ros" / "analysis" / "diagnose.py").is_file(),
+    reason="the diagnosis method is not there yet",
+)
+
+
+def check_document(doc):
+    for key in ("baseline", "cause", "detail", "candidates", "extended", "validation"):
+        assert key in doc, key
+    assert doc["cause"] in EFFECTS
+    for key in ("fit_percent", "whiteness_p", "cross_correlation_max"):
+        assert key in doc["baseline"], key
+    assert "fit_percent" in doc["extended"]
+    assert "fit_percent" in doc["recalibrated"]
+    assert isinstance(doc["candidates"], list)
+    for c in doc["candidates"]:
+        for key in ("effect", "params", "criterion", "fit_percent"):
+            assert key in c, key
+    json.dumps(doc, allow_nan=False)
+
+
+@needs_method
+def test_diagnose_end_to_end(tmp_path, capsys):
+    bag = generated_bag(tmp_path / "bag")
+    rc, out, err = run_cli(
+        [
+            "diagnose",
+            bag,
+            "--params",
+            "normal",
+            "--json",
+            "--predictions",
+            tmp_path / "p.csv",
+            "--report",
+            tmp_path / "rep",
+        ],
+        capsys,
+    )
+    assert rc == 0, err
+    doc = json.loads(out)  # the one JSON document, nothing else on stdout
+    check_document(doc)
+    a = np.genfromtxt(tmp_path / "p.csv", delimiter=",", names=True)
+    assert list(a.dtype.names) == [
+        "t",
+        "x1_measured",
+        "x2_measured",
+        "x1_baseline",
+        "x2_baseline",
+        "x1_extended",
+        "x2_extended",
+    ]
+    for k in ("x1", "x2"):
+        for kind, section in (("baseline", "baseline"), ("extended", "extended")):
+            want = doc[section]["fit_percent"][k]
+            assert fit_percent(a[f"{k}_measured"], a[f"{k}_{kind}"]) == pytest.approx(want, abs=0.05)
+    index = tmp_path / "rep" / "index.html"
+    imgs = _referenced_images(index)
+    assert {"fit.png", "residuals.png", "acf.png", "ccf.png"} <= set(imgs)
+    for name in imgs:
+        assert (tmp_path / "rep" / name).is_file()
+    assert doc["data"]["report"] == str(index)
+    # the human-readable form
+    rc, out, err = run_cli(["diagnose", bag, "--params", "normal"], capsys)
+    assert rc == 0 and "cause: " in out and "seed model (nominal constants): fit" in out
+
+
+@needs_method
+def test_diagnose_with_validate_bag(tmp_path, capsys):
+    a = generated_bag(tmp_path / "a", seed=5, duration=30.0)
+    b = generated_bag(tmp_path / "b", seed=6, duration=30.0)
+    rc, out, err = run_cli(["diagnose", a, "--params", "normal", "--validate", b, "--json"], capsys)
+    assert rc == 0, err
+    doc = json.loads(out)
+    check_document(doc)
+    assert "b" in doc["validation"]
+
+
+@needs_method
+@pytest.mark.skipif(not RIG.is_dir(), reason="rig data not available (../shared/datasets/quanser_rig)")
+def test_rig_run1_validated_on_run3(tmp_path, capsys):
+    bags = {}
+    for run in ("run1", "run3"):
+        rc = main(
+            [
+                "import-csv",
+                str(RIG / f"{run}_plates.csv"),
+                "--map",
+                "2=road/height",
+                "--map",
+                "4=measured/x1",
+                "--map",
+                "6=measured/x2",
+                "--csv",
+                str(RIG / f"{run}_actuator.csv"),
+                "--map",
+                "2=suspension/actuator_force",
+                "--out",
+                str(tmp_path / run),
+            ]
+        )
+        assert rc == 0
+        bags[run] = tmp_path / run
+    capsys.readouterr()
+    rc, out, err = run_cli(
+        ["diagnose", bags["run1"], "--params", "quanser_rig", "--validate", bags["run3"], "--json"], capsys
+    )
+    assert rc == 0, err
+    doc = json.loads(out)
+    check_document(doc)
+    print(
+        json.dumps({k: doc[k] for k in ("baseline", "recalibrated", "cause", "extended")}, indent=1)[:3000]
+    )
+    for k in ("x1", "x2"):
+        base = doc["baseline"]["fit_percent"][k]
+        assert doc["recalibrated"]["fit_percent"][k] >= base - 0.5
+        assert doc["extended"]["fit_percent"][k] >= base - 0.5
+
+
+def test_help_lists_the_options(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["diagnose", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--params", "--validate", "--predictions", "--report", "--json", "--namespace"):
+        assert opt in out

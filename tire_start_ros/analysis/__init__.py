@@ -1,0 +1,1 @@
+"""The analysis: what the constant-coefficient model gets wrong on measured data, and why (no ROS)."""

@@ -1,0 +1,102 @@
+"""Statistics of the diagnosis: fit %, residual whiteness, correlations and the selection criterion.
+
+* ``fit_percent``: contract §5, 100·(1 − ‖y − ŷ‖/‖y − mean(y)‖), pure simulation.
+* ``acf``/``ccf``: sample auto-/cross-correlation (normalised, biased estimator as in Ljung's
+  System Identification, ch. 16), with the 99 % bound 2.576/√N for a white residual.
+* ``ljung_box``: Q = N(N+2) Σ_{k=1..h} ρ_k²/(N−k), chi-square with h degrees of freedom.
+* ``effective_samples``: N·(1 − ρ1)/(1 + ρ1), the sample size of an AR(1) residual with lag-one
+  correlation ρ1 (clipped to [N/100, N]); the criterion counts it instead of N so a coloured
+  residual does not make every small improvement look significant.
+* ``criterion``: BIC on held-out data with a Gaussian likelihood per output,
+  Σ_o n_eff,o·ln(RSS_o/N_o) + k·ln(Σ n_eff,o). Lower is better.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats as sps
+
+BOUND_99 = 2.576  # two-sided 99 % quantile of the standard normal
+
+
+def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
+    """Contract §5 fit %; NaN when y is constant or contains no finite data."""
+    y = np.asarray(y, dtype=float)
+    yhat = np.asarray(yhat, dtype=float)
+    ok = np.isfinite(y) & np.isfinite(yhat)
+    if ok.sum() < 2:
+        return float("nan")
+    y, yhat = y[ok], yhat[ok]
+    den = float(np.linalg.norm(y - y.mean()))
+    if den == 0.0:
+        return float("nan")
+    return 100.0 * (1.0 - float(np.linalg.norm(y - yhat)) / den)
+
+
+def correlation_bound(n: int) -> float:
+    """99 % bound of a sample correlation of white data of length n."""
+    return BOUND_99 / math.sqrt(max(n, 1))
+
+
+def acf(e: np.ndarray, maxlag: int) -> np.ndarray:
+    """Normalised autocorrelation ρ_0..ρ_maxlag (ρ_0 = 1)."""
+    e = np.asarray(e, dtype=float) - np.mean(e)
+    n = len(e)
+    maxlag = int(min(maxlag, n - 1))
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    f = np.fft.rfft(e, nfft)
+    r = np.fft.irfft(f * np.conj(f), nfft)[: maxlag + 1]
+    return r / r[0] if r[0] > 0 else np.zeros(maxlag + 1)
+
+
+def ccf(u: np.ndarray, e: np.ndarray, maxlag: int) -> np.ndarray:
+    """Normalised cross-correlation r_ue(k) = Σ u[n] e[n+k] / (N σ_u σ_e) for k = −maxlag..maxlag.
+
+    A positive lag k means the residual follows the input by k samples.
+    """
+    u = np.asarray(u, dtype=float) - np.mean(u)
+    e = np.asarray(e, dtype=float) - np.mean(e)
+    n = len(e)
+    maxlag = int(min(maxlag, n - 1))
+    den = math.sqrt(float(u @ u) * float(e @ e))
+    if den == 0.0:
+        return np.zeros(2 * maxlag + 1)
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    r = np.fft.irfft(np.conj(np.fft.rfft(u, nfft)) * np.fft.rfft(e, nfft), nfft)
+    lags = np.arange(-maxlag, maxlag + 1)
+    return r[lags % nfft] / den
+
+
+def ljung_box(e: np.ndarray, lags: int = 20) -> tuple[float, float]:
+    """(Q, p) of the Ljung–Box test; small p means the residual is not white."""
+    e = np.asarray(e, dtype=float)
+    n = len(e)
+    h = int(min(lags, n - 2))
+    if h < 1:
+        return float("nan"), float("nan")
+    rho = acf(e, h)[1:]
+    q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, h + 1))))
+    return q, float(sps.chi2.sf(q, h))
+
+
+def effective_samples(e: np.ndarray) -> float:
+    """N(1 − ρ1)/(1 + ρ1), clipped to [N/100, N]."""
+    e = np.asarray(e, dtype=float)
+    n = len(e)
+    if n < 3:
+        return float(n)
+    rho1 = float(acf(e, 1)[1])
+    neff = n * (1.0 - rho1) / (1.0 + rho1)
+    return float(min(max(neff, n / 100.0), n))
+
+
+def criterion(residuals: dict[str, np.ndarray], k: int, n_eff: dict[str, float]) -> float:
+    """Σ_o n_eff,o·ln(RSS_o/N_o) + k·ln(Σ n_eff,o) (BIC with effective sample sizes)."""
+    total = 0.0
+    for name, e in residuals.items():
+        e = np.asarray(e, dtype=float)
+        mse = float(np.mean(e**2))
+        total += n_eff[name] * math.log(max(mse, 1e-300))
+    return total + k * math.log(max(sum(n_eff.values()), 2.0))
