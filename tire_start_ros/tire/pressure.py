@@ -9,7 +9,7 @@ holds n·R = p_abs,set·V_set / T_set of air. At a tire-air temperature T:
 with the tire volume V(p) = V_set · (1 + β·(p_gauge − p_set)), β the carcass volume
 compliance (1/Pa). β = 0 is the textbook fixed-volume law. The final model's β is calibrated on
 the seed's one measured point (20 % drop after 10 h at −30 °C, set 0.24 MPa at +20 °C); see
-:func:`calibrate_volume_compliance` and docs/warmup.md for why.
+:func:`calibrate_volume_compliance` and the README (Tire warm-up, check 1) for why.
 
 Standard atmosphere: 101325 Pa (ISO 2533). Temperatures in °C at the interface, kelvin inside.
 """
