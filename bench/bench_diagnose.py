@@ -8,64 +8,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 GOAL_S = 120.0
 RATE = 1000.0
 EPOCH_NS = 946_684_800 * 1_000_000_000
 
 
-def _write(path: Path, data: Any) -> None:
-    from tire_start_ros.bags import cdr
-    from tire_start_ros.bags.topics import topic_type
-    from tire_start_ros.bags.writer import BagWriter
-
-    topics = {
-        "wheel/force": data.force,
-        "road/height": data.road_height,
-        "measured/x1": data.x1,
-        "measured/x2": data.x2,
-        "vehicle/speed": data.speed,
-        "ambient/temperature": data.ambient_c,
-        "measured/tire_temperature": data.tire_temperature_c,
-        "measured/tire_pressure": data.tire_pressure_pa,
-    }
-    with BagWriter(path, wall_clock=False) as w:
-        chans = [
-            (w.add_topic(k, topic_type(k)), topic_type(k), np.asarray(v, float))
-            for k, v in topics.items()
-            if v is not None
-        ]
-        for i, ti in enumerate(data.t):
-            ns = EPOCH_NS + int(round(ti * 1e9))
-            w.write_many([(name, cdr.encode_value(ty, float(v[i]), ns)) for name, ty, v in chans], ns)
-
-
 def make_bag(path: Path, seconds: float) -> str:
-    """A measured-style bag: engineer A's generator (tire warm-up, moderate) when it is there."""
-    try:
-        from tire_start_ros.analysis import synth
+    """A measured-style bag from the analysis's generator (tire warm-up at moderate strength)."""
+    from tire_start_ros.analysis import synth
 
-        data = synth.generate(effect="tire_warmup", strength=1.0, seed=1, duration=seconds, rate=RATE).data
-        synth.write_bag(data, path)
-        return "synth: tire_warmup at strength 1 (cold start at −30 °C, speed changes), 1 % sensor noise"
-    except (ImportError, AttributeError, TypeError):
-        from tire_start_ros.analysis.dataset import Dataset
-        from tire_start_ros.config.params_file import load_model_params
-        from tire_start_ros.model.simulate import simulate
-
-        rng = np.random.default_rng(1)
-        n = int(seconds * RATE)
-        t = np.arange(n) / RATE
-        force = np.repeat(rng.normal(0, 300, n // 50 + 1), 50)[:n]
-        road = np.cumsum(rng.normal(0, 1e-4, n))
-        road -= np.convolve(road, np.ones(1000) / 1000, mode="same")
-        y = simulate(load_model_params("normal"), 1 / RATE, np.column_stack([force, road, 0 * t]))
-        y = y + rng.normal(0, 1, y.shape) * 0.01 * y.std(axis=0)
-        data = Dataset(t, force, road, 0 * t, y[:, 0], y[:, 1])
-        what = "constant-coefficient model + 1 % white noise (the generator was not available)"
-    _write(path, data)
-    return what
+    data = synth.generate(effect="tire_warmup", strength=1.0, seed=1, duration=seconds, rate=RATE).data
+    synth.write_bag(data, path)
+    return "synth: tire_warmup at strength 1 (cold start at −30 °C, speed changes), 1 % sensor noise"
 
 
 def run(quick: bool = False) -> dict[str, Any]:

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tire_start_ros.analysis import synth
 from tire_start_ros.analysis.dataset import Dataset
 from tire_start_ros.analysis.report import write_report
 from tire_start_ros.bags import cdr
@@ -39,53 +40,8 @@ def fit_percent(y, yhat):
     return 100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - y.mean()))
 
 
-def write_dataset_bag(path, data: Dataset):
-    """A bag of a Dataset's inputs and measured outputs (what a vehicle logger would record)."""
-    topics = {
-        "wheel/force": data.force,
-        "road/height": data.road_height,
-        "measured/x1": data.x1,
-        "measured/x2": data.x2,
-        "vehicle/speed": data.speed,
-        "ambient/temperature": data.ambient_c,
-        "measured/tire_temperature": data.tire_temperature_c,
-        "measured/tire_pressure": data.tire_pressure_pa,
-    }
-    with BagWriter(path, wall_clock=False) as w:
-        names = {
-            k: (w.add_topic(k, topic_type(k)), topic_type(k), v) for k, v in topics.items() if v is not None
-        }
-        for i, ti in enumerate(data.t):
-            ns = EPOCH_NS + int(round(ti * 1e9))
-            w.write_many(
-                [(name, cdr.encode_value(ty, float(v[i]), ns)) for name, ty, v in names.values()], ns
-            )
-    return path
-
-
-def plain_bag(path, duration=40.0, rate=200.0, seed=0):
-    """Before the generator: the constant-coefficient model's response plus 1 % white noise."""
-    from tire_start_ros.config.params_file import load_model_params
-    from tire_start_ros.model.simulate import simulate
-
-    rng = np.random.default_rng(seed)
-    n = int(duration * rate)
-    t = np.arange(n) / rate
-    force = np.repeat(rng.normal(0, 300, n // 20 + 1), 20)[:n]
-    road = np.cumsum(rng.normal(0, 2e-4, n))
-    road -= np.convolve(road, np.ones(200) / 200, mode="same")
-    y = simulate(load_model_params("normal"), 1 / rate, np.column_stack([force, road, 0 * t]))
-    y = y + rng.normal(0, 1, y.shape) * 0.01 * y.std(axis=0)
-    d = Dataset(t, force, road, 0 * t, y[:, 0], y[:, 1])
-    return write_dataset_bag(path, d)
-
-
 def generated_bag(path, effect="tire_warmup", seed=3, duration=60.0):
-    """A bag from engineer A's generator when it is there, else the plain model's response."""
-    try:
-        from tire_start_ros.analysis import synth
-    except ImportError:
-        return plain_bag(path)
+    """A measured-style bag from the analysis's generator (one hidden effect at strength 1)."""
     return synth.write_bag(synth.generate(effect, 1.0, seed, duration=duration, rate=200.0).data, path)
 
 
