@@ -109,6 +109,16 @@ def _table(header: list[Any], rows: list[list[Any]]) -> list[str]:
     return out
 
 
+def _verdict(check: dict) -> str:
+    """PASS / FAIL, or for ``passed`` None: "not measured", or "figure" when a value was measured
+    against no threshold (the highest sustained rate, say)."""
+    passed = check.get("passed")
+    if passed is not None:
+        return "PASS" if passed else "FAIL"
+    value = str(check.get("value", ""))
+    return "not measured" if not value or value.startswith("not measured") else "figure (no threshold)"
+
+
 def render_section(name: str, sec: dict[str, Any], seconds: float) -> list[str]:
     lines = [f"## {sec.get('title', name)}", "",
              f"_Module `bench/bench_{name}.py`, {seconds:.0f} s._", ""]
@@ -136,7 +146,7 @@ def render_section(name: str, sec: dict[str, Any], seconds: float) -> list[str]:
     if sec.get("checks"):
         lines += ["Goals:", ""]
         for c in sec["checks"]:
-            verdict = {True: "**PASS**", False: "**FAIL**", None: "not measured"}[c.get("passed")]
+            verdict = {"PASS": "**PASS**", "FAIL": "**FAIL**"}.get(_verdict(c), _verdict(c))
             lines.append(f"- {verdict}: {c.get('goal', '')} — {c.get('value', '')}")
         lines.append("")
     if sec.get("notes"):
@@ -186,8 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         sec, seconds = run_module(name, args.quick)
         body += render_section(name, sec, seconds)
         for c in sec.get("checks", []):
-            verdict = {True: "PASS", False: "FAIL", None: "not measured"}[c.get("passed")]
-            summary.append(f"| {name} | {_cell(c.get('goal', ''))} | {verdict} |")
+            summary.append(f"| {name} | {_cell(c.get('goal', ''))} | {_verdict(c)} |")
 
     cmd = "python -m bench.run" + (" --quick" if args.quick else "") + "".join(
         f" --only {n}" for n in (args.only or []))

@@ -20,3 +20,15 @@ def preset_params(request):
     from tire_start_ros.config.params_file import load_model_params
 
     return load_model_params(request.param)
+
+
+@pytest.fixture(scope="module")
+def ros_context():
+    """rclpy's default context for a module of node tests (``pytestmark = usefixtures(...)``)."""
+    rclpy = pytest.importorskip("rclpy")
+    owned = not rclpy.ok()  # another module may have initialised the default context already
+    if owned:
+        rclpy.init()
+    yield
+    if owned:
+        rclpy.try_shutdown()

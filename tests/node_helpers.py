@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -164,6 +165,35 @@ class Harness:
         self.node.close()
         self.node.destroy_node()
         self.test.destroy_node()
+
+
+class NodeProcess:
+    """suspension_node as a process, started as `ros2 run` does, with the adverse preset."""
+
+    def __init__(self, tmp: Path, *params: str, preexec_fn: Any = None) -> None:
+        exe = ros2_run_executable("suspension_node")
+        self.log = tmp / "node.log"
+        args = [str(exe), "--ros-args", "--params-file", str(REPO / "msg_config" / "adverse.yaml"),
+                "-p", "diagnostics_period:=0.5"]
+        for p in params:
+            args += ["-p", p]
+        with open(self.log, "wb") as fh:
+            # cwd outside the checkout: the installed copy runs, as with ros2 run
+            self.proc = subprocess.Popen(args, env=dict(os.environ), cwd=tmp, stdout=fh,
+                                         stderr=subprocess.STDOUT, preexec_fn=preexec_fn)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise AssertionError(f"node did not exit on signal {sig}:\n{self.log.read_text()}") from None
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
 
 
 def all_finite(values) -> bool:

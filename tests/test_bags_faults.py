@@ -145,12 +145,17 @@ def test_corrupt_chunk(tmp_path):
     f.write_bytes(bytes(data))
     try:
         r = BagReader(bag)
-        list(r.messages())
-    except BagError as exc:
-        assert "corrupt" in str(exc)
+        values = [m.message.data for m in r.messages()]
+    except BagError as exc:  # a clear error that says where
+        assert "corrupt" in str(exc) and "c_0.mcap" in str(exc), exc
+        values = None
+    if values is not None:  # or a recovered read that warns and returns only intact messages
+        assert r.warnings, "a corrupt chunk read back without a warning"
+        assert set(values) <= {float(i) for i in range(3000)} and len(values) < 3000
     p = cli("info", str(bag))
     no_traceback(p)
     assert p.returncode in (0, 2)
+    assert ("corrupt" in p.stderr) == (values is None), p.stderr
 
 
 def test_missing_and_disagreeing_metadata(tmp_path):

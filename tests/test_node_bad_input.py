@@ -17,14 +17,7 @@ MS = 1_000_000
 T0 = 10_000_000_000
 
 
-@pytest.fixture(scope="module", autouse=True)
-def ros_context():
-    owned = not rclpy.ok()  # another module may have initialised the default context already
-    if owned:
-        rclpy.init()
-    yield
-    if owned:
-        rclpy.try_shutdown()
+pytestmark = pytest.mark.usefixtures("ros_context")
 
 
 @pytest.fixture

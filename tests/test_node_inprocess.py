@@ -22,14 +22,7 @@ MS = 1_000_000
 T0 = 5_000_000_000  # first stamp, 5 s of sim time
 
 
-@pytest.fixture(scope="module", autouse=True)
-def ros_context():
-    owned = not rclpy.ok()  # another module may have initialised the default context already
-    if owned:
-        rclpy.init()
-    yield
-    if owned:
-        rclpy.try_shutdown()
+pytestmark = pytest.mark.usefixtures("ros_context")
 
 
 def _forces(n: int, start: int = 0) -> list[float]:

@@ -18,7 +18,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from node_helpers import REPO, ros2_run_executable, set_stamp, wait_for  # noqa: E402
+from node_helpers import NodeProcess, ros2_run_executable, set_stamp, wait_for  # noqa: E402
 
 from tire_start_ros.config.params_file import load_params_file  # noqa: E402
 from tire_start_ros.model.realtime import RealtimeSuspension  # noqa: E402
@@ -27,41 +27,7 @@ MS = 1_000_000
 T0 = 1_000_000_000
 
 
-@pytest.fixture(scope="module", autouse=True)
-def ros_context():
-    owned = not rclpy.ok()  # another module may have initialised the default context already
-    if owned:
-        rclpy.init()
-    yield
-    if owned:
-        rclpy.try_shutdown()
-
-
-class NodeProcess:
-    def __init__(self, tmp: Path, *params: str) -> None:
-        exe = ros2_run_executable("suspension_node")
-        self.log = tmp / "node.log"
-        args = [str(exe), "--ros-args", "--params-file", str(REPO / "msg_config" / "adverse.yaml"),
-                "-p", "diagnostics_period:=0.5"]
-        for p in params:
-            args += ["-p", p]
-        with open(self.log, "wb") as fh:
-            # cwd outside the checkout: the installed copy runs, as with ros2 run
-            self.proc = subprocess.Popen(args, env=dict(os.environ), cwd=tmp, stdout=fh,
-                                         stderr=subprocess.STDOUT)
-
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-            raise AssertionError(f"node did not exit on signal {sig}:\n{self.log.read_text()}") from None
-
-    def text(self) -> str:
-        return self.log.read_text(errors="replace")
+pytestmark = pytest.mark.usefixtures("ros_context")
 
 
 class Client:
@@ -313,6 +279,59 @@ def test_sigterm_finalises_the_bag_too(tmp_path):
         code = proc.stop(signal.SIGTERM)
     assert code == 0, proc.text()
     _bag_check(bag, c.sent)
+
+
+def test_disk_full_while_recording_keeps_the_node_up_and_says_so(tmp_path):
+    """A file-size limit (RLIMIT_FSIZE, as a full disk) hit by the node's bag: /diagnostics says
+    ERROR with the reason, the node keeps publishing, and the chunks written before read back."""
+    import resource
+
+    from tire_start_ros.bags.reader import BagReader
+
+    limit = 200_000
+
+    def preexec() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # write() fails with EFBIG instead of a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    bag = tmp_path / "full_bag"
+    proc = NodeProcess(tmp_path, f"record:={bag}", "input_qos:=reliable", preexec_fn=preexec)
+    c = Client()
+    try:
+        c.connect(proc)
+        c.temperature(-30.0)
+        c.wait_ambient(-30.0)
+
+        def timing_error() -> bool:
+            for arr in c.diagnostics[-3:]:
+                for st in arr.status:
+                    if st.name.endswith(": timing") and st.level == b"\x02":
+                        return True
+            return False
+        deadline = time.monotonic() + 60
+        while not timing_error():
+            assert time.monotonic() < deadline, (
+                f"no recording error reported in {len(c.diagnostics)} /diagnostics: "
+                + str([(st.level, st.message) for arr in c.diagnostics[-2:] for st in arr.status]))
+            c.forces(200, period_s=0.002)  # 500 Hz: the test client keeps up with x1 and diagnostics
+        status = next(st for arr in c.diagnostics[-3:] for st in arr.status
+                      if st.name.endswith(": timing") and st.level == b"\x02")
+        assert "recording failed" in status.message, status.message
+        before = len(c.x1)
+        c.forces(200, period_s=0.002)
+        c.wait(lambda: len(c.x1) >= before + 200, what="outputs after the recording failed")
+        assert proc.proc.poll() is None
+    finally:
+        c.close()
+        code = proc.stop(signal.SIGINT)
+    assert code == 0, proc.text()
+    assert "Traceback" not in proc.text()
+    r = BagReader(bag)
+    assert r.recovered and r.warnings  # no summary could be written: recovered chunk by chunk
+    force_topic = next(k for k in r.topics() if k.endswith("wheel/force"))
+    assert r.topics()[force_topic][1] > 500, r.topics()
+    stamps = [m.log_time_ns for m in r.raw_messages([force_topic])]
+    assert stamps == sorted(stamps)
 
 
 def test_impossible_start_up_parameter_exits_with_a_reason(tmp_path):

@@ -361,7 +361,7 @@ def friction_outputs(
         elif fr < -lim:
             fr = -lim
         f, fa = F[n], FA[n] + fr
-        z0, z1, z2, z3 = (
+        z0, z1, z2, z3 = (  # _step() inlined: this loop runs per sample in every fit iteration
             P[i][0] * z0
             + P[i][1] * z1
             + P[i][2] * z2

@@ -178,35 +178,12 @@ def truth_simulate(
                     v1 += k / p.m1 * (zr - zr_prev)
                 zr_prev = zr
             a = _deriv(x1, v1, x2, v2, zr, f, fa, c, k, p, eff)
-            b = _deriv(
-                x1 + 0.5 * h * a[0],
-                v1 + 0.5 * h * a[1],
-                x2 + 0.5 * h * a[2],
-                v2 + 0.5 * h * a[3],
-                zr,
-                f,
-                fa,
-                c,
-                k,
-                p,
-                eff,
-            )
-            cc = _deriv(
-                x1 + 0.5 * h * b[0],
-                v1 + 0.5 * h * b[1],
-                x2 + 0.5 * h * b[2],
-                v2 + 0.5 * h * b[3],
-                zr,
-                f,
-                fa,
-                c,
-                k,
-                p,
-                eff,
-            )
-            d = _deriv(
-                x1 + h * cc[0], v1 + h * cc[1], x2 + h * cc[2], v2 + h * cc[3], zr, f, fa, c, k, p, eff
-            )
+            b = _deriv(x1 + 0.5 * h * a[0], v1 + 0.5 * h * a[1], x2 + 0.5 * h * a[2], v2 + 0.5 * h * a[3],
+                       zr, f, fa, c, k, p, eff)
+            cc = _deriv(x1 + 0.5 * h * b[0], v1 + 0.5 * h * b[1], x2 + 0.5 * h * b[2], v2 + 0.5 * h * b[3],
+                        zr, f, fa, c, k, p, eff)
+            d = _deriv(x1 + h * cc[0], v1 + h * cc[1], x2 + h * cc[2], v2 + h * cc[3],
+                       zr, f, fa, c, k, p, eff)
             x1 += h / 6.0 * (a[0] + 2 * b[0] + 2 * cc[0] + d[0])
             v1 += h / 6.0 * (a[1] + 2 * b[1] + 2 * cc[1] + d[1])
             x2 += h / 6.0 * (a[2] + 2 * b[2] + 2 * cc[2] + d[2])

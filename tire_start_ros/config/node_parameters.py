@@ -33,9 +33,16 @@ NODE_PARAMETERS = [
               group="node"),
     ParamSpec("stale_timeout", 1.0, "s", "an input silent this long (wall time) is reported stale "
               "in /diagnostics", 0.0, 3600.0, True, group="node"),
+    ParamSpec("max_lag", 0.02, "s", "when even the shortest real-time lag (node clock minus sample "
+              "stamp) of a diagnostics period exceeds this, the node is falling behind and /diagnostics "
+              "reports overload", 0.0, 3600.0, True, group="node"),
     ParamSpec("frame_id", "", "-", "header.frame_id of the stamped outputs", group="node"),
     ParamSpec("executor", "events", "-", "rclpy executor of the node process: events (rclpy's "
               "C++ EventsExecutor, experimental in Jazzy, much less CPU per message) or single_threaded",
               group="node", choices=("events", "single_threaded")),
 ]
 register(NODE_PARAMETERS)
+
+# Settings fixed for the life of the node (subscriptions, publishers, the bag and the timer exist).
+READ_ONLY = frozenset({"record", "input_qos", "input_depth", "output_reliability", "output_depth",
+                       "diagnostics_period", "executor"})

@@ -65,6 +65,41 @@ class ParamSpec:
         return value
 
 
+def range_text(spec: ParamSpec, separator: str = " | ") -> str:
+    """``> 0``, ``0 <= x <= 60``, ``a | b`` (choices), or "" for an unbounded value."""
+    if spec.choices:
+        return separator.join(spec.choices)
+    lo, hi = spec.minimum, spec.maximum
+    if lo is None and hi is None:
+        return ""
+    if hi is None:
+        return f"{'>' if spec.exclusive_minimum else '>='} {lo:g}"
+    if lo is None:
+        return f"<= {hi:g}"
+    return f"{lo:g} {'<' if spec.exclusive_minimum else '<='} x <= {hi:g}"
+
+
+def _default_text(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'`"{value}"`'
+    return f"{value:g}"
+
+
+def markdown_table(group: str, read_only: frozenset[str] = frozenset()) -> str:
+    """The README's table of one parameter group (a test keeps the README equal to it)."""
+    lines = ["| name | default | unit | range | meaning |", "|---|---|---|---|---|"]
+    for spec in all_specs().values():
+        if spec.group != group:
+            continue
+        unit = "" if spec.unit == "-" else spec.unit
+        note = " (read-only at run time)" if spec.name in read_only else ""
+        lines.append(f"| `{spec.name}` | {_default_text(spec.default)} | {unit} | "
+                     f"{range_text(spec, ' / ')} | {spec.description}{note} |")
+    return "\n".join(lines)
+
+
 _REGISTRY: dict[str, ParamSpec] = {}
 
 

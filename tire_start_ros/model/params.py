@@ -9,6 +9,11 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
+# Fastest mode accepted, rad/s (see QuarterCarParams._check_time_scales).
+MAX_RATE = 2.5e7
+# Largest constant accepted, SI units (kg, N/m, N*s/m): products of four stay far from overflow.
+MAX_MAGNITUDE = 1e15
+
 
 class ParameterError(ValueError):
     """A parameter value that the model cannot use. The message names the parameter."""
@@ -44,6 +49,32 @@ class QuarterCarParams:
         for name in ("tire_damping", "suspension_damping"):
             if getattr(self, name) < 0.0:
                 raise ParameterError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        for f in fields(self):
+            if getattr(self, f.name) > MAX_MAGNITUDE:
+                raise ParameterError(f"{f.name}: {getattr(self, f.name):g} is beyond {MAX_MAGNITUDE:g} in SI "
+                                     "units: not a physical suspension; check the units")
+        self._check_time_scales()
+
+    def _check_time_scales(self) -> None:
+        """Refuse constants whose fastest mode no suspension has (and no float survives).
+
+        Each rate below bounds a pole's magnitude: sqrt((c1 + c2)/m1) and sqrt(c2/m2) the natural
+        frequencies, (k1 + k2)/m1 and k2/m2 the damping rates (rad/s). A car's wheel hop is near
+        250 rad/s; MAX_RATE is 1e5 times that. Beyond it the constants are a unit error (grams
+        for kilograms, say), and the characteristic polynomial overflows long before 1e300.
+        """
+        rates = {
+            "wheel_mass, tire_stiffness, suspension_stiffness": math.sqrt(
+                (self.c1 + self.c2) / self.m1) if self.m1 > 0 else math.inf,
+            "body_mass, suspension_stiffness": math.sqrt(self.c2 / self.m2),
+            "wheel_mass, tire_damping, suspension_damping": (self.k1 + self.k2) / self.m1,
+            "body_mass, suspension_damping": self.k2 / self.m2,
+        }
+        for names, rate in rates.items():
+            if not rate <= MAX_RATE:  # also catches inf and nan
+                raise ParameterError(
+                    f"{names}: these constants give a mode of {rate:.3g} rad/s (limit {MAX_RATE:.3g}): "
+                    "not a physical suspension; check the units")
 
     # Short aliases for the equations only (the seed's symbols).
     @property

@@ -14,31 +14,15 @@ from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-from tire_start_ros.config.schema import ParamSpec, all_specs
+from tire_start_ros.config.node_parameters import READ_ONLY
+from tire_start_ros.config.schema import ParamSpec, all_specs, range_text
 from tire_start_ros.model.params import ParameterError
 from tire_start_ros.model.realtime import RealtimeSuspension
 
-# Settings fixed for the life of the node (subscriptions, publishers, the bag and the timer exist).
-READ_ONLY = frozenset({"record", "input_qos", "input_depth", "output_reliability", "output_depth",
-                       "diagnostics_period", "executor"})
 INT64_MAX = 2**63 - 1
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
-
-
-def range_text(spec: ParamSpec) -> str:
-    """``> 0``, ``0 .. 60``, ``>= 1``, or "" for an unbounded value."""
-    if spec.choices:
-        return " | ".join(spec.choices)
-    lo, hi = spec.minimum, spec.maximum
-    if lo is None and hi is None:
-        return ""
-    if hi is None:
-        return f"{'>' if spec.exclusive_minimum else '>='} {lo:g}"
-    if lo is None:
-        return f"<= {hi:g}"
-    return f"{lo:g} {'<' if spec.exclusive_minimum else '<='} x <= {hi:g}"
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:

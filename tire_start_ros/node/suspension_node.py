@@ -16,13 +16,16 @@ from __future__ import annotations
 
 import gc
 import signal
+import statistics
 import sys
 import time
+from collections import deque
 from typing import Any
 
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -44,6 +47,14 @@ INPUTS = ("wheel/force", "ambient/temperature", "vehicle/speed", "road/height", 
 # Counters that mean a rejected or specially handled sample (no_temperature is informative).
 PROBLEMS = tuple(c for c in COUNTERS if c != "no_temperature")
 LOG_THROTTLE_S = 2.0
+# Overload in /diagnostics: wheel/force arriving faster than BURST_FACTOR x its usual rate (the median
+# of the last RATE_HISTORY periods, once MIN_RATE_HISTORY are known), callbacks busy more than
+# BUSY_LIMIT of the period (its CPU time), or even the shortest lag of the period above max_lag.
+BURST_FACTOR = 3.0
+NO_LAG = 2**63 - 1
+RATE_HISTORY = 60
+MIN_RATE_HISTORY = 3
+BUSY_LIMIT = 0.9
 GIL_SWITCH_INTERVAL_S = 0.0005
 
 
@@ -69,9 +80,14 @@ class SuspensionNode(Node):
         self.unstamped = 0
         self.lag_ns = 0
         self._max_lag_ns = 0
+        self._min_lag_ns = NO_LAG
         self._proc_s = 0.0
         self._proc_n = 0
         self._problems_at_report = 0
+        self._force_rates: deque[float] = deque(maxlen=RATE_HISTORY)
+        self.overload_periods = 0
+        self.busy = 0.0
+        self._thread_cpu_at_report = time.thread_time()
         self._last_report = time.monotonic()
         self.last_output = None
 
@@ -109,7 +125,8 @@ class SuspensionNode(Node):
             self.get_logger().info(f"recording to {v['record']}")
         self._record_names = [self._topic_name[t] for t in SAMPLE_TOPICS]
 
-        self._diag_timer = self.create_timer(float(v["diagnostics_period"]), self._publish_diagnostics,
+        self._diag_period = float(v["diagnostics_period"])
+        self._diag_timer = self.create_timer(self._diag_period, self._on_diagnostics_timer,
                                              clock=self._steady)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
@@ -127,6 +144,7 @@ class SuspensionNode(Node):
     def _apply_settings(self) -> None:
         self.decimation = int(self._values["output_decimation"])
         self.stale_timeout = float(self._values["stale_timeout"])
+        self.max_lag_ns = int(float(self._values["max_lag"]) * 1e9)
         self.frame_id = str(self._values["frame_id"])
         self._since_publish = 0
 
@@ -175,6 +193,8 @@ class SuspensionNode(Node):
         return ", ".join(f"{k}={v}" for k, v in self.model.counters.items() if v)
 
     def _on_force(self, msg: WrenchStamped) -> None:
+        if not self.context.ok():
+            return  # shutting down (a signal arrived): publishing would fail
         t0 = time.perf_counter()
         now = self._now_ns()
         self._received("wheel/force", msg, now)
@@ -190,6 +210,7 @@ class SuspensionNode(Node):
         self.last_output = out
         self.lag_ns = now - stamp
         self._max_lag_ns = max(self._max_lag_ns, self.lag_ns)
+        self._min_lag_ns = min(self._min_lag_ns, self.lag_ns)
         if self._since_publish == 0:
             self._publish(out, now)
         self._since_publish += 1
@@ -197,6 +218,9 @@ class SuspensionNode(Node):
             self._since_publish = 0
         self._proc_s += time.perf_counter() - t0
         self._proc_n += 1
+        if time.monotonic() - self._last_report >= self._diag_period:
+            # Overloaded, the executor may not get round to the timer: report from here.
+            self._publish_diagnostics()
 
     def _on_temperature(self, msg: Temperature) -> None:
         self._received("ambient/temperature", msg, self._now_ns())
@@ -240,6 +264,7 @@ class SuspensionNode(Node):
         self._last_report = now
 
         rates, stale = [], []
+        force_before = self._received_at_report["wheel/force"]
         for t in INPUTS:
             n = self.received[t] - self._received_at_report[t]
             rates.append((f"{t} rate (Hz)", n / period))
@@ -270,20 +295,30 @@ class SuspensionNode(Node):
              ("output_decimation", self.decimation), ("unstamped (node clock used)", self.unstamped),
              *((k, counters[k]) for k in COUNTERS), ("last problem", self.model.last_problem or "none")])
 
+        force_rate = (self.received["wheel/force"] - force_before) / period
+        overload = self._overload(force_rate, period)
         proc_us = self._proc_s / self._proc_n * 1e6 if self._proc_n else 0.0
         self._proc_s, self._proc_n = 0.0, 0
-        max_lag = self._max_lag_ns
-        self._max_lag_ns = 0
+        max_lag, min_lag = self._max_lag_ns, self._min_lag_ns
+        self._max_lag_ns, self._min_lag_ns = 0, NO_LAG
         timing_values = [("lag (ms)", self.lag_ns / 1e6), ("max lag in period (ms)", max_lag / 1e6),
+                         ("min lag in period (ms)", "none" if min_lag == NO_LAG else min_lag / 1e6),
                          ("processing per sample (us)", proc_us),
+                         ("executor thread busy (%)", 100 * self.busy),
+                         ("overloaded", "yes: " + "; ".join(overload) if overload else "no"),
+                         ("overload periods", self.overload_periods),
                          ("clock", "sim (/clock)" if self.get_parameter("use_sim_time").value else "ros")]
         if self.recorder is not None:
             timing_values += [("record", self.recorder.path), ("record backlog", self.recorder.backlog),
                               ("record error", self.recorder.error or "none")]
-        level = diag.ERROR if self.recorder is not None and self.recorder.error else diag.OK
-        timing = diag.status(f"{name}: timing", name, level,
-                             f"lag {self.lag_ns / 1e6:.3f} ms" if self.accepted else "no samples yet",
-                             timing_values)
+        if self.recorder is not None and self.recorder.error:
+            level, text = diag.ERROR, f"recording failed: {self.recorder.error}"
+        elif overload:
+            level, text = diag.WARN, "overloaded: " + "; ".join(overload)
+        else:
+            level = diag.OK
+            text = f"lag {self.lag_ns / 1e6:.3f} ms" if self.accepted else "no samples yet"
+        timing = diag.status(f"{name}: timing", name, level, text, timing_values)
 
         m = self.model
         state = m._tire_state  # noqa: SLF001 - read-only look at the warm-up state for diagnostics
@@ -303,6 +338,40 @@ class SuspensionNode(Node):
                     f"tire at {state.temperature_c:.1f} degC")
         tire = diag.status(f"{name}: tire", name, diag.OK, msg_text, tire_values)
         return diag.array(self.get_clock().now().to_msg(), [inputs, samples, timing, tire])
+
+    def _overload(self, force_rate: float, period: float) -> list[str]:
+        """Why this diagnostics period counts as overload (empty: it does not).
+
+        Three signs, any one enough: a burst (wheel/force faster than BURST_FACTOR x its usual
+        rate, the median over past periods, so recovery is seen when the burst ends); falling behind
+        (even the shortest lag of the period above ``max_lag``: a standing queue, whereas a single
+        late sample, a GC pause say, raises only the longest); no headroom (the executor thread's
+        CPU time above BUSY_LIMIT of the period).
+        """
+        reasons = []
+        history = [r for r in self._force_rates if r > 0]
+        if len(history) >= MIN_RATE_HISTORY:
+            usual = statistics.median(history)
+            if force_rate > BURST_FACTOR * usual:
+                reasons.append(f"wheel/force at {force_rate:.0f} Hz, {force_rate / usual:.1f}x its usual "
+                               f"{usual:.0f} Hz")
+        self._force_rates.append(force_rate)
+        if self._min_lag_ns != NO_LAG and self._min_lag_ns > self.max_lag_ns:
+            reasons.append(f"falling behind: every sample waited {self._min_lag_ns / 1e6:.0f} ms or more "
+                           f"(max_lag {self.max_lag_ns / 1e6:.0f} ms)")
+        cpu = time.thread_time()  # the executor's thread: it runs every callback and this one
+        self.busy = (cpu - self._thread_cpu_at_report) / period
+        self._thread_cpu_at_report = cpu
+        if self.busy > BUSY_LIMIT:
+            reasons.append(f"executor thread busy {100 * self.busy:.0f} % of the period")
+        if reasons:
+            self.overload_periods += 1
+        return reasons
+
+    def _on_diagnostics_timer(self) -> None:
+        """The idle path (no forces arriving); while forces arrive, _on_force reports when due."""
+        if time.monotonic() - self._last_report >= 0.9 * self._diag_period:
+            self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         msg = self.diagnostics()
@@ -359,7 +428,12 @@ def main(args: list[str] | None = None) -> int:
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
         while rclpy.ok():  # spin() of the EventsExecutor does not return on shutdown: poll
-            executor.spin_once(timeout_sec=0.2)
+            try:
+                executor.spin_once(timeout_sec=0.2)
+            except RCLError:
+                if rclpy.ok():
+                    raise
+                break  # a signal shut the context down while a callback was publishing
         raise ExternalShutdownException
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
