@@ -136,26 +136,35 @@ def test_empty_missing_and_not_a_bag(tmp_path):
         assert p.returncode == 2 and p.stderr.count("\n") == 1
 
 
-def test_corrupt_chunk(tmp_path):
-    bag = small_bag(tmp_path / "c", compression="none")
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+def test_corrupt_chunk_is_skipped_with_a_warning(tmp_path, compression):
+    """20 bytes overwritten inside a chunk of a finalised bag (its summary intact): the chunk fails
+    its CRC (or does not decompress); it is skipped with a warning naming it, every other message
+    reads back unchanged, and `tire-start info` says so without failing."""
+    from mcap.reader import SeekingReader
+
+    bag = small_bag(tmp_path / "c", compression=compression)
     f = bag / "c_0.mcap"
+    with open(f, "rb") as fh:
+        chunks = sorted(SeekingReader(fh).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 3
+    middle = chunks[1]  # overwrite 20 bytes inside the second chunk's (compressed) records
+    at = middle.chunk_start_offset + middle.chunk_length // 2
     data = bytearray(f.read_bytes())
-    mid = len(data) // 2
-    data[mid:mid + 20] = b"\xff" * 20
+    data[at:at + 20] = b"\xff" * 20
     f.write_bytes(bytes(data))
-    try:
-        r = BagReader(bag)
-        values = [m.message.data for m in r.messages()]
-    except BagError as exc:  # a clear error that says where
-        assert "corrupt" in str(exc) and "c_0.mcap" in str(exc), exc
-        values = None
-    if values is not None:  # or a recovered read that warns and returns only intact messages
-        assert r.warnings, "a corrupt chunk read back without a warning"
-        assert set(values) <= {float(i) for i in range(3000)} and len(values) < 3000
+    r = BagReader(bag)
+    assert r.warnings == []  # the summary is intact: nothing is known yet
+    values = [m.message.data for m in r.messages()]
+    assert any("corrupt chunk" in w and "skipped" in w and "c_0.mcap" in w for w in r.warnings), r.warnings
+    assert 1000 < len(values) < 3000  # one chunk (≈ 1 s of the 3 s) lost, the rest kept
+    assert values == sorted(values) and set(values) <= {float(i) for i in range(3000)}
+    lost = sorted(set(range(3000)) - {int(v) for v in values})
+    assert lost == list(range(lost[0], lost[-1] + 1))  # one contiguous block: exactly that chunk
+    assert values[0] == 0.0 or values[-1] == 2999.0
     p = cli("info", str(bag))
     no_traceback(p)
-    assert p.returncode in (0, 2)
-    assert ("corrupt" in p.stderr) == (values is None), p.stderr
+    assert p.returncode == 0 and "corrupt chunk" in p.stderr, p.stderr
 
 
 def test_missing_and_disagreeing_metadata(tmp_path):

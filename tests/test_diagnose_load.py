@@ -194,6 +194,19 @@ def test_unreadable_and_truncated_bags(tmp_path):
     assert any("no valid summary" in n and "recovered" in n for n in d.notes)
 
 
+def test_corrupt_chunk_is_skipped_and_said(tmp_path):
+    t, f, x1, x2 = signals(10000)  # 40 s: one chunk (1 s) is 2.5 % of the record
+    bag = write_bag(tmp_path / "b", {"wheel/force": (t, f), "measured/x1": (t, x1), "measured/x2": (t, x2)})
+    mcap = next(bag.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    data[len(data) // 2:len(data) // 2 + 20] = b"\xff" * 20
+    mcap.write_bytes(bytes(data))
+    d = load_bag(bag)
+    assert any("corrupt chunk" in n and "skipped" in n for n in d.notes), d.notes
+    assert any("resampled" in n for n in d.notes), d.notes  # the hole is bridged, and said so
+    assert d.n == 10000
+
+
 def test_fast_chunk_path_agrees_with_the_reader(tmp_path, monkeypatch):
     import tire_start_ros.analysis.load as load
 

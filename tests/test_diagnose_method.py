@@ -175,6 +175,12 @@ def test_diagnose_names_the_hidden_effect(effect):
     }
     fp = stats.fit_percent(d.predictions["x1_measured"], d.predictions["x1_extended"])
     assert fp == pytest.approx(gain["x1"])
+    if effect == "tire_warmup":  # the signature shows c1 falling as the tire warms, as the law says
+        sig = doc["candidates"][0]["signature"]
+        x, y, model = (np.asarray(sig[k]) for k in ("x", "y", "y_model"))
+        assert x[-1] - x[0] > 5.0, sig["note"]  # kelvin of warm-up over the record
+        assert np.corrcoef(x, y)[0, 1] < -0.8
+        assert np.max(np.abs(y - model)) < 0.25 * (np.max(model) - np.min(model)), (y, model)
 
 
 def test_clean_data_gives_none():

@@ -624,7 +624,8 @@ def _diagnose(
             resid[:, cols[j]] = e_c[o]
         val_part = val_record.slice(val_slice.start, val_slice.stop)
         try:
-            sig = eff.signature(val_part, resid, y_c, prob.params(m.x), theta)
+            sig = eff.record_signature(val_record, prob.params(m.x), theta, fit_data) or eff.signature(
+                val_part, resid, y_c, prob.params(m.x), theta)
         except (ValueError, IndexError, FloatingPointError) as exc:
             sig = {
                 "title": eff.id,

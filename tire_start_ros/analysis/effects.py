@@ -449,6 +449,14 @@ class Effect:
     ) -> dict:
         raise NotImplementedError
 
+    def record_signature(
+        self, record: Dataset, params: QuarterCarParams, theta: np.ndarray, fit: Dataset | None = None
+    ) -> dict | None:
+        """Evidence over a whole record, for effects whose evidence the held-out part alone hides
+        (None: :meth:`signature` on the held-out part is shown). ``fit``: the data the candidate
+        was fitted on, where its parameters are defined relative to them."""
+        return None
+
 
 class TireWarmupEffect(Effect):
     """``tire_warmup``: c1 and k1 follow the tire's temperature and pressure (tire/coefficients.py).
@@ -510,6 +518,41 @@ class TireWarmupEffect(Effect):
         k1 = params.k1 * np.maximum(1.0 + s * (tr["dk1"] - np.mean(ref["dk1"])), 0.0)
         return piecewise_outputs(params, data.dt, data.inputs, c1, k1, uniform_segments(data.n, data.dt))
 
+    def record_signature(self, record, params, theta, fit=None):
+        """Tire stiffness estimated window by window against tire temperature, with the fitted law.
+
+        The warm-up changes c1 most early in a drive, before the held-out part, so this uses the
+        whole record: the points are c1 estimated per window with the other constants fixed
+        (:func:`windowed_tire_stiffness`), the line the candidate's c1(T), the dashed line the
+        constant c1 of the seed's model."""
+        h = 1.0 if self.measured(record) else float(theta[1])
+        try:
+            tr = warmup_trajectory(record, h)
+        except ValueError:
+            return None
+        ref = tr if fit is None else warmup_trajectory(fit, h)  # simulate()'s reference: the fit data
+        starts, est = windowed_tire_stiffness(record, params)
+        ends = list(starts[1:]) + [record.n]
+        s = float(theta[0])
+        c1_model = params.c1 * np.maximum(1.0 + s * (tr["dc1"] - np.mean(ref["dc1"])), 0.05)
+        x = [float(np.mean(tr["temperature"][a:b])) for a, b in zip(starts, ends, strict=True)]
+        model = [float(np.mean(c1_model[a:b])) for a, b in zip(starts, ends, strict=True)]
+        span = max(x) - min(x)
+        return {
+            "title": "Tire stiffness c1 per window against tire temperature",
+            "xlabel": "tire temperature (°C)",
+            "ylabel": "c1 (N/m)",
+            "x": x,
+            "y": [float(v) for v in est],
+            "y_model": model,
+            "y_reference": [float(params.c1)] * len(x),
+            "note": f"c1 estimated in {len(x)} windows of the whole record (points; other constants fixed) "
+            f"over {span:.1f} K of tire temperature, against the fitted law (line) and the constant c1 "
+            "of the seed's model (dashed); temperature "
+            + ("measured (TPMS)" if self.measured(record) else "from the warm-up model with the fitted "
+               f"heat-capacity factor {h:.3g}"),
+        }
+
     def signature(self, data, residual, prediction, params=None, theta=None):
         h = 1.0 if (theta is None or self.measured(data)) else float(theta[1])
         try:
@@ -531,6 +574,42 @@ class TireWarmupEffect(Effect):
             "the temperature: "
             + ("measured TPMS" if self.measured(data) else "temperature from the warm-up model"),
         }
+
+
+def windowed_tire_stiffness(
+    record: Dataset, params: QuarterCarParams, windows: int = 12
+) -> tuple[np.ndarray, np.ndarray]:
+    """c1 estimated window by window from the record, the other constants held at ``params``.
+
+    Linearised about the constant-coefficient model: in each window Δc1 = Σ J·r / Σ J² over the
+    measured outputs (each scaled by its RMS), with r the measured minus the simulated output and
+    J = ∂y/∂c1 (one extra simulation), both with the window's mean removed so offsets drop out.
+    The wheel-hop transient that carries a change across a window boundary lasts ~25 ms: far
+    shorter than a window. Returns (window starts, c1 estimates in N/m).
+    """
+    u = record.inputs
+    y0 = linear_outputs(params, record.dt, u)
+    rel = 1e-3
+    y1 = linear_outputs(params.with_tire(params.c1 * (1 + rel), params.k1), record.dt, u)
+    jac = (y1 - y0) / (params.c1 * rel)
+    cols = {"x1": 0, "x2": 1}
+    meas = {k: np.asarray(v, float) for k, v in record.outputs.items() if k in cols}
+    edges = np.linspace(0, record.n, windows + 1).astype(int)
+    est = np.full(windows, np.nan)
+    for w in range(windows):
+        a, b = edges[w], edges[w + 1]
+        num = den = 0.0
+        for k, m in meas.items():
+            j = jac[a:b, cols[k]] - np.mean(jac[a:b, cols[k]])
+            r = m[a:b] - y0[a:b, cols[k]]
+            r = r - np.nanmean(r)
+            scale = max(float(np.nanstd(m)), 1e-300) ** 2
+            ok = np.isfinite(r)
+            num += float(np.sum(j[ok] * r[ok])) / scale
+            den += float(np.sum(j[ok] ** 2)) / scale
+        if den > 0:
+            est[w] = params.c1 + num / den
+    return edges[:-1], est
 
 
 class SpeedDampingEffect(Effect):

@@ -131,8 +131,8 @@ def _fast_raw(reader: BagReader, names: dict[str, str]) -> tuple[dict, dict, dic
                 else:
                     return None
                 if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-                    raise BagError(f"{f.path}: corrupt chunk at byte {index.chunk_start_offset} "
-                                   "(CRC mismatch)")
+                    f.skip_chunk(index, "CRC mismatch")  # as the reader does: warn, read the rest
+                    continue
                 pos, end = 0, len(data)
                 unpack_len, unpack_head = _U64.unpack_from, _MESSAGE_HEAD.unpack_from
                 while pos < end:
@@ -250,7 +250,6 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         reader = BagReader(path)
     except BagError as exc:
         raise LoadError(f"cannot read the bag: {exc}") from None
-    notes: list[str] = [f"{path.name}: {w}" for w in reader.warnings]
     names = {k: n for k in ALL_TOPICS if (n := reader.resolve(k, namespace)) is not None}
     available = ", ".join(sorted(reader.topics())) or "no topics at all"
     where = f" under namespace {namespace!r}" if namespace else ""
@@ -258,6 +257,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         series = _read(reader, names)
     except BagError as exc:
         raise LoadError(f"cannot read the bag: {exc}") from None
+    notes: list[str] = [f"{path.name}: {w}" for w in reader.warnings]  # after reading: skipped chunks too
 
     outputs = [k for k in OUTPUTS if k in series]
     if not outputs:

@@ -17,7 +17,16 @@ def open_bag(path: str | Path, command: str = "") -> BagReader:
         raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
-    prefix = f"tire-start {command}: " if command else "tire-start: "
-    for w in reader.warnings:
-        print(f"{prefix}warning: {w}", file=sys.stderr)
+    print_warnings(reader, command)
     return reader
+
+
+def print_warnings(reader: BagReader, command: str = "", start: int = 0) -> int:
+    """Print ``reader.warnings[start:]`` one line each; returns how many there are now.
+
+    Opening a bag finds the damage to its summary; a corrupt chunk is found only when it is read,
+    so the tools call this again after reading."""
+    prefix = f"tire-start {command}: " if command else "tire-start: "
+    for w in reader.warnings[start:]:
+        print(f"{prefix}warning: {w}", file=sys.stderr)
+    return len(reader.warnings)

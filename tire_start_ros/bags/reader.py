@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import heapq
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import yaml
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
@@ -52,7 +54,7 @@ def relative_topic(topic: str, namespace: str | None = None) -> str:
 
 
 _DECODE_ERRORS = (McapError, ValueError, EOFError, OSError, IndexError, KeyError, TypeError,
-                  MemoryError, __import__("struct").error)
+                  MemoryError, struct.error, zstandard.ZstdError)
 
 
 def _kb(n: int) -> str:
@@ -64,6 +66,8 @@ class _McapFile:
 
     def __init__(self, path: Path, warnings: list[str]) -> None:
         self.path = path
+        self._warnings = warnings  # the reader's list: a corrupt chunk found while reading adds to it
+        self._skipped: set[int] = set()  # offsets of corrupt chunks already reported
         size = path.stat().st_size
         if size == 0:
             raise BagError(f"{path}: empty file (0 bytes), not an MCAP bag")
@@ -154,13 +158,24 @@ class _McapFile:
                     chunk = Chunk.read(ReadDataStream(fh))
                     records = breakup_chunk(chunk, validate_crc=True)
                 except _DECODE_ERRORS as exc:
-                    raise BagError(f"{self.path}: corrupt chunk at byte {index.chunk_start_offset} "
-                                   f"({type(exc).__name__}: {exc})") from None
+                    self.skip_chunk(index, f"{type(exc).__name__}: {exc}")
+                    continue
                 msgs = [r for r in records if isinstance(r, Message)
                         and (wanted is None or r.channel_id in wanted)]
                 msgs.sort(key=lambda m: m.log_time)  # stable, O(n) when already in order
                 for m in msgs:
                     yield channels[m.channel_id], m.log_time, m.data
+
+    def skip_chunk(self, index: Any, reason: str) -> None:
+        """A chunk that fails its CRC or does not decode: its messages are left out, the others are
+        read, and one warning per chunk says which log times were lost."""
+        if index.chunk_start_offset in self._skipped:
+            return
+        self._skipped.add(index.chunk_start_offset)
+        self._warnings.append(
+            f"{self.path.name}: corrupt chunk at byte {index.chunk_start_offset} ({reason}): skipped; "
+            f"messages logged {index.message_start_time / 1e9:.3f}–{index.message_end_time / 1e9:.3f} s "
+            "are lost, the rest of the file is read")
 
     def iter_raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, int, bytes]]:
         if self.recovered is not None:

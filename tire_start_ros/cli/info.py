@@ -17,14 +17,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tire_start_ros.bags.cli import open_bag
+    from tire_start_ros.bags.cli import open_bag, print_warnings
     from tire_start_ros.bags.reader import BagError
 
     reader = open_bag(args.bag, "info")
+    seen = len(reader.warnings)
     try:
-        span = reader.time_range_ns()
+        span = reader.time_range_ns()  # reads every message: finds corrupt chunks too
     except BagError as exc:
         raise UserError(str(exc)) from None
+    print_warnings(reader, "info", seen)
     doc = {
         "path": str(args.bag),
         "message_count": reader.message_count,

@@ -48,10 +48,11 @@ def run(args: argparse.Namespace) -> int:
     _positive("clock-rate", args.clock_rate)
     if not (args.delay >= 0 and math.isfinite(args.delay)):
         raise UserError(f"--delay must be a non-negative number, got {args.delay}")
-    from tire_start_ros.bags.cli import open_bag
+    from tire_start_ros.bags.cli import open_bag, print_warnings
     from tire_start_ros.bags.reader import BagError
 
     reader = open_bag(args.bag, "play")
+    seen = len(reader.warnings)
     if args.topics:
         selected = []
         for t in args.topics:
@@ -157,6 +158,9 @@ def run(args: argparse.Namespace) -> int:
                               f"messages {published}", end="", file=sys.stderr, flush=True)
             except BagError as exc:
                 raise UserError(str(exc)) from None
+            if not args.quiet and len(reader.warnings) > seen:
+                print(file=sys.stderr)  # end the progress line
+            seen = print_warnings(reader, "play", seen)
             loops += 1
             if not args.loop:
                 break
