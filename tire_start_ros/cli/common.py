@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import sys
 from typing import Any
 
@@ -15,3 +17,36 @@ def print_json(doc: Any) -> None:
     """The one JSON document a ``--json`` command writes on stdout."""
     json.dump(doc, sys.stdout, indent=2, allow_nan=False)
     sys.stdout.write("\n")
+
+
+class RosSession:
+    """A private rclpy context for a command that publishes or records until told to stop.
+
+    SIGINT and SIGTERM set ``stop["flag"]`` instead of raising, so the command finishes its bag or
+    its progress line; :meth:`close` shuts the context down and restores the signal handlers.
+    """
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        self.stop = {"flag": False}
+        self._old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        self.context = rclpy.Context()
+        try:
+            rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        except BaseException:
+            self._restore()
+            raise
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        self.stop["flag"] = True
+
+    def _restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):  # shutting down after an error
+            self.context.try_shutdown()
+        self._restore()

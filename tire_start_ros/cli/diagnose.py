@@ -126,23 +126,6 @@ def write_predictions(predictions: dict[str, Any], path: Path) -> Path:
     return path
 
 
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
-
-
 def _rounded(x: Any) -> Any:
     """Floats to 4 significant digits, for reading."""
     if isinstance(x, dict):
@@ -185,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
     t_fit = time.perf_counter() - t0 - t_load
 
-    doc = _json_safe(diagnosis.to_json())
+    doc = diagnosis.to_json()  # JSON-safe already: numpy scalars converted, non-finite -> null
     doc.setdefault("notes", [])
     load_notes = [f"fit data: {n}" for n in fit.notes] + (
         [f"validation data: {n}" for n in validate.notes] if validate is not None else []

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import os
-import signal
 import sys
 import time
 
-from tire_start_ros.cli.common import UserError, print_json
+from tire_start_ros.cli.common import RosSession, UserError, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -66,19 +64,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{args.bag}: no messages to play")
 
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
 
     from tire_start_ros.bags.qos import rclpy_qos
     from tire_start_ros.bags.schemas import SchemaError, message_class
 
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):  # noqa: ANN001, ARG001
-        stop["flag"] = True
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    session = RosSession()
+    context, stop = session.context, session.stop
     published = 0
     loops = 0
     wall = 0.0
@@ -170,10 +161,7 @@ def run(args: argparse.Namespace) -> int:
         for pub in [*pubs.values(), *([clock_pub] if clock_pub is not None else [])]:
             pub.wait_for_all_acked(Duration(seconds=2))  # reliable messages reach the subscribers
     finally:
-        with contextlib.suppress(Exception):  # shutting down after an error
-            context.try_shutdown()
-        for s, h in old.items():
-            signal.signal(s, h)
+        session.close()
     if not args.quiet:
         print(f"\r[play] done: {published} messages, {span_s:.3f} s of bag time in {wall:.3f} s"
               + (" (stopped)" if stop["flag"] else ""), file=sys.stderr)

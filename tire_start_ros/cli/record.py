@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import os
-import signal
 import sys
 import time
 
-from tire_start_ros.cli.common import UserError, print_json
+from tire_start_ros.cli.common import RosSession, UserError, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -79,21 +77,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{args.bag} already exists; choose a new bag path")
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
 
     from tire_start_ros.bags.schemas import SchemaError, message_class
     from tire_start_ros.bags.topics import qualify
     from tire_start_ros.bags.writer import BagWriteError, BagWriter
 
     wanted = [qualify(t) for t in args.topics]
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):  # noqa: ANN001, ARG001
-        stop["flag"] = True
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    session = RosSession()
+    context, stop = session.context, session.stop
     writer = None
     error: str | None = None
     try:
@@ -139,10 +130,7 @@ def run(args: argparse.Namespace) -> int:
                 writer.close()
         except BagWriteError as exc:
             error = error or str(exc)
-        with contextlib.suppress(Exception):  # shutting down after an error
-            context.try_shutdown()
-        for s, h in old.items():
-            signal.signal(s, h)
+        session.close()
     if error:
         raise UserError(error)
     counts = writer.counts if writer is not None else {}
