@@ -11,7 +11,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 venv: $(STAMP)
 
 DEPS_STAMP := $(VENV)/.deps
-SOURCES := $(shell find tire_start_ros msg_config -name '*.py' -o -name '*.yaml' 2>/dev/null)
+SOURCES := $(shell find tire_start_ros msg_config launch -name '*.py' -o -name '*.yaml' -o -name '*.json' 2>/dev/null)
 
 # Dependencies once; the package itself again whenever a source changes. The install is a real
 # (non-editable) one, because only that lays out share/ and lib/ for `ros2 run` (contract §6).

@@ -8,3 +8,5 @@ suspension_node:
     suspension_stiffness: 900.0   # c2, N/m
     tire_damping: 5.0             # k1, N*s/m
     suspension_damping: 7.5       # k2, N*s/m
+    # Stated so that `ros2 param load` of this file after adverse.yaml resets it (see normal.yaml).
+    tire_reference_state: normal

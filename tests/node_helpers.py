@@ -71,13 +71,14 @@ class Harness:
         from rclpy.parameter import Parameter
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import FluidPressure, Temperature
+        from sensor_msgs.msg import FluidPressure, JointState, Temperature
         from std_msgs.msg import Float64
 
         from tire_start_ros.node.suspension_node import SuspensionNode
 
+        # tire_state_rate 0: the tire topics with every sample, so tests can compare per sample
         values = {"input_qos": "reliable", "input_depth": 5000, "output_depth": 5000,
-                  "diagnostics_period": 0.2, **(overrides or {})}
+                  "diagnostics_period": 0.2, "tire_state_rate": 0.0, **(overrides or {})}
         params = [Parameter(k, value=v) for k, v in values.items()]
         if sim_time:
             params.append(Parameter("use_sim_time", value=True))
@@ -98,7 +99,8 @@ class Harness:
         self.got: dict[str, list] = {}
         types = {"suspension/x1": Float64, "suspension/x2": Float64, "suspension/tire_wrench": WrenchStamped,
                  "suspension/strut_wrench": WrenchStamped, "tire/temperature": Temperature,
-                 "tire/pressure": FluidPressure, "tire/stiffness": Float64, "tire/damping": Float64}
+                 "tire/pressure": FluidPressure, "tire/stiffness": Float64, "tire/damping": Float64,
+                 "suspension/state": JointState}
         self.subs = []
         for topic, cls in types.items():
             self.got[topic] = []
@@ -202,3 +204,65 @@ def all_finite(values) -> bool:
 
 def dumps(obj: Any) -> str:
     return json.dumps(obj, indent=1, default=str)
+
+
+# --- the real `ros2` command line (ros2cli Jazzy from ../shared/tools/ros2cli) -----------------------
+
+ROS2CLI_SOURCE = REPO.parent / "shared" / "tools" / "ros2cli"
+ROS2CLI_MODULES = ("ros2cli", "ros2pkg", "ros2run", "ros2topic", "ros2node", "ros2param", "rosidl_runtime_py")
+
+
+def ros2cli_installed(prefix: str | None = None) -> bool:
+    """`ros2` and its verbs are in the venv (a half-finished install counts as missing)."""
+    bin_dir = Path(prefix or sys.prefix) / "bin"
+    if not (bin_dir / "ros2").is_file():
+        return False
+    probe = "import importlib.util as u, sys; sys.exit(any(u.find_spec(m) is None for m in sys.argv[1:]))"
+    python = bin_dir / "python"
+    return subprocess.run([str(python), "-c", probe, *ROS2CLI_MODULES], capture_output=True).returncode == 0
+
+
+def ensure_ros2cli(prefix: str | None = None) -> tuple[Path | None, str]:
+    """(path of `ros2`, what was done), installing ros2cli into the venv with
+    ../shared/tools/ros2cli/install.sh when it is missing; (None, why) when it cannot be had.
+
+    A file lock keeps two test sessions from running pip in the same venv at once.
+    """
+    import fcntl
+
+    prefix = prefix or sys.prefix
+    ros2 = Path(prefix) / "bin" / "ros2"
+    if ros2cli_installed(prefix):
+        return ros2, "already installed"
+    installer = ROS2CLI_SOURCE / "install.sh"
+    if not installer.is_file():
+        return None, (f"{ROS2CLI_SOURCE} not found (the real ros2 CLI is installed from there: "
+                      "install.sh and the ros2cli Jazzy source archives)")
+    with open(Path(prefix) / ".ros2cli.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if ros2cli_installed(prefix):
+            return ros2, "installed by another session"
+        t0 = time.monotonic()
+        out = subprocess.run(["bash", str(installer), prefix], capture_output=True, text=True)
+        if out.returncode != 0 or not ros2cli_installed(prefix):
+            raise AssertionError(f"{installer} {prefix} failed ({out.returncode}):\n"
+                                 f"{out.stdout}\n{out.stderr}")
+        return ros2, f"installed in {time.monotonic() - t0:.0f} s"
+
+
+def ros2cli_env(prefix: str | None = None) -> dict[str, str]:
+    """The environment of a shell where `ros2 run tire_start_ros ...` works: AMENT_PREFIX_PATH and
+    PATH point at the venv (ROS_DOMAIN_ID and the discovery range come from tests/conftest.py)."""
+    prefix = prefix or sys.prefix
+    return {**os.environ, "AMENT_PREFIX_PATH": prefix,
+            "PATH": f"{Path(prefix) / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}",
+            "PYTHONUNBUFFERED": "1"}
+
+
+def child_pids(pid: int) -> list[int]:
+    """The direct children of a process (Linux /proc): the node under `ros2 run`."""
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(p) for p in text.split()]

@@ -83,7 +83,8 @@ def test_record_duration_and_sigterm(tmp_path):
     assert r.warnings == [] and r.message_count == 0
     rec = subprocess.Popen(cmd("record", str(tmp_path / "term"), "x"), cwd=ROOT, env=ENV,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.5)
+    first = rec.stderr.readline()  # the ready line: signals are handled from then on (no sleep)
+    assert "recording to" in first, first
     rec.send_signal(signal.SIGTERM)
     out, err = rec.communicate(timeout=30)
     assert rec.returncode == 0 and "Traceback" not in err

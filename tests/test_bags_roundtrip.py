@@ -18,6 +18,7 @@ from mcap.stream_reader import StreamReader  # noqa: E402
 from tire_start_ros.bags import BagReader, BagWriter, sample_time_ns  # noqa: E402
 from tire_start_ros.bags import schemas as schemas_mod  # noqa: E402
 from tire_start_ros.bags.qos import FIELDS, qos_profiles_yaml  # noqa: E402
+from tire_start_ros.bags.samples import joint_state_cdr  # noqa: E402
 from tire_start_ros.bags.schemas import SEPARATOR, schema_text, type_hash  # noqa: E402
 from tire_start_ros.bags.topics import (  # noqa: E402
     DIAGNOSTICS,
@@ -55,6 +56,8 @@ def write_all(path: Path, compression: str) -> dict[str, list[tuple[int, float]]
                 w.write(t, make_message(t, v, log - 7000), log)
                 expected.setdefault(t, []).append((log, v))
             w.write(DIAGNOSTICS and "diagnostics", _diag(i), log)
+            state = joint_state_cdr(log - 7000, "", (i, -i), (0.5, 0.25), (1.0, 2.0))
+            w.write("suspension/state", state, log)
     return expected
 
 
@@ -100,6 +103,10 @@ def test_our_reader(bag):
         if ty == "diagnostic_msgs/msg/DiagnosticArray":
             assert msg.status[0].message.startswith("ok ")
             continue
+        if ty == "sensor_msgs/msg/JointState":
+            assert list(msg.name) == ["wheel", "body"] and list(msg.velocity) == [0.5, 0.25]
+            assert sample_time_ns(msg, log) == log - 7000
+            continue
         got.setdefault(topic[1:], []).append((log, message_value(topic, msg)))
         if stamp_ns(msg) is not None:
             assert sample_time_ns(msg, log) == log - 7000
@@ -133,6 +140,9 @@ def test_rosbags_reads_it(bag):
                 continue
             if hasattr(msg, "header"):
                 assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == log - 7000
+            if conn.msgtype == "sensor_msgs/msg/JointState":
+                assert list(msg.name) == ["wheel", "body"] and list(msg.effort) == [1.0, 2.0]
+                continue
             got.setdefault(conn.topic[1:], []).append((log, message_value(conn.topic, msg)))
         assert conns["/wheel/force"].ext.offered_qos_profiles[0].depth == 10
     assert {k: sorted(v) for k, v in got.items()} == expected

@@ -51,8 +51,11 @@ def test_pip_install_gives_the_ament_layout(prefix_install):
     assert Path(found["prefix"]) == prefix_install
     share = Path(found["share"])
     assert (share / "package.xml").read_text().count("<name>tire_start_ros</name>") == 1
-    for preset in ("adverse", "normal", "quanser_rig"):
+    for preset in ("adverse", "normal", "quanser_rig", "vehicle"):
         assert (share / "msg_config" / f"{preset}.yaml").is_file()
+    # contract §6: share/tire_start_ros/launch/*.launch.py, the same file as in the source tree
+    launch = share / "launch" / "vehicle.launch.py"
+    assert launch.read_bytes() == (REPO / "launch" / "vehicle.launch.py").read_bytes()
     assert (prefix_install / "share/ament_index/resource_index/packages/tire_start_ros").is_file()
     assert "tire-start" in found["executables"]
 

@@ -191,3 +191,89 @@ def test_local_parameter_refusals_name_the_parameter():
         assert h.node.model.values["soak_hours"] == 12.0
     finally:
         h.close()
+
+
+def test_stamp_jumps_forwards_and_backwards_never_stop_the_node():
+    """Issue 11 A1: ambient, then wheel/force stamped now, {sec: 1000}, now again: the node goes
+    on, counts the backwards reset and the forward jump, says so on /diagnostics, and the tire has
+    cooled to the air over the jump."""
+    import time
+
+    h = Harness({**load_params_file("normal")})
+    try:
+        h.temperature(-30.0)
+        h.wait(lambda: h.node.model.ambient_c == -30.0, what="ambient temperature")
+        now = time.time_ns()
+        h.forces([(now, 800.0)])
+        h.forces([(1000 * 1_000_000_000, 800.0)])
+        h.forces([(now + MS, 800.0), (now + 2 * MS, 800.0)])
+        h.settle_outputs(4)
+        counters = h.node.model.counters
+        assert counters["stamp_backwards"] == 1 and counters["stamp_jump"] == 1
+        _, samples = diag_values(h.next_diagnostics(), ": samples")
+        assert samples["stamp_jump"] == "1" and samples["stamp_backwards"] == "1"
+        assert "jumped forward" in samples["last problem"]
+        stamps = [stamp_of(m) for m in h.got["suspension/tire_wrench"]]
+        assert stamps == [now, 1000 * 1_000_000_000, now + MS, now + 2 * MS]
+        assert all(math.isfinite(m.data) for m in h.got["suspension/x1"])
+        assert h.got["tire/temperature"][-1].temperature == pytest.approx(-30.0, abs=0.01)
+    finally:
+        h.close()
+
+
+def test_state_topic_and_tire_state_at_its_own_rate():
+    """suspension/state (JointState) per sample, stamped, equal to x1/x2; tire/* at 20 Hz of stamps."""
+    h = Harness({**load_params_file("adverse"), "tire_state_rate": 20.0})
+    try:
+        h.temperature(-30.0)
+        h.wait(lambda: h.node.model.ambient_c == -30.0, what="ambient temperature")
+        n = 200  # 0.2 s at 1 kHz
+        h.forces([(T0 + k * MS, 1000.0 * (k > 3)) for k in range(n)])
+        h.settle_outputs(n, "suspension/state")
+        states = h.got["suspension/state"]
+        assert [stamp_of(s) for s in states] == [T0 + k * MS for k in range(n)]
+        assert all(list(s.name) == ["wheel", "body"] for s in states)
+        assert [s.position[0] for s in states] == [m.data for m in h.got["suspension/x1"]]
+        assert [s.position[1] for s in states] == [m.data for m in h.got["suspension/x2"]]
+        assert [s.effort[1] for s in states] == [m.wrench.force.z for m in h.got["suspension/strut_wrench"]]
+        h.settle_outputs(4, "tire/damping")
+        assert [stamp_of(m) for m in h.got["tire/temperature"]] == [T0 + k * 50 * MS for k in range(4)]
+        assert len(h.got["tire/stiffness"]) == 4
+    finally:
+        h.close()
+
+
+def test_a_set_tire_stiffness_takes_effect_with_warmup_on():
+    """Issue 11 A9: tire_stiffness 3e6 (normal reference) publishes 2x the law, not the law's 1.7e6;
+    set at run time it changes the published c1 at once."""
+    from rclpy.parameter import Parameter
+
+    h = Harness({**load_params_file("normal"), "tire_stiffness": 3e6, "coefficient_update_period": 0.0})
+    try:
+        h.temperature(-30.0)
+        h.wait(lambda: h.node.model.ambient_c == -30.0, what="ambient temperature")
+        h.forces([(T0 + k * MS, 0.0) for k in range(5)])
+        h.settle_outputs(5, "tire/stiffness")
+        assert h.got["tire/stiffness"][-1].data == pytest.approx(3.4e6, rel=1e-3)
+        assert h.node.set_parameters([Parameter("tire_stiffness", value=1.5e6)])[0].successful
+        h.forces([(T0 + (5 + k) * MS, 0.0) for k in range(5)])
+        h.settle_outputs(10, "tire/stiffness")
+        assert h.got["tire/stiffness"][-1].data == pytest.approx(1.7e6, rel=1e-3)
+    finally:
+        h.close()
+
+
+def test_diagnostics_carry_the_fully_qualified_node_name():
+    """Issue 11 A5: nodes in /a and /b publish distinguishable status names and hardware ids."""
+    from tire_start_ros.node.suspension_node import SuspensionNode
+
+    nodes = [SuspensionNode(namespace=ns) for ns in ("/a", "/b")]
+    try:
+        names = [{(s.name, s.hardware_id) for s in node.diagnostics().status} for node in nodes]
+        assert ("/a/suspension_node: inputs", "/a/suspension_node") in names[0]
+        assert ("/b/suspension_node: timing", "/b/suspension_node") in names[1]
+        assert not {n for n, _ in names[0]} & {n for n, _ in names[1]}
+    finally:
+        for node in nodes:
+            node.close()
+            node.destroy_node()

@@ -139,7 +139,7 @@ def _start(tmp_path: Path, *params: str) -> tuple[NodeProcess, Client]:
 
 
 def test_set_parameters_service_refuses_and_switches_preset_keeping_the_state(tmp_path):
-    proc, c = _start(tmp_path, "input_qos:=reliable")
+    proc, c = _start(tmp_path, "input_qos:=reliable", "tire_state_rate:=0.0")  # c1 with every sample
     try:
         c.temperature(-30.0)
         c.wait_ambient(-30.0)
@@ -194,8 +194,9 @@ def _bag_check(bag: Path, n_forces: int | None) -> None:
     for t in ("/wheel/force", "/ambient/temperature", "/vehicle/speed", "/road/height",
               "/suspension/actuator_force", "/suspension/x1", "/suspension/x2", "/suspension/tire_wrench",
               "/suspension/strut_wrench", "/tire/temperature", "/tire/pressure", "/tire/stiffness",
-              "/tire/damping", "/diagnostics"):
+              "/tire/damping", "/suspension/state", "/diagnostics"):
         assert t in topics, t
+    assert topics["/suspension/state"] == ("sensor_msgs/msg/JointState", topics["/suspension/x1"][1])
     if n_forces is None:  # best-effort inputs: what the node received
         n_forces = topics["/wheel/force"][1]
     assert topics["/wheel/force"] == ("geometry_msgs/msg/WrenchStamped", n_forces)

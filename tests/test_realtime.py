@@ -206,3 +206,79 @@ def test_implausible_magnitudes_are_dropped():
     assert not rt.on_road_height(1e300)
     assert not rt.on_actuator_force(-1e9)
     assert rt.counters["value_out_of_range"] == 3
+
+
+# --- stamp jumps of any size (issue 11 A1) -------------------------------------------------------
+
+EPOCH_NS = 1_765_000_000_000_000_000  # a wall-clock stamp, as `ros2 topic pub` with `now` gives
+
+
+def test_a_forward_jump_of_any_size_never_raises_and_restarts_the_tire_sensibly():
+    """now, then sec=1000 (backwards: reset), then now again (forwards by ~1.8e9 s): the jump is
+    counted, the car stood in between, so the tire has cooled to the air and the motion is at rest."""
+    rt = RealtimeSuspension(load_params_file("normal"))
+    rt.on_ambient_temperature(-30.0)
+    rt.on_speed(25.0)
+    warm = run(rt, [1000.0] * 50, dt_ns=10**9 // 5, t0=EPOCH_NS)[-1]  # 10 s of driving
+    back = rt.on_force(1000 * 10**9, 1000.0)
+    assert back is not None and rt.counters["stamp_backwards"] == 1
+    for k in range(1, 600):  # warm the tire up again for 10 minutes after the reset
+        rt.on_force(1000 * 10**9 + k * 10**9, 1000.0)
+    hot = rt.on_force(1600 * 10**9, 1000.0).tire_temperature_c
+    assert hot > -25.0
+    jumped = rt.on_force(EPOCH_NS + 11 * 10**9, 1000.0)
+    assert jumped is not None
+    assert rt.counters["stamp_jump"] == 1
+    assert "jumped forward" in rt.last_problem and "cooled" in rt.last_problem
+    assert jumped.tire_temperature_c == pytest.approx(-30.0, abs=0.01)  # years later: at ambient
+    assert (jumped.x1, jumped.x2, jumped.v1, jumped.v2) == (0.0, 0.0, 0.0, 0.0)
+    nxt = rt.on_force(EPOCH_NS + 11 * 10**9 + MS, 1000.0)
+    assert math.isfinite(nxt.x1) and nxt.x1 != 0.0  # integrating again
+    assert warm.tire_temperature_c < hot
+
+
+@pytest.mark.parametrize("jump_s", [0.6, 30.0, 1800.0, 3 * 3600.0, 1e7, 1e9, 1e12])
+def test_forward_jumps_from_seconds_to_centuries_are_handled(jump_s):
+    """Shorter than tau_parked (1 h): a gap, bridged exactly, the tire still warm; longer: a jump."""
+    rt = RealtimeSuspension(load_params_file("normal") | {"max_input_gap": 0.5})
+    rt.on_ambient_temperature(-10.0)
+    rt.on_speed(20.0)
+    run(rt, [500.0] * 20, dt_ns=MS)
+    out = rt.on_force(19 * MS + int(jump_s * 1e9), 500.0)
+    assert out is not None and all(math.isfinite(v) for v in (out.x1, out.x2, out.tire_stiffness))
+    if jump_s < 3600.0:
+        assert rt.counters["gap"] == 1 and rt.counters["stamp_jump"] == 0
+    else:
+        assert rt.counters["stamp_jump"] == 1 and rt.counters["gap"] == 0
+        assert out.tire_temperature_c == pytest.approx(-10.0, abs=0.5)
+
+
+# --- what tire_stiffness and tire_damping mean while warm-up runs (issue 11 A9) ------------------
+
+
+def test_with_warmup_on_the_set_tire_constants_scale_the_law():
+    """normal reference: c1 = tire_stiffness at +20 degC / 0.24 MPa; the cold start is scaled too."""
+    base = RealtimeSuspension(load_params_file("normal"))
+    stiff = RealtimeSuspension(load_params_file("normal") | {"tire_stiffness": 3e6, "tire_damping": 20.0})
+    for rt in (base, stiff):
+        rt.on_ambient_temperature(-30.0)
+    a, b = base.on_force(0, 0.0), stiff.on_force(0, 0.0)
+    assert a.tire_stiffness == pytest.approx(1.7e6, rel=1e-4)  # the seed's cold tire
+    assert b.tire_stiffness == pytest.approx(1.7e6 * 2.0, rel=1e-4)  # the same law, twice the level
+    assert b.tire_damping == pytest.approx(a.tire_damping * 2.0, rel=1e-9)
+    # at the reference state itself the law gives the set value exactly
+    warm = RealtimeSuspension(load_params_file("normal") | {"tire_stiffness": 3e6, "soak_hours": 0.0})
+    warm.on_ambient_temperature(20.0)
+    assert warm.on_force(0, 0.0).tire_stiffness == pytest.approx(3e6, rel=1e-9)
+
+
+def test_the_adverse_preset_states_its_constants_at_the_cold_state():
+    """adverse.yaml: tire_reference_state adverse, so its 1.7e6 N/m is the cold start's c1."""
+    values = load_params_file("adverse")
+    assert values["tire_reference_state"] == "adverse"
+    rt = RealtimeSuspension(values)
+    rt.on_ambient_temperature(-30.0)
+    assert rt.on_force(0, 0.0).tire_stiffness == pytest.approx(1.7e6, rel=1e-4)
+    changed = RealtimeSuspension(values | {"tire_stiffness": 1.9e6})
+    changed.on_ambient_temperature(-30.0)
+    assert changed.on_force(0, 0.0).tire_stiffness == pytest.approx(1.9e6, rel=1e-4)

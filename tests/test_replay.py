@@ -46,8 +46,9 @@ def test_constant_coefficients_equal_the_offline_state_space_to_1e_9(tmp_path):
 
 def test_warm_up_replay_equals_the_model_fed_by_hand(tmp_path):
     force, road = make_input_bag(tmp_path / "in", seconds=3.0)
-    replay(tmp_path / "in", {"warmup": True}, tmp_path / "out")
-    model = RealtimeSuspension({"warmup": True})
+    values = {"warmup": True, "tire_state_rate": 0.0}  # the tire topics with every sample
+    replay(tmp_path / "in", values, tmp_path / "out")
+    model = RealtimeSuspension(values)
     expected = []
     for m in BagReader(tmp_path / "in").messages():
         topic = m.topic.strip("/")
@@ -72,7 +73,7 @@ def test_the_same_bag_twice_gives_identical_payloads(tmp_path):
     replay(tmp_path / "in", {"warmup": True}, tmp_path / "b")
     a = [(m.topic, m.log_time_ns, m.message) for m in BagReader(tmp_path / "a").raw_messages()]
     b = [(m.topic, m.log_time_ns, m.message) for m in BagReader(tmp_path / "b").raw_messages()]
-    assert a == b and len(a) > 2000 * 9
+    assert a == b and len(a) > 2000 * 6
 
 
 def test_output_bag_reads_with_rosbags_and_holds_inputs_and_outputs(tmp_path):
@@ -84,10 +85,42 @@ def test_output_bag_reads_with_rosbags_and_holds_inputs_and_outputs(tmp_path):
         wrench = next(c for c in reader.connections if c.topic == "/suspension/tire_wrench")
         first = next(reader.messages(connections=[wrench]))
         msg = reader.deserialize(first[2], wrench.msgtype)
-    assert counts["/wheel/force"] == counts["/suspension/x1"] == counts["/tire/pressure"] == 1000
+        state_conn = next(c for c in reader.connections if c.topic == "/suspension/state")
+        states = [reader.deserialize(raw, state_conn.msgtype) for _, _, raw in
+                  reader.messages(connections=[state_conn])]
+    assert counts["/wheel/force"] == counts["/suspension/x1"] == counts["/suspension/state"] == 1000
+    assert counts["/tire/pressure"] == 10  # 1 s of stamps at the default tire_state_rate of 10 Hz
     assert types["/tire/pressure"] == "sensor_msgs/msg/FluidPressure"
+    assert types["/suspension/state"] == "sensor_msgs/msg/JointState"
     assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == T0
     assert result.outputs == 1000
+    # suspension/state: stamped, names wheel/body, and the same x1, x2 as the Float64 topics
+    x1 = outputs(tmp_path / "out", "suspension/x1")
+    x2 = outputs(tmp_path / "out", "suspension/x2")
+    assert [s.header.stamp.sec * 10**9 + s.header.stamp.nanosec for s in states[:3]] == [T0, T0 + 10**6,
+                                                                                       T0 + 2 * 10**6]
+    assert all(list(s.name) == ["wheel", "body"] for s in states)
+    assert np.array_equal([s.position[0] for s in states], x1)
+    assert np.array_equal([s.position[1] for s in states], x2)
+    wrench_z = outputs(tmp_path / "out", "suspension/tire_wrench")
+    assert np.array_equal([s.effort[0] for s in states], wrench_z)
+    assert max(abs(s.velocity[0]) for s in states) > 0
+
+
+def test_tire_state_at_its_own_rate_in_stamp_time(tmp_path):
+    """tire/* at tire_state_rate Hz of stamp time: 2 s at 1 kHz and 4 Hz -> stamps 0, 250 ms, ...;
+    each value is the model's at that stamp."""
+    make_input_bag(tmp_path / "in", seconds=2.0)
+    replay(tmp_path / "in", {"warmup": True, "tire_state_rate": 4.0}, tmp_path / "out")
+    r = BagReader(tmp_path / "out")
+    msgs = list(r.messages(["tire/temperature"]))
+    stamps = [m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec for m in msgs]
+    assert stamps == [T0 + k * 250_000_000 for k in range(8)]
+    replay(tmp_path / "in", {"warmup": True, "tire_state_rate": 0.0}, tmp_path / "every")
+    every = {m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec: m.message.temperature
+             for m in BagReader(tmp_path / "every").messages(["tire/temperature"])}
+    assert len(every) == 2000
+    assert [m.message.temperature for m in msgs] == [every[s] for s in stamps]
 
 
 def test_decimation_writes_every_nth_sample(tmp_path):

@@ -1,26 +1,48 @@
 """Load a bag of measured data into a :class:`~tire_start_ros.analysis.dataset.Dataset`.
 
-The grid is the measured outputs' sample times (``header.stamp`` where the type has one, else the
-bag's log time, contract §2). Inputs are held per sample onto it (zero-order hold: the last sample
-stamped at or before each grid instant, contract §1), so an input stamped t_n acts on the outputs
-after t_n. Everything the loader had to do to get there goes into ``Dataset.notes``:
+Sample times are ``header.stamp`` where the type has one, else the bag's log time (contract §2).
+Real stamps are not exact: float-second stamps near the present epoch hold time to ~240 ns, software
+stamps jitter, loggers drop and repeat samples, inputs and outputs may come from two clocks. The
+grid therefore follows the stamps rather than any one interval:
 
-* ``measured/x1`` and ``measured/x2`` at different rates or stamps: both are resampled (linear
-  interpolation) onto the uniform grid of the faster one, over the time both cover;
-* stamps that are not uniform (jitter, dropped samples): resampled onto a uniform grid at the
-  median sample interval;
+* **The grid.** For each topic a least-squares line through stamp against sample index
+  (stamp ≈ t0 + k·dt; a sample's index is found from the intervals and refined against the line, so a
+  dropped sample makes the index jump instead of bending the line). The grid is the line of the
+  faster measured output, over the time both outputs cover.
+* **Uniform stamps** (every stamp within :data:`SNAP_TOLERANCE` of a sample of its line: exact
+  integer stamps, float-second stamps, jitter of a few percent): the samples are taken as they
+  are, at their grid points, with no interpolation (assumption: the sampling is uniform and the
+  stamps carry the scatter, as with a hardware-clocked sensor stamped in software).
+  Stamps further off the line: the outputs are resampled onto the fitted grid (linear
+  interpolation) and inputs held from their stamps (zero-order hold).
+* **Repeated stamps:** the repeat is dropped (the first kept). **Missing samples** (gaps): outputs
+  are interpolated across them; inputs placed on the grid are interpolated across gaps of up to
+  :data:`SHORT_GAP` samples (the input went on while its messages were lost) and hold the previous
+  value across longer ones. The note says how many and where, and warns about the longer ones.
+* **Inputs at the grid's rate** with uniform stamps are placed on the output sample nearest to their
+  own line: an offset of a fraction of a sample (another clock, or stamped at another point of the
+  sample period) is removed and noted. An offset of whole samples is kept: it cannot be told from a
+  delay, which is for the analysis to estimate; when an input's samples are the outputs' shifted by a
+  constant whole number of samples from first to last, the note says so.
+* **Other inputs** (other rates, drifting clocks, scattered stamps): the last sample stamped at or
+  before each grid instant (to within :data:`SNAP_TOLERANCE` of a sample) is held (zero-order
+  hold, contract §1): an input stamped t_n acts on the outputs after t_n.
+* ``measured/x1`` and ``measured/x2`` at different rates or off each other's grid: the slower or
+  shifted one is resampled (linear interpolation) onto the grid.
 * NaN/Inf samples: dropped; outputs are interpolated across them, inputs hold the previous value.
-  More than :data:`MAX_BAD_FRACTION` of a topic's samples bad is refused;
-* inputs slower or faster than the grid, starting late or ending early: said how they were held.
+  More than :data:`MAX_BAD_FRACTION` of a topic's samples bad is refused.
 
-Data it cannot use raises :class:`LoadError` with what is missing or wrong: no measured output, no
-input at all, too short to fit (:data:`MIN_SAMPLES`, :data:`MIN_DURATION_S`), an unreadable bag.
+Everything the loader had to do goes into ``Dataset.notes``. Data it cannot use raises
+:class:`LoadError` with what is missing or wrong: no measured output, no input at all, too short to
+fit (:data:`MIN_SAMPLES`, :data:`MIN_DURATION_S`), an unreadable bag.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import struct
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +55,18 @@ from tire_start_ros.bags.topics import message_value
 MIN_SAMPLES = 200
 MIN_DURATION_S = 2.0
 MAX_BAD_FRACTION = 0.05
-# Stamps count as uniform when every interval is within this fraction of the median interval.
-JITTER_TOLERANCE = 1e-3
+# Stamps within this fraction of a sample of their fitted line count as uniform: the samples are kept
+# where they are. A tenth of a sample is far below the half-sample timing error the model's own
+# zero-order hold makes, and far above float-second rounding (~1e-4 of a sample at 500 Hz).
+# Assumption: scatter within it is in the stamps, not in the sampling (either way the time error is
+# at most this fraction of a sample).
+SNAP_TOLERANCE = 0.1
+# Two streams are at the same rate when their fitted intervals agree to this fraction.
+SAME_RATE = 1e-3
+# Gaps up to this many samples are "a few dropped samples"; longer ones get a warning in the note.
+SHORT_GAP = 10
+# Scatter about the fitted line below this is integer rounding of an exact rate: not worth a note.
+SCATTER_NOTE_NS = 1.0
 
 OUTPUTS = ("measured/x1", "measured/x2")
 MODEL_INPUTS = ("wheel/force", "road/height", "suspension/actuator_force")
@@ -229,18 +261,192 @@ def _median_dt_ns(t: np.ndarray) -> float:
     return float(np.median(d)) if len(d) else 0.0
 
 
-def _is_uniform(t: np.ndarray, dt: float) -> bool:
-    d = np.diff(t).astype(float)
-    return bool(np.all(np.abs(d - dt) <= JITTER_TOLERANCE * dt + 1.0))
+def _drop_repeats(key: str, t: np.ndarray, v: np.ndarray, notes: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Samples whose stamp repeats the one before: the repeat dropped, the first kept (t sorted)."""
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    repeats = len(t) - int(keep.sum())
+    if repeats:
+        notes.append(f"{key}: {repeats} repeated stamp(s) (a sample logged twice, or a stuck clock); "
+                     "each repeat dropped, the first sample of the stamp kept")
+    return t[keep], v[keep]
 
 
-def _zoh(t_in: np.ndarray, v_in: np.ndarray, grid: np.ndarray, before: float | None) -> np.ndarray:
-    """The last input sample stamped at or before each grid time; ``before`` (or the first) earlier."""
-    idx = np.searchsorted(t_in, grid, side="right") - 1
+@dataclass
+class _Line:
+    """A stream's stamps as a uniform grid: stamp ≈ origin + step·index (ns from the load's origin)."""
+
+    origin: float
+    step: float
+    index: np.ndarray  # int64, index[0] = 0, strictly increasing (jumps at dropped samples)
+    scatter: float  # max |stamp − line|, ns
+
+    @property
+    def uniform(self) -> bool:
+        return self.scatter <= SNAP_TOLERANCE * self.step
+
+    def gaps(self) -> list[tuple[float, int]]:
+        """(stamp of the first missing sample, samples missing) of each gap in the index."""
+        d = np.diff(self.index)
+        return [(self.origin + self.step * (self.index[i] + 1), int(d[i] - 1)) for i in np.flatnonzero(d > 1)]
+
+
+def _least_squares(index: np.ndarray, t: np.ndarray) -> tuple[float, float]:
+    k = index.astype(float)
+    dk = k - k.mean()
+    step = float(np.dot(dk, t - t.mean()) / np.dot(dk, dk))
+    return float(t.mean() - step * k.mean()), step
+
+
+def _fit_line(t: np.ndarray) -> _Line | None:
+    """The least-squares line through stamp against sample index (t strictly increasing, ns).
+
+    Indices come from the intervals rounded to the median one (robust to a few dropped samples: the
+    index jumps), then from the fitted line itself, so a median a fraction off (float stamps) does
+    not accumulate over a long record. None below two samples.
+    """
+    if len(t) < 2:
+        return None
+    d = np.diff(t)
+    step0 = float(np.median(d))
+    index = np.concatenate([[0], np.cumsum(np.maximum(1.0, np.rint(d / step0)))]).astype(np.int64)
+    origin, step = _least_squares(index, t)
+    for _ in range(3):
+        again = np.rint((t - origin) / step).astype(np.int64)
+        if np.any(np.diff(again) < 1):
+            break  # stamps scattered by half a sample or more: keep the interval-based indices
+        again -= again[0]
+        if np.array_equal(again, index):
+            break
+        index = again
+        origin, step = _least_squares(index, t)
+    scatter = float(np.max(np.abs(t - (origin + step * index))))
+    if scatter > 0.5 * step:  # near no uniform grid at all: one sample per index, no gaps to speak of
+        index = np.arange(len(t), dtype=np.int64)
+        origin, step = _least_squares(index, t)
+        scatter = float(np.max(np.abs(t - (origin + step * index))))
+    return _Line(origin, step, index, scatter)
+
+
+def _zoh(p_in: np.ndarray, v_in: np.ndarray, grid: np.ndarray, before: float | None) -> np.ndarray:
+    """The last input sample at or before each grid point; ``before`` (or the first) earlier."""
+    idx = np.searchsorted(p_in, grid, side="right") - 1
     out = v_in[np.clip(idx, 0, None)].astype(float)
     if before is not None:
         out[idx < 0] = before
     return out
+
+
+def _gap_note(key: str, line: _Line, g0: float, dt_s: float, how: str, made_up: str) -> str | None:
+    gaps = line.gaps()
+    if not gaps:
+        return None
+    missing = sum(m for _, m in gaps)
+    where = ", ".join(f"{m} at {(t - g0) * 1e-9:.3f} s" for t, m in gaps[:5])
+    where += ", ..." if len(gaps) > 5 else ""
+    note = f"{key}: {missing} missing sample(s) in {len(gaps)} gap(s) ({where} from the start): {how}"
+    longest = max(m for _, m in gaps)
+    if longest > SHORT_GAP:
+        note += (f"; the longest, {longest} samples ({longest * dt_s:.3g} s), is more than a few: the "
+                 f"model is {made_up} made-up data there (cut the record at the gap if it matters)")
+    return note
+
+
+def _span_ms(ns: float) -> str:
+    return f"{ns * 1e-6:.3g} ms" if abs(ns) >= 1e5 else f"{ns * 1e-3:.3g} µs"
+
+
+def _scatter_note(key: str, line: _Line, b: float) -> str:
+    return (f"{key}: stamps scatter by up to {_span_ms(line.scatter)} ({100 * line.scatter / b:.2g} % of a "
+            f"sample) about a uniform {_hz(line.step * 1e-9)} grid (least squares through stamp against "
+            "sample index; e.g. float-second or software stamps): the samples kept as they are, on that grid")
+
+
+def _output_notes(outputs: list[str], ref: str, lines: dict, full: dict, pos: dict, on_grid: dict,
+                  same_rate: dict, b: float, span: tuple[int, int]) -> list[str]:
+    """What was done to the outputs to put them on the grid of ``ref``."""
+    notes: list[str] = []
+    line = lines[ref]
+    twins = [k for k in outputs if k != ref and np.array_equal(full[k], full[ref])]
+    alike = f" (and {', '.join(twins)}, on the same stamps)" if twins else ""
+    if not on_grid[ref]:
+        notes.append(f"{ref}{alike}: stamps not uniform (up to {line.scatter / b:.2g} of a sample, "
+                     f"{_span_ms(line.scatter)}, off the least-squares line through stamp against sample "
+                     f"index); resampled (linear interpolation) onto that line's uniform {_hz(b * 1e-9)} "
+                     f"grid (the median interval was {_median_dt_ns(full[ref]) * 1e-6:.6g} ms)")
+    elif line.scatter > SCATTER_NOTE_NS:
+        notes.append(_scatter_note(f"{ref}{alike}", line, b))
+    for k in outputs:
+        if k == ref or k in twins:
+            continue
+        if not same_rate[k]:
+            x1, x2 = (lines[o].step * 1e-9 for o in OUTPUTS)
+            notes.append(f"measured/x1 at {_hz(x1)} and measured/x2 at {_hz(x2)}: {k} resampled (linear "
+                         f"interpolation) onto the faster one's uniform {_hz(b * 1e-9)} grid over the time "
+                         "both cover")
+        elif not on_grid[k]:
+            dev = pos[k] - np.rint(pos[k])
+            notes.append(f"{k}: stamps off {ref}'s grid (by {float(np.median(dev)):+.2f} of a sample "
+                         f"typically, up to {float(np.max(np.abs(dev))):.2f}): resampled (linear "
+                         "interpolation) onto it")
+        elif lines[k].scatter > SCATTER_NOTE_NS:
+            notes.append(_scatter_note(k, lines[k], b))
+    j0, j1 = span
+    if len(outputs) == 2 and (abs(pos[OUTPUTS[0]][0] - pos[OUTPUTS[1]][0]) > SNAP_TOLERANCE
+                              or abs(pos[OUTPUTS[0]][-1] - pos[OUTPUTS[1]][-1]) > SNAP_TOLERANCE):
+        notes.append(f"measured/x1 and measured/x2 cover different times: the grid spans the {j1 - j0 + 1} "
+                     "samples both cover")
+    return notes
+
+
+def _input_positions(key: str, t: np.ndarray, line: _Line | None, a: float, b: float, n: int,
+                     ref_line: _Line, notes: list[str]) -> tuple[np.ndarray, int | None]:
+    """Where an input's samples (stamps ``t``, ns) sit on the grid origin a, step b, in samples, and
+    the whole samples it was shifted by (None: not placed on the grid, its stamps as they are).
+
+    At the grid's rate with uniform stamps: on the grid point nearest to its own line (a sub-sample
+    offset removed, whole samples kept). Otherwise: its stamps as they are.
+    """
+    p = (t - a) / b
+    if line is None or abs(line.step / b - 1.0) > SAME_RATE:
+        return p, None
+    slip = abs(line.step - b) * max(int(line.index[-1]), n) / b
+    if slip > SNAP_TOLERANCE:
+        notes.append(f"{key}: at {_hz(line.step * 1e-9)} against the measurements' {_hz(b * 1e-9)} "
+                     f"({(line.step / b - 1.0) * 1e6:+.0f} ppm: two clocks?); its samples slip by {slip:.2g} "
+                     "against the grid over the record; held from its stamps (zero-order hold)")
+        return p, None
+    if not line.uniform:
+        notes.append(f"{key}: stamps scattered by up to {line.scatter / line.step:.2g} of a sample about a "
+                     "uniform grid; held from its stamps (zero-order hold)")
+        return p, None
+    mid = line.index[-1] / 2.0
+    offset = (line.origin + line.step * mid - a) / b - mid  # where its index 0 lands on the grid
+    shift = int(np.rint(offset))
+    frac = offset - shift
+    if abs(frac) > SNAP_TOLERANCE:
+        notes.append(f"{key}: stamped {frac:+.2f} of a sample ({_span_ms(frac * b)}) off the measurements' "
+                     "grid at the same rate (another clock, or stamped at another point of the sample "
+                     "period): each sample placed on the nearest measurement instant")
+    if shift and int(line.index[-1]) == int(ref_line.index[-1]):
+        notes.append(f"{key}: its samples are the measurements' shifted by {shift:+d} sample(s) "
+                     f"({shift * b * 1e-6:+.4g} ms) from first to last: a clock offset or a delay, which the "
+                     "stamps cannot tell apart; left as stamped (estimating a delay is the analysis's job)")
+    return np.rint((t - line.origin) / line.step) + shift, shift
+
+
+def _bridge_short_gaps(held: np.ndarray, line: _Line, shift: int, p: np.ndarray, v: np.ndarray,
+                       j0: int) -> np.ndarray:
+    """Grid points inside a gap of at most SHORT_GAP missing samples: linear interpolation of the
+    samples either side (the input went on while its messages were lost; holding the last value
+    instead cost 0.4 point of x1 fit for three lost samples in the test record)."""
+    interp = np.interp(np.arange(j0, j0 + len(held), dtype=float), p, v)
+    d = np.diff(line.index)
+    for i in np.flatnonzero((d > 1) & (d - 1 <= SHORT_GAP)):
+        lo = max(int(line.index[i]) + shift + 1 - j0, 0)
+        hi = min(int(line.index[i + 1]) + shift - j0, len(held))
+        if hi > lo:
+            held[lo:hi] = interp[lo:hi]
+    return held
 
 
 def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Dataset:
@@ -268,62 +474,66 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         raise LoadError(f"{path}: no input topic{where} (wheel/force, road/height or "
                         f"suspension/actuator_force): nothing drives the model (the bag has {available})")
 
+    raw_count = {k: len(series[k][0]) for k in series}
+    for k in list(series):
+        series[k] = _drop_repeats(k, *series[k], notes)
+    origin_ns = int(min(series[k][0][0] for k in outputs))
+    # Lines through every stamp (NaN samples included: their time is real), then the bad values out.
+    full = {k: (t - origin_ns).astype(float) for k, (t, _) in series.items()}
+    lines = {k: _fit_line(t) for k, t in full.items()}
     for k in list(series):
         t, v = series[k]
         how = "interpolated across" if k in OUTPUTS or k in TPMS else "the previous value held"
-        series[k] = _drop_bad(k, t, v, how, notes)
+        t, v = _drop_bad(k, t, v, how, notes)
+        series[k] = ((t - origin_ns).astype(float), v)
 
-    # -- the grid ------------------------------------------------------------------------------
-    dts = {k: _median_dt_ns(series[k][0]) for k in outputs}
+    # -- the grid: the faster output's line ---------------------------------------------------------
     for k in outputs:
-        if dts[k] <= 0:
-            raise LoadError(f"{path}: {k} has {len(series[k][0])} sample(s) at one instant: too short to fit "
+        if lines[k] is None:
+            raise LoadError(f"{path}: {k} has {raw_count[k]} sample(s) at one instant: too short to fit "
                             f"(need at least {MIN_SAMPLES} samples over {MIN_DURATION_S:g} s)")
-    fast = min(outputs, key=lambda k: dts[k])
-    dt_ns = dts[fast]
-    t_start = max(series[k][0][0] for k in outputs)
-    t_end = min(series[k][0][-1] for k in outputs)
-    same = (len(outputs) == 2 and len(series[OUTPUTS[0]][0]) == len(series[OUTPUTS[1]][0])
-            and np.array_equal(series[OUTPUTS[0]][0], series[OUTPUTS[1]][0]))
-    if len(outputs) == 2 and not same:
-        a, b = (series[k][0] for k in OUTPUTS)
-        if abs(dts[OUTPUTS[0]] - dts[OUTPUTS[1]]) > JITTER_TOLERANCE * dt_ns + 1:
-            notes.append(f"measured/x1 at {_hz(dts[OUTPUTS[0]] * 1e-9)} and measured/x2 at "
-                         f"{_hz(dts[OUTPUTS[1]] * 1e-9)}: both resampled (linear interpolation) onto the "
-                         f"faster one's uniform {_hz(dt_ns * 1e-9)} grid over the time both cover")
-        else:
-            notes.append(f"measured/x1 and measured/x2 have different stamps ({len(a)} and {len(b)} "
-                         "samples): "
-                         f"both resampled (linear interpolation) onto a uniform {_hz(dt_ns * 1e-9)} grid "
-                         "over the time both cover")
-    uniform = all(_is_uniform(series[k][0], dt_ns) for k in outputs)
-    if not uniform and (same or len(outputs) == 1):
-        d = np.diff(series[fast][0]).astype(float)
-        worst = float(np.max(np.abs(d - dt_ns)))
-        notes.append(f"{fast}: stamps not uniform (intervals deviate from the median {dt_ns * 1e-6:.4g} ms "
-                     f"by up to {worst * 1e-6:.4g} ms); resampled (linear interpolation) onto a uniform grid "
-                     f"at the median interval ({_hz(dt_ns * 1e-9)})")
-    n = int(np.floor((t_end - t_start) / dt_ns + 1e-6)) + 1 if t_end >= t_start else 0
-    duration = (n - 1) * dt_ns * 1e-9 if n > 0 else 0.0
+    fastest = min(lines[k].step for k in outputs)
+    ref = next(k for k in outputs if lines[k].step <= fastest * (1.0 + SAME_RATE))
+    a, b = lines[ref].origin, lines[ref].step
+    pos = {k: (full[k] - a) / b for k in outputs}  # every stamp, in samples of the grid
+    same_rate = {k: abs(lines[k].step / b - 1.0) <= SAME_RATE for k in outputs}
+    on_grid = {}
+    for k in outputs:
+        dev = pos[k] - np.rint(pos[k])
+        on_grid[k] = bool(same_rate[k] and np.max(np.abs(dev)) <= SNAP_TOLERANCE
+                          and np.all(np.diff(np.rint(pos[k])) >= 1))
+    j0 = max(math.ceil(pos[k][0] - SNAP_TOLERANCE) for k in outputs)
+    j1 = min(math.floor(pos[k][-1] + SNAP_TOLERANCE) for k in outputs)
+    n = j1 - j0 + 1 if j1 >= j0 else 0
+    dt_s = b * 1e-9
+    duration = (n - 1) * dt_s if n > 0 else 0.0
     if n < MIN_SAMPLES or duration < MIN_DURATION_S:
         raise LoadError(f"{path}: too short to fit: {max(n, 0)} samples over {max(duration, 0.0):.3g} s of "
                         f"measured data (need at least {MIN_SAMPLES} samples and {MIN_DURATION_S:g} s)")
-    exact = (same or len(outputs) == 1) and uniform and len(series[fast][0]) == n
-    if exact:
-        grid = series[fast][0].astype(np.int64)
-        dt_s = (grid[-1] - grid[0]) * 1e-9 / (n - 1)
-    else:
-        grid = t_start + np.round(np.arange(n) * dt_ns).astype(np.int64)
-        dt_s = dt_ns * 1e-9
+    j = np.arange(j0, j0 + n, dtype=float)
+    g0 = a + b * j0  # ns from the origin, the first grid instant
     t_rel = np.arange(n) * dt_s
 
-    def interp(key: str) -> np.ndarray:
-        t, v = series[key]
-        if exact and key in OUTPUTS and np.array_equal(t, grid):
-            return v.astype(float)
-        return np.interp((grid - t_start).astype(float), (t - t_start).astype(float), v)
-
-    values: dict[str, np.ndarray | None] = {k: (interp(k) if k in series else None) for k in OUTPUTS}
+    # -- outputs ---------------------------------------------------------------------------------
+    values: dict[str, np.ndarray | None] = dict.fromkeys(OUTPUTS)
+    for k in outputs:
+        t, v = series[k]
+        p = (t - a) / b
+        if on_grid[k]:  # the samples as they are at their grid points; gaps interpolated
+            idx = np.rint(p).astype(np.int64)
+            out = np.interp(j, idx.astype(float), v)
+            inside = (idx >= j0) & (idx < j0 + n)
+            out[idx[inside] - j0] = v[inside]
+        else:
+            out = np.interp(j, p, v)
+        values[k] = out
+    notes += _output_notes(outputs, ref, lines, full, pos, on_grid, same_rate, b, (j0, j1))
+    for k in outputs:
+        if same_rate[k]:
+            note = _gap_note(k, lines[k], g0, dt_s, "outputs resampled (linear interpolation) across them",
+                             "compared with")
+            if note:
+                notes.append(note)
 
     # -- inputs, held onto the grid --------------------------------------------------------------
     held: dict[str, np.ndarray | None] = {}
@@ -332,27 +542,39 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
             held[k] = None
             continue
         t, v = series[k]
+        line = lines[k]
         side = k in SIDE_INPUTS  # slow signals: the first value also before it arrived
-        held[k] = _zoh(t, v, grid, None if side else 0.0)
-        dti = _median_dt_ns(t)
-        late = int(np.sum(grid < t[0]))
+        p, shift = _input_positions(k, t, line, a, b, n, lines[ref], notes)
+        held[k] = _zoh(p, v, j + SNAP_TOLERANCE, None if side else 0.0)
+        step_in = line.step / b if line is not None else 1.0  # its interval, in samples of the grid
+        if shift is not None:
+            held[k] = _bridge_short_gaps(held[k], line, shift, p, v, j0)
+            how = (f"interpolated (linear) across gaps of up to {SHORT_GAP} samples, the previous value held "
+                   "across longer ones")
+        else:
+            how = "the previous value held across them"
+        if line is not None and abs(step_in - 1.0) <= SAME_RATE:
+            note = _gap_note(k, line, g0, dt_s, how, "driven by")
+            if note:
+                notes.append(note)
+        late = int(np.sum(j + SNAP_TOLERANCE < p[0]))
         if late and not side:
             notes.append(f"{k}: starts {late * dt_s:.3g} s after the measurements; 0 held before its "
                          "first sample")
         elif late:
             notes.append(f"{k}: starts {late * dt_s:.3g} s after the measurements; its first value held "
                          "before it")
-        early = int(np.sum(grid > t[-1] + max(dti, dt_ns)))
+        early = int(np.sum(j > p[-1] + max(step_in, 1.0)))
         if early:
             notes.append(f"{k}: ends {early * dt_s:.3g} s before the measurements; its last value held "
                          "after it")
-        if dti > 0 and abs(dti - dt_ns) > 0.01 * dt_ns:
-            notes.append(f"{k} at {_hz(dti * 1e-9)}, held per sample (zero-order hold) onto the "
+        if line is not None and abs(line.step - b) > 0.01 * b:
+            notes.append(f"{k} at {_hz(line.step * 1e-9)}, held per sample (zero-order hold) onto the "
                          f"{_hz(dt_s)} grid of the measurements")
     for k in TPMS:
         if k in series:
             t, v = series[k]
-            held[k] = np.interp((grid - t_start).astype(float), (t - t_start).astype(float), v)
+            held[k] = np.interp(j, (t - a) / b, v)
         else:
             held[k] = None
     missing = [k for k in MODEL_INPUTS if k not in series]
@@ -360,7 +582,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         notes.append(f"absent inputs taken as zero: {', '.join(missing)}")
 
     z = np.zeros(n)
-    start_iso = np.datetime64(int(grid[0]), "ns").astype("datetime64[ms]")
+    start_iso = np.datetime64(origin_ns + int(round(g0)), "ns").astype("datetime64[ms]")
     notes.insert(0, f"{path.name}: {n} samples at {_hz(dt_s)} ({duration:.1f} s) from {start_iso} UTC; "
                     f"outputs {', '.join(outputs)}; inputs {', '.join(inputs)}")
     return Dataset(

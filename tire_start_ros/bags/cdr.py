@@ -41,6 +41,18 @@ def canonical_cdr(type_name: str, data: bytes) -> bytes:
             buf = bytearray(data)
             _zero_to(buf, _header(buf), 8)
             return bytes(buf)
+        if type_name == "sensor_msgs/msg/JointState":
+            buf = bytearray(data)
+            pos = _zero_to(buf, _header(buf), 4)
+            (count,) = _U32.unpack_from(buf, pos)
+            pos += 4
+            for _ in range(count):  # name
+                pos = _string(buf, pos)
+            for _ in range(3):  # position, velocity, effort
+                pos = _zero_to(buf, pos, 4)
+                (n,) = _U32.unpack_from(buf, pos)
+                pos = _zero_to(buf, pos + 4, 8) + 8 * n
+            return bytes(buf)
         if type_name == "diagnostic_msgs/msg/DiagnosticArray":
             buf = bytearray(data)
             pos = _zero_to(buf, _header(buf), 4)

@@ -1,9 +1,9 @@
 """Read rosbag2 directories and bare ``.mcap`` files (contract §3), recovering damaged files.
 
 Messages decode with the installed ROS 2 classes (``rclpy.serialization``) and fall back to the
-schema stored in the file (``mcap_ros2``) where a type is not installed. A file without a valid
-summary (a recorder killed with SIGKILL, a full disk, a truncated copy) is read chunk by chunk:
-every complete chunk is kept and :attr:`BagReader.warnings` says what was lost.
+schema stored in the file (``mcap_ros2``) where a type or rclpy itself is not installed. A file
+without a valid summary (a recorder killed with SIGKILL, a full disk, a truncated copy) is read
+chunk by chunk: every complete chunk is kept and :attr:`BagReader.warnings` says what was lost.
 """
 
 from __future__ import annotations
@@ -219,7 +219,7 @@ class BagReader:
                 schema = f.schemas.get(ch.schema_id)
                 self._types.setdefault(ch.topic, schema.name if schema else "")
                 self._counts[ch.topic] = self._counts.get(ch.topic, 0) + f.counts.get(cid, 0)
-        self._classes: dict[str, Any] = {}
+        self._decoders: dict[str, Any] = {}  # topic → decode(bytes), made on first use
         self._check_metadata()
 
     def _files_of_directory(self) -> list[Path]:
@@ -327,25 +327,29 @@ class BagReader:
     def messages(self, topics: Iterable[str] | None = None,
                  namespace: str | None = None) -> Iterator[BagMessage]:
         """(topic, type, log_time_ns, decoded message) in log-time order."""
-        from rclpy.serialization import deserialize_message
-
-        decoders: dict[str, Any] = {}
         for topic, ty, log, data in self.raw_messages(topics, namespace):
-            dec = decoders.get(topic)
-            if dec is None:
-                dec = decoders[topic] = self._decoder(topic, ty, deserialize_message)
-            try:
-                msg = dec(data)
-            except Exception as exc:  # noqa: BLE001 - any decoder failure is bad data in the bag
-                raise BagError(f"{self.path}: cannot decode a {ty} message on {topic} "
-                               f"({type(exc).__name__}: {exc})") from None
-            yield BagMessage(topic, ty, log, msg)
+            yield BagMessage(topic, ty, log, self.decode(topic, ty, data))
 
-    def _decoder(self, topic: str, type_name: str, deserialize: Any) -> Any:
+    def decode(self, topic: str, type_name: str, data: bytes) -> Any:
+        """One message of ``topic`` (as stored) from its CDR bytes; BagError when they do not decode."""
+        dec = self._decoders.get(topic)
+        if dec is None:
+            dec = self._decoders[topic] = self._decoder(topic, type_name)
+        try:
+            return dec(data)
+        except Exception as exc:  # noqa: BLE001 - any decoder failure is bad data in the bag
+            raise BagError(f"{self.path}: cannot decode a {type_name} message on {topic} "
+                           f"({type(exc).__name__}: {exc})") from None
+
+    def _decoder(self, topic: str, type_name: str) -> Any:
+        """The installed ROS 2 class where there is one, else the schema stored in the bag
+        (``mcap_ros2``): a plain install without rclpy reads every bag that carries its schemas."""
         try:
             cls = message_class(type_name)
-            return lambda data: deserialize(data, cls)
-        except SchemaError:
+            from rclpy.serialization import deserialize_message
+
+            return lambda data: deserialize_message(data, cls)
+        except (SchemaError, ImportError):
             pass
         from mcap_ros2.decoder import DecoderFactory
 

@@ -19,8 +19,7 @@ import numpy as np
 
 from tire_start_ros.bags import cdr
 from tire_start_ros.bags.reader import BagReader, relative_topic, sample_time_ns
-from tire_start_ros.bags.samples import SAMPLE_TOPICS, output_cdr
-from tire_start_ros.bags.schemas import message_class
+from tire_start_ros.bags.samples import SAMPLE_TOPICS, OutputSchedule, sample_cdr, tire_cdr
 from tire_start_ros.bags.topics import INPUT_TOPICS, OUTPUT_TOPICS, message_value
 from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.model.realtime import RealtimeSuspension
@@ -67,7 +66,7 @@ def replay(
     if "wheel/force" not in inputs:
         raise ValueError(f"{bag}: no wheel/force topic to integrate (topics: {', '.join(present) or 'none'})")
     model = RealtimeSuspension(values)
-    decimation = int(model.values["output_decimation"])
+    schedule = OutputSchedule(int(model.values["output_decimation"]), float(model.values["tire_state_rate"]))
     handlers: dict[str, Callable[[float], bool]] = {
         "ambient/temperature": model.on_ambient_temperature,
         "vehicle/speed": model.on_speed,
@@ -93,7 +92,7 @@ def replay(
             if progress is not None and done % 10_000 == 0:
                 progress(done, total)
             writer.write(name, data, log_ns)
-            value, stamp = _decode(name, type_name, data, log_ns)
+            value, stamp = _decode(reader, topic, name, type_name, data, log_ns)
             if name != "wheel/force":
                 handlers[name](value)
                 continue
@@ -103,9 +102,12 @@ def replay(
             t_first = stamp if t_first is None else t_first
             t_last = stamp
             k = counts[name] - 1
-            if k % decimation == 0:
-                writer.write_many(output_cdr(sample, frame_id), stamp)
+            publish_sample, publish_tire = schedule(stamp)
+            if publish_sample:
+                writer.write_many(sample_cdr(sample, frame_id), stamp)
                 n_out += 1
+            if publish_tire:
+                writer.write_many(tire_cdr(sample, frame_id), stamp)
             if k % every == 0:
                 trace["t"].append(stamp * 1e-9)
                 trace["x1"].append(sample.x1)
@@ -117,15 +119,17 @@ def replay(
                         list(reader.warnings), trace)
 
 
-def _decode(topic: str, type_name: str, data: bytes, log_ns: int) -> tuple[float, int]:
-    """(value, sample time): header.stamp where the type has one, else the log time (§2)."""
+def _decode(reader: BagReader, stored: str, topic: str, type_name: str, data: bytes,
+            log_ns: int) -> tuple[float, int]:
+    """(value, sample time): header.stamp where the type has one, else the log time (§2).
+
+    Anything but the contract's plain little-endian layout goes through the reader's decoder
+    (rclpy where installed, else the bag's schema), so a ROS-free install replays it too."""
     fast = cdr.decode_value(type_name, data)
     if fast is not None:
         value, stamp = fast
         return value, log_ns if stamp is None else stamp
-    from rclpy.serialization import deserialize_message
-
-    msg = deserialize_message(data, message_class(type_name))
+    msg = reader.decode(stored, type_name, data)
     return message_value(topic, msg), sample_time_ns(msg, log_ns)
 
 

@@ -3,6 +3,8 @@
 The ``ros2msg`` schema text is built as rosbag2 Jazzy does it: the root type's ``.msg`` file, then
 each dependency once, in order of first use, after a line of 80 ``=`` and ``MSG: pkg/Type``.
 The RIHS01 hash comes from the installed ``<Type>.json`` type description (empty when missing).
+Without ROS installed (a plain ``pip install``), the contract's types come from the copy in
+:mod:`tire_start_ros.bags.msg_definitions`, so the bag is the same either way.
 """
 
 from __future__ import annotations
@@ -85,7 +87,13 @@ def msg_text(type_name: str) -> str:
     pkg, name = split_type(type_name)
     p = _interface_file(pkg, name, ".msg")
     if p is None:
-        raise SchemaError(f"no {pkg}/msg/{name}.msg found in the installed share directories")
+        # A plain install (no ROS share directories): the copy bundled for the contract's types.
+        from tire_start_ros.bags.msg_definitions import MSG_TEXTS
+
+        text = MSG_TEXTS.get(f"{pkg}/{name}")
+        if text is None:
+            raise SchemaError(f"no {pkg}/msg/{name}.msg found in the installed share directories")
+        return text
     return p.read_text(encoding="utf-8")
 
 
@@ -138,7 +146,9 @@ def type_hash(type_name: str) -> str:
     pkg, name = split_type(type_name)
     p = _interface_file(pkg, name, ".json")
     if p is None:
-        return ""
+        from tire_start_ros.bags.msg_definitions import TYPE_HASHES
+
+        return TYPE_HASHES.get(f"{pkg}/msg/{name}", "")
     try:
         doc = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, ValueError):

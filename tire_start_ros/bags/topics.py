@@ -16,6 +16,7 @@ WRENCH = "geometry_msgs/msg/WrenchStamped"
 TEMPERATURE = "sensor_msgs/msg/Temperature"
 PRESSURE = "sensor_msgs/msg/FluidPressure"
 DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
+JOINT_STATE = "sensor_msgs/msg/JointState"
 
 INPUT_TOPICS: dict[str, str] = {
     "wheel/force": WRENCH,
@@ -29,6 +30,7 @@ OUTPUT_TOPICS: dict[str, str] = {
     "suspension/x2": FLOAT64,
     "suspension/tire_wrench": WRENCH,
     "suspension/strut_wrench": WRENCH,
+    "suspension/state": JOINT_STATE,  # stamped x1, x2, velocities, tire and strut force per sample
     "tire/temperature": TEMPERATURE,
     "tire/pressure": PRESSURE,
     "tire/stiffness": FLOAT64,
@@ -42,8 +44,9 @@ MEASURED_TOPICS: dict[str, str] = {
     "measured/tire_pressure": PRESSURE,
 }
 TOPIC_TYPES: dict[str, str] = {**INPUT_TOPICS, **OUTPUT_TOPICS, **MEASURED_TOPICS}
-# Topics that carry one float (everything but /diagnostics).
-VALUE_TOPICS: tuple[str, ...] = tuple(t for t, ty in TOPIC_TYPES.items() if ty != DIAGNOSTICS)
+# Topics that carry one float (everything but /diagnostics and suspension/state).
+VALUE_TOPICS: tuple[str, ...] = tuple(t for t, ty in TOPIC_TYPES.items()
+                                      if ty not in (DIAGNOSTICS, JOINT_STATE))
 
 
 def qualify(topic: str) -> str:
@@ -67,8 +70,8 @@ def _stamp(msg: Any, stamp_ns: int) -> None:
 def make_message(topic: str, value: float, stamp_ns: int, frame_id: str = "") -> Any:
     """The message for one float sample on a contract topic; header.stamp = stamp_ns if it has one."""
     type_name = topic_type(topic)
-    if type_name == DIAGNOSTICS:
-        raise ValueError(f"{topic}: a DiagnosticArray does not carry one value")
+    if type_name in (DIAGNOSTICS, JOINT_STATE):
+        raise ValueError(f"{topic}: a {type_name.rsplit('/', 1)[-1]} does not carry one value")
     msg = message_class(type_name)()
     value = float(value)
     if type_name == FLOAT64:

@@ -181,7 +181,8 @@ def load_group(g: _Group) -> tuple[list[float], dict[str, list[float]]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tire_start_ros.bags.topics import make_message, qualify, topic_type
+    from tire_start_ros.bags.cdr import encode_value  # the CDR without rclpy: a plain install imports too
+    from tire_start_ros.bags.topics import qualify, topic_type
     from tire_start_ros.bags.writer import BagWriteError, BagWriter
 
     groups = _groups(args)
@@ -213,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
             for topic in seen:
                 w.add_topic(topic, topic_type(topic))
             for n, topic, v in events:
-                w.write(topic, make_message(topic, v, n), n)
+                w.write(topic, encode_value(topic_type(topic), v, n), n)
             counts = w.counts
     except BagWriteError as exc:
         raise UserError(str(exc)) from None

@@ -1,9 +1,11 @@
 """``tire-start monitor``: a live terminal view of a running suspension_node (rich).
 
 Shows the current x1, x2, tire and strut forces, tire temperature, gauge pressure, c1 and k1,
-the message rates, a sparkline of x1 and x2, and the WARN/ERROR lines of /diagnostics. Exits on
-``q`` (when stdin is a terminal) or Ctrl-C, or after ``--duration`` seconds. When stdout is not a
-terminal it prints one plain-text frame on exit (``--json``: one JSON document instead).
+the message rates, a sparkline of x1 and x2 with its scale, and the statuses of the node's
+/diagnostics (only nodes in ``--namespace``: four corners share /diagnostics). Says plainly which
+topics nothing was received on, and for how long. Exits on ``q`` (when stdin is a terminal) or
+Ctrl-C, or after ``--duration`` seconds. When stdout is not a terminal it prints one plain-text
+frame on exit (``--json``: one JSON document instead).
 
 Subscriptions use best-effort QoS, which matches reliable and best-effort publishers alike.
 """
@@ -18,12 +20,21 @@ import time
 from collections import deque
 from typing import Any
 
-from tire_start_ros.cli.common import UserError, print_json
+from tire_start_ros.cli.common import UserError, print_json, require_ros
 
 SPARK = "▁▂▃▄▅▆▇█"
 WINDOW_S = 2.0  # message rates over the last WINDOW_S seconds
 SPARK_WIDTH = 60
 SPARK_PERIOD_S = 0.05  # one sparkline column per 50 ms
+STALE_S = 1.0  # a value older than this is shown with its age
+# Below this span a sparkline is drawn flat instead of stretched to full height (a drift of 1e-11 m
+# would otherwise fill it). Assumption: 1 µm, finer than a suspension travel sensor resolves and far
+# above the model's rounding noise at rest.
+SPARK_RESOLUTION = {"x1": 1e-6, "x2": 1e-6}
+SPARK_UNIT = {"x1": "m", "x2": "m"}
+LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
+NODE_NAME = "suspension_node"
+GRAPH_LOOK_S = (0.5, 5.0)  # how often to look the node's (remapped) topic names up: until found, then
 
 FIELDS = (  # (key, topic, label, unit)
     ("x1", "suspension/x1", "x1 wheel", "m"),
@@ -36,6 +47,7 @@ FIELDS = (  # (key, topic, label, unit)
     ("k1", "tire/damping", "k1 tire damping", "N*s/m"),
 )
 RATE_TOPICS = ("wheel/force", "ambient/temperature", "suspension/x1", "tire/temperature")
+DIAGNOSTICS = "/diagnostics"
 
 
 def register(subparsers: Any) -> None:
@@ -46,39 +58,109 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="exit after S seconds (default: run until q or Ctrl-C)")
     parser.add_argument("--namespace", default="", metavar="NS",
-                        help="namespace the node runs in (default: none)")
+                        help="namespace the node runs in, e.g. /front_left (default: none); "
+                        "/diagnostics is shown for nodes in this namespace only")
     parser.add_argument("--json", action="store_true",
                         help="on exit, print the last values as one JSON document")
     parser.set_defaults(func=run)
 
 
-def sparkline(values: list[float]) -> str:
+def normalize_namespace(ns: str) -> str:
+    """``front_left``, ``/front_left/`` → ``/front_left``; the root namespace → ``""``."""
+    inner = ns.strip().strip("/")
+    return "/" + inner if inner else ""
+
+
+def topic_name(ns: str, name: str) -> str:
+    """A relative topic name resolved in the namespace, as the node resolves it."""
+    if name.startswith("/"):
+        return name
+    return normalize_namespace(ns) + "/" + name
+
+
+def sparkline(values: list[float], resolution: float = 0.0) -> str:
+    """One block per value, scaled to the values' range; a span below ``resolution`` is drawn flat."""
     if not values:
         return ""
     lo, hi = min(values), max(values)
     if not (math.isfinite(lo) and math.isfinite(hi)):
         return "?" * len(values)
     span = hi - lo
-    if span <= 0:
+    if span <= 0 or span < resolution:
         return SPARK[0] * len(values)
     return "".join(SPARK[min(len(SPARK) - 1, int((v - lo) / span * len(SPARK)))] for v in values)
 
 
-class MonitorState:
-    """What the monitor knows: last values, arrival times (rates), sparkline history, diagnostics."""
+def spark_scale(values: list[float], resolution: float = 0.0) -> dict[str, Any] | None:
+    """The range a sparkline is drawn over (None without values or with a non-finite one)."""
+    if not values or not all(math.isfinite(v) for v in values):
+        return None
+    lo, hi = min(values), max(values)
+    return {"min": lo, "max": hi, "span": hi - lo, "resolution": resolution,
+            "flat": hi - lo <= 0 or hi - lo < resolution}
 
-    def __init__(self) -> None:
+
+def scale_text(scale: dict[str, Any] | None, unit: str) -> str:
+    if scale is None:
+        return "(no data)"
+    if scale["flat"]:
+        mid = (scale["min"] + scale["max"]) / 2
+        return (f"flat at {mid:.6g} {unit} (span {scale['span']:.2g} {unit} < resolution "
+                f"{scale['resolution']:g} {unit})")
+    return f"{scale['min']:.6g} .. {scale['max']:.6g} {unit}, span {scale['span']:.3g} {unit}"
+
+
+def remapped_topics(topics: dict[str, str], node_topics: list[str]) -> dict[str, str]:
+    """Where the running node's topics actually are: ``{relative: name}`` for each monitored topic
+    the node does not use under its default name but under exactly one remapped name ending in the
+    relative one (a corner's ``ambient/temperature`` remapped to ``/ambient/temperature``)."""
+    out = {}
+    for rel, current in topics.items():
+        if current in node_topics or rel.startswith("/"):
+            continue
+        candidates = [n for n in node_topics if n.endswith("/" + rel)]
+        if len(candidates) == 1:
+            out[rel] = candidates[0]
+    return out
+
+
+def _node_of(status: Any) -> str:
+    """The fully qualified node name of a diagnostic status (hardware_id, else the name's prefix)."""
+    hw = str(status.hardware_id)
+    if not hw:
+        hw = str(status.name).split(":", 1)[0]
+    return hw if hw.startswith("/") else "/" + hw
+
+
+def _namespace_of(node: str) -> str:
+    return node.rsplit("/", 1)[0]
+
+
+class MonitorState:
+    """What the monitor knows: last values, arrivals (rates, counts, ages), sparklines, diagnostics."""
+
+    def __init__(self, namespace: str = "") -> None:
+        self.namespace = normalize_namespace(namespace)
+        self.started = time.monotonic()
         self.values: dict[str, float] = {}
-        self.arrivals: dict[str, deque] = {t: deque() for t in {*RATE_TOPICS, *(f[1] for f in FIELDS)}}
+        relative = (*RATE_TOPICS, *(f[1] for f in FIELDS))
+        self.topics = {t: topic_name(self.namespace, t) for t in dict.fromkeys(relative)}
+        self.topics[DIAGNOSTICS] = DIAGNOSTICS
+        self.arrivals: dict[str, deque] = {t: deque() for t in self.topics}
+        self.counts: dict[str, int] = dict.fromkeys(self.topics, 0)
+        self.last_rx: dict[str, float | None] = dict.fromkeys(self.topics, None)
         self.spark: dict[str, deque] = {"x1": deque(maxlen=SPARK_WIDTH), "x2": deque(maxlen=SPARK_WIDTH)}
         self._spark_t = 0.0
-        self.warnings: list[str] = []
+        self.statuses: dict[str, tuple[int, str, str]] = {}  # name -> (level, message, node)
+        self.other_nodes: set[str] = set()  # /diagnostics senders outside the namespace
         self.diag_time: float | None = None
 
     def arrived(self, topic: str) -> None:
         q = self.arrivals[topic]
         now = time.monotonic()
         q.append(now)
+        self.counts[topic] += 1
+        self.last_rx[topic] = now
         while q and now - q[0] > WINDOW_S:
             q.popleft()
 
@@ -95,6 +177,13 @@ class MonitorState:
                 if k in self.values:
                     self.spark[k].append(self.values[k])
 
+    def elapsed(self) -> float:
+        return time.monotonic() - self.started
+
+    def age(self, topic: str) -> float | None:
+        last = self.last_rx[topic]
+        return None if last is None else time.monotonic() - last
+
     def rates(self) -> dict[str, float]:
         now = time.monotonic()
         out = {}
@@ -105,27 +194,86 @@ class MonitorState:
         return out
 
     def diagnostics(self, msg: Any) -> None:
-        self.diag_time = time.monotonic()
-        self.warnings = [f"{s.name}: {s.message}" for s in msg.status if s.level[0] >= 1]
+        """Keep the statuses of nodes in the monitored namespace; note the other senders."""
+        self.arrived(DIAGNOSTICS)
+        for s in msg.status:
+            node = _node_of(s)
+            if _namespace_of(node) != self.namespace:
+                self.other_nodes.add(node)
+                continue
+            self.diag_time = time.monotonic()
+            self.statuses[str(s.name)] = (s.level[0] if isinstance(s.level, bytes) else int(s.level),
+                                          str(s.message), node)
+
+    @property
+    def warnings(self) -> list[str]:
+        return [f"{name}: {msg}" for name, (level, msg, _) in sorted(self.statuses.items()) if level >= 1]
+
+    def never_received(self) -> list[str]:
+        """Fully qualified names of the topics nothing has arrived on."""
+        return [self.topics[t] for t, n in self.counts.items() if n == 0]
+
+    def silence_lines(self) -> list[str]:
+        """What was not received, said plainly (empty when every topic delivered something)."""
+        missing = self.never_received()
+        if not missing:
+            return []
+        elapsed = self.elapsed()
+        if len(missing) == len(self.topics):
+            where = f"namespace {self.namespace}" if self.namespace else "the root namespace"
+            domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            return [f"NOTHING RECEIVED in {elapsed:.1f} s on any of the {len(missing)} topics "
+                    f"({', '.join(missing)}): is suspension_node running in {where}, "
+                    f"ROS_DOMAIN_ID {domain}?"]
+        return [f"nothing received in {elapsed:.1f} s on: {', '.join(missing)}"]
+
+    def diagnostics_lines(self) -> list[str]:
+        if self.statuses:
+            return [f"{LEVELS.get(level, level)!s:5s} {name}: {msg}"
+                    for name, (level, msg, _) in sorted(self.statuses.items())]
+        where = self.namespace or "the root namespace"
+        if self.other_nodes:
+            return [f"diagnostics: none from nodes in {where} in {self.elapsed():.1f} s "
+                    f"(received from {', '.join(sorted(self.other_nodes))}; --namespace?)"]
+        return [f"diagnostics: nothing received on {DIAGNOSTICS} in {self.elapsed():.1f} s"]
+
+    def value_text(self, key: str, topic: str, unit: str) -> str:
+        v = self.values.get(key)
+        if v is None:
+            return "not received"
+        age = self.age(topic)
+        stale = f" (last {age:.1f} s ago)" if age is not None and age > STALE_S else ""
+        return f"{v:.6g} {unit}{stale}"
+
+    def scales(self) -> dict[str, dict[str, Any] | None]:
+        return {k: spark_scale(list(v), SPARK_RESOLUTION[k]) for k, v in self.spark.items()}
 
     def snapshot(self) -> dict[str, Any]:
-        return {"values": dict(self.values), "rates_hz": self.rates(),
-                "sparkline": {k: sparkline(list(v)) for k, v in self.spark.items()},
-                "warnings": list(self.warnings)}
+        scales = self.scales()
+        return {"namespace": self.namespace, "elapsed_s": self.elapsed(), "values": dict(self.values),
+                "rates_hz": self.rates(), "received": dict(self.counts), "topics": dict(self.topics),
+                "never_received": self.never_received(),
+                "sparkline": {k: sparkline(list(v), SPARK_RESOLUTION[k]) for k, v in self.spark.items()},
+                "sparkline_scale": {k: None if s is None else {**s, "unit": SPARK_UNIT[k]}
+                                    for k, s in scales.items()},
+                "diagnostics": [{"name": n, "level": LEVELS.get(lv, str(lv)), "message": m, "node": node}
+                                for n, (lv, m, node) in sorted(self.statuses.items())],
+                "diagnostics_from_other_namespaces": sorted(self.other_nodes),
+                "warnings": self.warnings}
 
 
 def plain_frame(state: MonitorState) -> str:
-    lines = ["tire-start monitor"]
-    for key, _, label, unit in FIELDS:
-        v = state.values.get(key)
-        lines.append(f"{label:24s} {key:18s} {'-' if v is None else f'{v:.6g}'} {unit}")
-    for t, r in sorted(state.rates().items()):
-        if t in RATE_TOPICS:
-            lines.append(f"rate {t:30s} {r:8.1f} Hz")
-    for k, v in state.spark.items():
-        lines.append(f"{k} {sparkline(list(v))}")
-    lines += [f"WARN {w}" for w in state.warnings] or ["diagnostics: no warnings"
-                                                       if state.diag_time else "diagnostics: none yet"]
+    lines = [f"tire-start monitor: {state.namespace or 'root namespace'}, {state.elapsed():.1f} s"]
+    lines += state.silence_lines()
+    for key, topic, label, unit in FIELDS:
+        lines.append(f"{label:24s} {key:18s} {state.value_text(key, topic, unit)}")
+    rates = state.rates()
+    for t in RATE_TOPICS:
+        lines.append(f"rate {state.topics[t]:36s} {rates[t]:8.1f} Hz")
+    for k, scale in state.scales().items():
+        lines.append(f"{k} {sparkline(list(state.spark[k]), SPARK_RESOLUTION[k])} "
+                     f"{scale_text(scale, SPARK_UNIT[k])}")
+    lines += state.diagnostics_lines()
     return "\n".join(lines)
 
 
@@ -135,27 +283,30 @@ def rich_frame(state: MonitorState) -> Any:
     from rich.table import Table
     from rich.text import Text
 
-    table = Table(title="suspension_node", expand=False)
+    parts: list[Any] = [Text(line, style="bold red") for line in state.silence_lines()]
+    table = Table(title=f"suspension_node {state.namespace}".rstrip(), expand=False)
     table.add_column("quantity")
     table.add_column("value", justify="right")
-    table.add_column("unit")
-    for key, _, label, unit in FIELDS:
-        v = state.values.get(key)
-        table.add_row(label, "-" if v is None else f"{v:.6g}", unit)
+    for key, topic, label, unit in FIELDS:
+        text = state.value_text(key, topic, unit)
+        table.add_row(label, Text(text, style="dim" if key not in state.values else ""))
     rates = Table(title="rates (Hz)")
     rates.add_column("topic")
     rates.add_column("Hz", justify="right")
     r = state.rates()
     for t in RATE_TOPICS:
-        rates.add_row(t, f"{r.get(t, 0.0):.1f}")
+        rates.add_row(state.topics[t], f"{r.get(t, 0.0):.1f}")
     spark = Text()
-    for k, v in state.spark.items():
+    for k, scale in state.scales().items():
         spark.append(f"{k} ", style="bold")
-        spark.append(sparkline(list(v)) + "\n", style="cyan")
-    warn = Text("\n".join(state.warnings) or ("no warnings" if state.diag_time else "no /diagnostics yet"),
-                style="yellow" if state.warnings else "green")
-    return Group(table, rates, Panel(spark, title="x1, x2 (last 3 s)"), Panel(warn, title="diagnostics"),
-                 Text("q or Ctrl-C to quit", style="dim"))
+        spark.append(sparkline(list(state.spark[k]), SPARK_RESOLUTION[k]), style="cyan")
+        spark.append(f"  {scale_text(scale, SPARK_UNIT[k])}\n")
+    worst = max((lv for lv, _, _ in state.statuses.values()), default=None)
+    style = "red" if worst is None or worst >= 2 else "yellow" if worst == 1 else "green"
+    warn = Text("\n".join(state.diagnostics_lines()), style=style)
+    parts += [table, rates, Panel(spark, title=f"x1, x2 (last {SPARK_WIDTH * SPARK_PERIOD_S:g} s)"),
+              Panel(warn, title="diagnostics"), Text("q or Ctrl-C to quit", style="dim")]
+    return Group(*parts)
 
 
 class _Keys:
@@ -185,13 +336,8 @@ class _Keys:
             termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
 
 
-def _topic(ns: str, name: str) -> str:
-    if name.startswith("/") or not ns:
-        return name
-    return "/" + ns.strip("/") + "/" + name
-
-
 def run(args: Any) -> int:
+    require_ros()  # a plain install (no [ros] extra): one line naming what to install
     try:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
@@ -206,26 +352,46 @@ def run(args: Any) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise UserError("--duration must be positive")
-    state = MonitorState()
+    ns = normalize_namespace(args.namespace)
+    if any(not part.isidentifier() for part in ns.split("/")[1:]):
+        raise UserError(f"--namespace {args.namespace!r}: not a ROS namespace (e.g. /front_left)")
+    state = MonitorState(ns)
     # Ctrl-C stays a KeyboardInterrupt in this loop (spin_once returns every 50 ms)
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"tire_start_monitor_{os.getpid()}")
     qos = qos_profile_sensor_data
-    ns = args.namespace
     extract = {Float64: lambda m: m.data, WrenchStamped: lambda m: m.wrench.force.z,
                Temperature: lambda m: m.temperature, FluidPressure: lambda m: m.fluid_pressure}
     types = {"suspension/x1": Float64, "suspension/x2": Float64, "suspension/tire_wrench": WrenchStamped,
              "suspension/strut_wrench": WrenchStamped, "tire/temperature": Temperature,
              "tire/pressure": FluidPressure, "tire/stiffness": Float64, "tire/damping": Float64}
-    for key, topic, _, _ in FIELDS:
-        get = extract[types[topic]]
-        node.create_subscription(types[topic], _topic(ns, topic),
-                                 lambda m, k=key, t=topic, g=get: state.value(k, t, g(m)), qos)
-    node.create_subscription(WrenchStamped, _topic(ns, "wheel/force"),
-                             lambda m: state.arrived("wheel/force"), qos)
-    node.create_subscription(Temperature, _topic(ns, "ambient/temperature"),
-                             lambda m: state.arrived("ambient/temperature"), qos)
-    node.create_subscription(DiagnosticArray, "/diagnostics", state.diagnostics, 10)
+    callbacks: dict[str, tuple[Any, Any]] = {
+        topic: (types[topic], lambda m, k=key, t=topic, g=extract[types[topic]]: state.value(k, t, g(m)))
+        for key, topic, _, _ in FIELDS}
+    callbacks["wheel/force"] = (WrenchStamped, lambda m: state.arrived("wheel/force"))
+    callbacks["ambient/temperature"] = (Temperature, lambda m: state.arrived("ambient/temperature"))
+    subs = {t: node.create_subscription(cls, state.topics[t], cb, qos) for t, (cls, cb) in callbacks.items()}
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS, state.diagnostics, 10)
+
+    retired: list[Any] = []
+
+    def follow_remaps() -> bool:
+        """Subscribe where the node really has its topics (remaps); True once the node was found."""
+        try:
+            names = [n for get in (node.get_subscriber_names_and_types_by_node,
+                                   node.get_publisher_names_and_types_by_node)
+                     for n, _ in get(NODE_NAME, ns or "/")]
+        except RuntimeError:  # NodeNameNonExistentError: the node is not (yet) in the graph
+            return False
+        for rel, name in remapped_topics({t: state.topics[t] for t in subs}, names).items():
+            # The old subscription is kept, not destroyed: the executor may hold it in its ready
+            # list, and taking from a destroyed handle raises inside spin_once (seen under load).
+            # Nothing publishes under the old name, so it costs nothing.
+            retired.append(subs[rel])
+            state.topics[rel] = name
+            cls, cb = callbacks[rel]
+            subs[rel] = node.create_subscription(cls, name, cb, qos)
+        return True
     executor = SingleThreadedExecutor()
     executor.add_node(node)
 
@@ -240,7 +406,11 @@ def run(args: Any) -> int:
             live = Live(rich_frame(state), refresh_per_second=8, screen=False)
             live.start()
         last_draw = 0.0
+        found, last_look = False, 0.0
         while end is None or time.monotonic() < end:
+            if time.monotonic() - last_look > GRAPH_LOOK_S[found]:
+                last_look = time.monotonic()
+                found = follow_remaps()
             executor.spin_once(timeout_sec=0.05)
             state.tick()
             if keys.quit_pressed():

@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from tire_start_ros.cli.common import RosSession, UserError, print_json
+from tire_start_ros.cli.common import RosSession, UserError, print_json, require_ros
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,6 +42,7 @@ def _positive(name: str, v: float) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    require_ros()  # before reading the bag: a plain install says at once what it lacks
     _positive("rate", args.rate)
     _positive("clock-rate", args.clock_rate)
     if not (args.delay >= 0 and math.isfinite(args.delay)):

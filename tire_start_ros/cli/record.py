@@ -8,7 +8,7 @@ import os
 import sys
 import time
 
-from tire_start_ros.cli.common import RosSession, UserError, print_json
+from tire_start_ros.cli.common import RosSession, UserError, print_json, require_ros
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +21,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "leaves a readable bag.")
     p.add_argument("bag", help="bag directory to create")
     p.add_argument("topics", nargs="+", metavar="TOPIC", help="topics to record (relative names "
-                   "are resolved in the root namespace)")
+                   "are resolved in --namespace, default the root namespace)")
+    p.add_argument("--namespace", default="", metavar="NS",
+                   help="resolve relative topic names in NS, e.g. /front_left: `record BAG "
+                   "--namespace /front_left suspension/x1 /ambient/temperature` records one corner")
     p.add_argument("--compression", choices=("zstd", "none"), default="zstd",
                    help="MCAP chunk compression (default zstd)")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
@@ -29,6 +32,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="close a chunk at least every S seconds (default 1)")
     p.add_argument("--json", action="store_true", help="print the counts as JSON on exit")
     p.set_defaults(func=run)
+
+
+def _resolve(namespace: str, topic: str) -> str:
+    """A topic name as a node in ``namespace`` resolves it (absolute names stay as they are)."""
+    from tire_start_ros.bags.topics import qualify
+
+    if topic.startswith("/"):
+        return qualify(topic)
+    ns = namespace.strip().strip("/")
+    return qualify(f"{ns}/{topic}" if ns else topic)
 
 
 def _qos_for(publishers: list) -> object:
@@ -75,14 +88,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--duration must be a positive number of seconds, got {args.duration}")
     if os.path.exists(args.bag):
         raise UserError(f"{args.bag} already exists; choose a new bag path")
+    require_ros()  # a plain install (no [ros] extra): one line naming what to install
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
     from tire_start_ros.bags.schemas import SchemaError, message_class
-    from tire_start_ros.bags.topics import qualify
     from tire_start_ros.bags.writer import BagWriteError, BagWriter
 
-    wanted = [qualify(t) for t in args.topics]
+    wanted = list(dict.fromkeys(_resolve(args.namespace, t) for t in args.topics))
     session = RosSession()
     context, stop = session.context, session.stop
     writer = None
@@ -92,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         writer = BagWriter(args.bag, compression=args.compression, chunk_interval_s=args.chunk_interval)
+        # Ready: signals are handled from here on (a script may wait for this line before stopping us).
+        print(f"tire-start record: recording to {args.bag}: {', '.join(wanted)} (Ctrl-C or SIGTERM stops)",
+              file=sys.stderr, flush=True)
         subs = {}
         pending = list(wanted)
         t_end = None if args.duration is None else time.monotonic() + args.duration

@@ -15,6 +15,9 @@ NODE_PARAMETERS = [
     ParamSpec("max_input_gap", 0.5, "s", "a wheel-force gap longer than this is counted and logged "
               "(the state is still advanced exactly across it)", 0.0, 3600.0, True, group="node"),
     ParamSpec("output_decimation", 1, "-", "publish every n-th sample", 1, 1_000_000, group="node"),
+    ParamSpec("tire_state_rate", 10.0, "Hz", "rate (in stamp time) of the tire-state topics "
+              "tire/temperature, pressure, stiffness, damping; 0 = with every published sample",
+              0.0, 1e6, group="node"),
     ParamSpec("record", "", "path", "a bag path: record every input and output topic there "
               "(empty: no recording)", group="node"),
     # ROS transport settings of suspension_node (read-only once the node runs, except stale_timeout

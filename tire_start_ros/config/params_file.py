@@ -1,6 +1,11 @@
 """Read ROS 2 parameter files (``node: ros__parameters: {...}``) for the command-line tools.
 
-The same YAML file serves ``--ros-args --params-file`` and ``tire-start ... --params``.
+The same YAML file serves ``--ros-args --params-file`` and ``tire-start ... --params``. Which
+sections apply is rclpy's (Jazzy) rule, so a tool reads what the node would get: every section whose
+key matches the node's fully qualified name applies, in file order, a later one overriding an
+earlier one. A key without a leading slash gets one (``suspension_node`` is ``/suspension_node``);
+``/*`` matches one name token and ``/**`` any number (``/**`` matches every node). The node is
+``/suspension_node`` unless the path names another: ``vehicle.yaml:/front_left/suspension_node``.
 """
 
 from __future__ import annotations
@@ -34,7 +39,8 @@ _RosYamlLoader.add_implicit_resolver(
     ),
     list("-+0123456789."),
 )
-PRESETS = ("adverse", "normal", "quanser_rig")
+PRESETS = ("adverse", "normal", "quanser_rig", "vehicle")  # vehicle: four corners, see vehicle.yaml
+DEFAULT_NODE = f"/{NODE_NAME}"
 
 
 def preset_dir() -> Path:
@@ -45,8 +51,21 @@ def preset_dir() -> Path:
     return Path(sys.prefix) / "share" / "tire_start_ros" / "msg_config"
 
 
+def split_node_selector(name_or_path: str | Path) -> tuple[str | Path, str | None]:
+    """``FILE:/ns/node`` → (``FILE``, ``/ns/node``); anything else → (as given, None).
+
+    Only a suffix starting with ``/`` after the last ``:`` is a node, and only when the whole string
+    is not itself an existing file.
+    """
+    text = str(name_or_path)
+    head, sep, tail = text.rpartition(":")
+    if not sep or not head or not tail.startswith("/") or Path(text).is_file():
+        return name_or_path, None
+    return head, tail
+
+
 def resolve_params_path(name_or_path: str | Path) -> Path:
-    """A path as given, or the preset of that name (``adverse``, ``normal``, ``quanser_rig``)."""
+    """A path as given, or the preset of that name (``adverse``, ``normal``, ``quanser_rig``, ``vehicle``)."""
     path = Path(name_or_path)
     if path.is_file():
         return path
@@ -57,35 +76,57 @@ def resolve_params_path(name_or_path: str | Path) -> Path:
     )
 
 
-def parse_params_document(doc: Any, source: str = "<params>") -> dict[str, Any]:
-    """Pick this node's ``ros__parameters`` out of a loaded YAML document and check every value."""
+def _node_pattern(key: str) -> re.Pattern[str]:
+    """rclpy's match of a section key against a fully qualified node name (``/**``, ``/*``)."""
+    key = key if key.startswith("/") else "/" + key
+    parts = re.split(r"(/\*\*|/\*)", key)
+    wild = {"/**": r"(?:/\w+)*", "/*": r"/\w+"}
+    return re.compile("".join(wild.get(p, re.escape(p)) for p in parts))
+
+
+def matching_sections(doc: dict, node: str = DEFAULT_NODE) -> list[str]:
+    """The keys of ``doc`` whose sections apply to ``node``, in file order (later ones win)."""
+    return [k for k in doc if isinstance(k, str) and _node_pattern(k).fullmatch(node)]
+
+
+def parse_params_document(doc: Any, source: str = "<params>", node: str = DEFAULT_NODE) -> dict[str, Any]:
+    """This node's ``ros__parameters`` out of a loaded YAML document, merged as rclpy merges them,
+    with every value checked."""
     if not isinstance(doc, dict):
         raise ParameterError(f"{source}: expected a mapping '{NODE_NAME}: ros__parameters: ...'")
-    section = None
-    for key in (NODE_NAME, f"/{NODE_NAME}", "/**"):
-        if key in doc:
-            section = doc[key]
-            break
-    if section is None:
+    if not node.startswith("/"):
+        raise ParameterError(f"{source}: node {node!r} must be a fully qualified name (/ns/{NODE_NAME})")
+    keys = matching_sections(doc, node)
+    if not keys:
         raise ParameterError(
-            f"{source}: no '{NODE_NAME}' section (found: {', '.join(map(str, doc)) or 'nothing'})"
+            f"{source}: no '{NODE_NAME}' section for node {node} (found: "
+            f"{', '.join(map(str, doc)) or 'nothing'}; a key applies when it matches the node's fully "
+            f"qualified name, e.g. '/**' or '{node}'; name another node as FILE:/ns/{NODE_NAME})"
         )
-    if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
-        raise ParameterError(f"{source}: '{NODE_NAME}' must contain a 'ros__parameters' mapping")
     specs = all_specs()
     values: dict[str, Any] = {}
-    for name, value in section["ros__parameters"].items():
-        if name not in specs:
-            raise ParameterError(f"{source}: unknown parameter {name!r}")
-        try:
-            values[name] = specs[name].check(value)
-        except ParameterError as exc:
-            raise ParameterError(f"{source}: {exc}") from None
+    for key in keys:
+        section = doc[key]
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
+            raise ParameterError(f"{source}: '{key}' must contain a 'ros__parameters' mapping")
+        for name, value in section["ros__parameters"].items():
+            if name not in specs:
+                raise ParameterError(f"{source}: '{key}': unknown parameter {name!r}")
+            try:
+                values[name] = specs[name].check(value)
+            except ParameterError as exc:
+                raise ParameterError(f"{source}: '{key}': {exc}") from None
     return values
 
 
-def load_params_file(name_or_path: str | Path) -> dict[str, Any]:
-    """Load and validate a parameter file or preset; raises :class:`ParameterError` on any problem."""
+def load_params_file(name_or_path: str | Path, node: str | None = None) -> dict[str, Any]:
+    """Load and validate a parameter file or preset; raises :class:`ParameterError` on any problem.
+
+    ``node`` (or a ``FILE:/ns/suspension_node`` suffix) chooses whose sections apply; default
+    ``/suspension_node``, the node as ``ros2 run`` starts it.
+    """
+    name_or_path, selected = split_node_selector(name_or_path)
+    node = node or selected or DEFAULT_NODE
     path = resolve_params_path(name_or_path)
     try:
         doc = yaml.load(path.read_text(encoding="utf-8"), Loader=_RosYamlLoader)
@@ -93,7 +134,7 @@ def load_params_file(name_or_path: str | Path) -> dict[str, Any]:
         raise ParameterError(f"{path}: cannot read ({exc})") from None
     except yaml.YAMLError as exc:
         raise ParameterError(f"{path}: not valid YAML ({exc})".replace("\n", " ")) from None
-    return parse_params_document(doc, str(path))
+    return parse_params_document(doc, str(path), node)
 
 
 def model_params(values: dict[str, Any]) -> QuarterCarParams:

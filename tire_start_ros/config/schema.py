@@ -8,10 +8,30 @@ Other modules register their own groups with :func:`register`.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 from tire_start_ros.model.params import ParameterError
+
+# A number as text: what YAML 1.2 (and ROS's own parameter parser) reads as a number, ASCII only.
+_NUMBER_TEXT = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
+_INTEGER_TEXT = re.compile(r"[-+]?[0-9]+")
+INT64_MAX = 2**63 - 1
+
+
+def number_from_text(text: str) -> int | float | None:
+    """The finite number a string spells (``1.6e6``, ``-5``, ``2500.``), else None.
+
+    ``ros2 param set`` and ``ros2 param load`` read values with PyYAML (YAML 1.1), which makes
+    ``1.6e6`` (no dot, or no exponent sign) a string; this reads it as the number it is.
+    """
+    if _INTEGER_TEXT.fullmatch(text):
+        return int(text)
+    if _NUMBER_TEXT.fullmatch(text):
+        value = float(text)
+        return value if math.isfinite(value) else None
+    return None
 
 
 @dataclass(frozen=True)
@@ -32,9 +52,35 @@ class ParamSpec:
     def kind(self) -> type:
         return type(self.default)
 
+    def coerce(self, value: object) -> object:
+        """The value in this parameter's type where that is exact, else the value unchanged.
+
+        A double parameter takes an integer (``-p soak_hours:=10``) or a string that spells a finite
+        number (``'1.6e6'`` from ``ros2 param set``); an integer parameter takes an integral double
+        or integer text. Anything else is left for :meth:`check` to refuse with its reason.
+        """
+        kind = self.kind
+        if kind not in (int, float) or isinstance(value, bool):
+            return value
+        number = number_from_text(value) if isinstance(value, str) else value
+        if kind is float and isinstance(number, (int, float)):
+            try:
+                return float(number)
+            except OverflowError:  # an integer beyond the doubles: check() refuses it
+                return value
+        if kind is int:
+            if isinstance(number, int):
+                return number
+            if isinstance(number, float) and number.is_integer() and abs(number) <= INT64_MAX:
+                return int(number)
+        return value
+
     def check(self, value: object) -> float | int | bool | str:
         """Return the value converted to this parameter's type, or raise naming the problem."""
         kind = self.kind
+        value = self.coerce(value)
+        if kind is int and isinstance(value, str) and number_from_text(value) is not None:
+            value = number_from_text(value)  # '1.5' for an integer: "expected an integer" below
         if kind is bool:
             if not isinstance(value, bool):
                 raise ParameterError(f"{self.name}: expected true or false, got {value!r}")
@@ -45,8 +91,10 @@ class ParamSpec:
             if self.choices and value not in self.choices:
                 raise ParameterError(f"{self.name}: must be one of {', '.join(self.choices)}, got {value!r}")
             return value
+        unit = "" if self.unit in ("", "-") else f" {self.unit}"  # "-": a pure number
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterError(f"{self.name}: expected a number ({self.unit}), got {value!r}")
+            in_unit = f" ({self.unit})" if unit else ""
+            raise ParameterError(f"{self.name}: expected a number{in_unit}, got {value!r}")
         if kind is int:
             if isinstance(value, float) and not value.is_integer():
                 raise ParameterError(f"{self.name}: expected an integer, got {value!r}")
@@ -57,11 +105,11 @@ class ParamSpec:
                 raise ParameterError(f"{self.name}: must be finite, got {value}")
         if self.minimum is not None:
             if self.exclusive_minimum and value <= self.minimum:
-                raise ParameterError(f"{self.name}: must be > {self.minimum:g} {self.unit}, got {value}")
+                raise ParameterError(f"{self.name}: must be > {self.minimum:g}{unit}, got {value}")
             if value < self.minimum:
-                raise ParameterError(f"{self.name}: must be >= {self.minimum:g} {self.unit}, got {value}")
+                raise ParameterError(f"{self.name}: must be >= {self.minimum:g}{unit}, got {value}")
         if self.maximum is not None and value > self.maximum:
-            raise ParameterError(f"{self.name}: must be <= {self.maximum:g} {self.unit}, got {value}")
+            raise ParameterError(f"{self.name}: must be <= {self.maximum:g}{unit}, got {value}")
         return value
 
 
@@ -124,9 +172,11 @@ register(
     [
         ParamSpec("wheel_mass", 25.0, "kg", "m1: unsprung mass (wheel)", 0.0, None, True),
         ParamSpec("body_mass", 700.0, "kg", "m2: sprung mass per wheel", 0.0, None, True),
-        ParamSpec("tire_stiffness", 1.5e6, "N/m", "c1: tire radial stiffness", 0.0, None, True),
+        ParamSpec("tire_stiffness", 1.5e6, "N/m", "c1: tire radial stiffness; with warmup on, c1 at "
+                  "tire_reference_state (the warm-up law is scaled through it)", 0.0, None, True),
         ParamSpec("suspension_stiffness", 2.2e4, "N/m", "c2: suspension spring", 0.0, None, True),
-        ParamSpec("tire_damping", 10.0, "N*s/m", "k1: tire damping (the seed's kappa1)", 0.0),
+        ParamSpec("tire_damping", 10.0, "N*s/m", "k1: tire damping (the seed's kappa1); with warmup "
+                  "on, k1 at tire_reference_state (the law is scaled through it)", 0.0),
         ParamSpec("suspension_damping", 2.0e3, "N*s/m", "k2: suspension damper (kappa2)", 0.0),
     ]
 )

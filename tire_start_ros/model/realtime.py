@@ -18,8 +18,15 @@ Bad input never raises and never reaches the state; what happened is counted in 
 - ``stamp_repeated``: a force stamp equal to the previous one (dropped);
 - ``stamp_backwards``: a force stamp before the previous one, as when a bag restarts in a loop:
   everything is reset to the initial state and the sample starts a new run;
-- ``gap``: a force stamp more than ``max_input_gap`` after the previous one: the state is advanced
-  across the gap under the held inputs (exact for the zero-order hold) and the gap is counted;
+- ``gap``: a force stamp more than ``max_input_gap`` after the previous one (a dropout while
+  driving): the state is advanced across the gap under the held inputs (exact for the zero-order
+  hold), the tire with the held speed, and the gap is counted;
+- ``stamp_jump``: a force stamp more than the tire's parked cooling time constant τ_parked (about
+  1 h) after the previous one, as when a logger's clock jumps or a new drive starts in the same
+  stream. The car stood in between: body and wheel start again at rest with the held force,
+  road height and actuator force cleared, and the tire has cooled towards the ambient air over
+  the jump (:meth:`TireWarmup.park`; after a few τ it is at ambient, the flat spot set again).
+  A jump of any size is handled; the node never stops on it;
 - ``temperature_out_of_range``: ambient outside -60..+60 °C (a kelvin value, say): dropped;
 - ``speed_out_of_range``: speed below 0 or above 100 m/s: dropped;
 - ``value_out_of_range``: a force above 10 MN or a road height above 10 m in magnitude, which no
@@ -40,10 +47,10 @@ from tire_start_ros.config.schema import all_specs
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.stepper import StateSpaceStepper
 from tire_start_ros.tire.parameters import WarmupParams
-from tire_start_ros.tire.warmup import TireWarmup
+from tire_start_ros.tire.warmup import MAX_DT_S, TireWarmup
 
-COUNTERS = ("non_finite", "stamp_repeated", "stamp_backwards", "gap", "temperature_out_of_range",
-            "speed_out_of_range", "value_out_of_range", "no_temperature")
+COUNTERS = ("non_finite", "stamp_repeated", "stamp_backwards", "gap", "stamp_jump",
+            "temperature_out_of_range", "speed_out_of_range", "value_out_of_range", "no_temperature")
 AMBIENT_RANGE_C = (-60.0, 60.0)
 MAX_SPEED_MPS = 100.0
 MAX_FORCE_N = 1e7
@@ -94,13 +101,18 @@ class RealtimeSuspension:
             if name in specs:
                 merged[name] = specs[name].check(value)
         base = model_params(merged)
-        warm_params = WarmupParams.from_values(merged)
+        # With warm-up on, tire_stiffness and tire_damping are c1, k1 at tire_reference_state: the
+        # laws are scaled through them (README, parameter table), so a set value always matters.
+        warm_params = WarmupParams.from_values(merged).scaled_to(base.c1, base.k1)
         self.values = merged
         self.base = base
         self.warm_params = warm_params
         self.use_warmup = bool(merged["warmup"])
         self.update_period_ns = int(round(float(merged["coefficient_update_period"]) * 1e9))
         self.max_gap_ns = int(round(float(merged["max_input_gap"]) * 1e9))
+        g_parked = warm_params.tire_heat_loss_parked
+        tau_parked = warm_params.tire_heat_capacity / g_parked if g_parked > 0.0 else math.inf
+        self.max_jump_ns = int(min(tau_parked, MAX_DT_S) * 1e9)  # longer: the car stood (stamp_jump)
         if reset or not hasattr(self, "stepper"):
             self.reset()
             return
@@ -192,6 +204,9 @@ class RealtimeSuspension:
             if ambient is not None:
                 self.on_ambient_temperature(ambient)
             last = None
+        if last is not None and stamp_ns - last > self.max_jump_ns:
+            self._restart_after_jump(stamp_ns - last)
+            last = None
         if last is not None:
             gap = stamp_ns - last
             if gap > self.max_gap_ns:
@@ -207,6 +222,23 @@ class RealtimeSuspension:
         return out
 
     # --- internals ----------------------------------------------------------------------------
+
+    def _restart_after_jump(self, jump_ns: int) -> None:
+        """A forward jump past τ_parked: a new run from rest; the tire cooled over the jump."""
+        jump_s = jump_ns * 1e-9
+        ambient, speed, tire = self.ambient_c, self.speed, self.tire
+        self.reset()
+        self.speed = speed
+        text = f"wheel force stamp jumped forward by {jump_s:.6g} s: state restarted at rest"
+        if tire is not None and ambient is not None:
+            tire.park(ambient, jump_s)
+            self.ambient_c, self.tire, self._tire_state = ambient, tire, tire.state
+            self._apply_coefficients()
+            text += (f", tire cooled towards {ambient:g} degC (now {tire.temperature_c:.1f} degC; "
+                     f"cooling time constant {tire.parked_time_constant / 3600:.2g} h)")
+        elif ambient is not None:
+            self.on_ambient_temperature(ambient)
+        self._reject("stamp_jump", text)
 
     def _advance(self, stamp_ns: int, dt: float) -> None:
         self.stepper.advance(dt)

@@ -1,5 +1,6 @@
 """/diagnostics of suspension_node: DiagnosticArray messages built directly (diagnostic_updater has
-no PyPI wheel). Four statuses, all with hardware_id = the node's name:
+no PyPI wheel). Four statuses, named ``<fully qualified node name>: <part>`` with hardware_id = the
+fully qualified node name (``/front_left/suspension_node``), as diagnostic_updater does:
 
 - ``<node>: inputs``: message rate of every input (Hz over the last period), stale inputs (no
   ambient temperature yet, wheel force never seen or silent longer than ``stale_timeout``);

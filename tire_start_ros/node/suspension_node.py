@@ -4,7 +4,9 @@ A thin adapter: every wheel-force sample goes to :class:`RealtimeSuspension.on_f
 ``header.stamp`` (the node clock, which follows ``/clock`` with ``use_sim_time``, when the stamp is
 zero); ambient temperature, speed, road height and actuator force are handed to the model as they
 arrive and are held until the next force sample. The model's output for each accepted sample is
-published on the contract's topics (every ``output_decimation``-th sample). Bad input is the
+published on the contract's topics: x1, x2, the wrenches and ``suspension/state`` every
+``output_decimation``-th sample, the tire state at ``tire_state_rate`` Hz of stamp time, both by
+:class:`~tire_start_ros.bags.samples.OutputSchedule`, as in the replay. Bad input is the
 model's policy (see :mod:`tire_start_ros.model.realtime`): counted, logged with throttling,
 reported in ``/diagnostics``; the node never stops on it.
 
@@ -31,16 +33,16 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
-from sensor_msgs.msg import FluidPressure, Temperature
+from sensor_msgs.msg import FluidPressure, JointState, Temperature
 from std_msgs.msg import Float64
 
-from tire_start_ros.bags.samples import SAMPLE_TOPICS, output_cdr
+from tire_start_ros.bags.samples import SAMPLE_TOPICS, OutputSchedule, sample_cdr, tire_cdr
 from tire_start_ros.bags.topics import INPUT_TOPICS, OUTPUT_TOPICS
 from tire_start_ros.config.params_file import NODE_NAME
 from tire_start_ros.model.params import ParameterError
 from tire_start_ros.model.realtime import COUNTERS, RealtimeSuspension
 from tire_start_ros.node import diagnostics as diag
-from tire_start_ros.node.parameters import declare_all, validate
+from tire_start_ros.node.parameters import coerce_parameters, declare_all, refusal_reason, validate
 from tire_start_ros.node.qos import input_qos, output_qos
 
 INPUTS = ("wheel/force", "ambient/temperature", "vehicle/speed", "road/height", "suspension/actuator_force")
@@ -66,6 +68,7 @@ class SuspensionNode(Node):
         values = declare_all(self)
         self._values = validate(values, {})  # ParameterError: main() reports it and exits
         self.model = RealtimeSuspension(self._values)
+        self._schedule = OutputSchedule(1, 0.0)
         self._apply_settings()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._problem_loggers = {c: self.get_logger().get_child(c) for c in PROBLEMS}
@@ -96,11 +99,10 @@ class SuspensionNode(Node):
         out_qos = output_qos(v["output_reliability"], int(v["output_depth"]))
         out_types = {"std_msgs/msg/Float64": Float64, "geometry_msgs/msg/WrenchStamped": WrenchStamped,
                      "sensor_msgs/msg/Temperature": Temperature,
-                     "sensor_msgs/msg/FluidPressure": FluidPressure}
-        # one publisher per output topic, in the order samples.output_cdr encodes them
+                     "sensor_msgs/msg/FluidPressure": FluidPressure, "sensor_msgs/msg/JointState": JointState}
+        # one publisher per output topic; samples.sample_cdr/tire_cdr name the topic of each payload
         self._pub = {t: self.create_publisher(out_types[OUTPUT_TOPICS[t]], t, out_qos)
                      for t in SAMPLE_TOPICS}
-        self._pub_list = list(self._pub.values())
         self._diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
         types = {"wheel/force": WrenchStamped, "ambient/temperature": Temperature,
                  "vehicle/speed": Float64, "road/height": Float64, "suspension/actuator_force": Float64}
@@ -123,11 +125,11 @@ class SuspensionNode(Node):
                 qos = in_qos if t in INPUTS else (out_qos if t != "diagnostics" else None)
                 self.recorder.add_topic(self._topic_name[t], type_name, qos)
             self.get_logger().info(f"recording to {v['record']}")
-        self._record_names = [self._topic_name[t] for t in SAMPLE_TOPICS]
 
         self._diag_period = float(v["diagnostics_period"])
         self._diag_timer = self.create_timer(self._diag_period, self._on_diagnostics_timer,
                                              clock=self._steady)
+        self.add_pre_set_parameters_callback(self._before_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self.get_logger().info(
@@ -143,10 +145,27 @@ class SuspensionNode(Node):
 
     def _apply_settings(self) -> None:
         self.decimation = int(self._values["output_decimation"])
+        self._schedule.configure(self.decimation, float(self._values["tire_state_rate"]))
         self.stale_timeout = float(self._values["stale_timeout"])
         self.max_lag_ns = int(float(self._values["max_lag"]) * 1e9)
         self.frame_id = str(self._values["frame_id"])
-        self._since_publish = 0
+
+    def _before_set_parameters(self, params: list) -> list:
+        """Each value in its parameter's declared type (1500000 or '1.6e6' for a double)."""
+        return coerce_parameters(params, self.get_logger().info)
+
+    def _apply_descriptor(self, parameter: Any, descriptor: Any = None,
+                          check_read_only: bool = True) -> SetParametersResult:
+        """rclpy's type and range check, refusing with the schema's reason, which names the
+        parameter (rclpy's own says "Wrong parameter type, expected 'Type.DOUBLE' got
+        'Type.STRING'"). The "Wrong parameter type" prefix stays: declare_parameters looks for it."""
+        result = super()._apply_descriptor(parameter, descriptor, check_read_only)
+        if not result.successful and not result.reason.startswith("Trying to set a read-only"):
+            reason = refusal_reason(parameter.name, parameter.value)
+            if reason is not None:
+                wrong_type = result.reason.startswith("Wrong parameter type")
+                result.reason = f"Wrong parameter type: {reason}" if wrong_type else reason
+        return result
 
     def _on_set_parameters(self, params: list) -> SetParametersResult:
         """Refuse impossible values with a reason naming the parameter; nothing changes then."""
@@ -211,11 +230,12 @@ class SuspensionNode(Node):
         self.lag_ns = now - stamp
         self._max_lag_ns = max(self._max_lag_ns, self.lag_ns)
         self._min_lag_ns = min(self._min_lag_ns, self.lag_ns)
-        if self._since_publish == 0:
-            self._publish(out, now)
-        self._since_publish += 1
-        if self._since_publish >= self.decimation:
-            self._since_publish = 0
+        sample, tire = self._schedule(out.stamp_ns)
+        if sample:
+            self._publish(sample_cdr(out, self.frame_id), now)
+            self.published += 1
+        if tire:
+            self._publish(tire_cdr(out, self.frame_id), now)
         self._proc_s += time.perf_counter() - t0
         self._proc_n += 1
         if time.monotonic() - self._last_report >= self._diag_period:
@@ -244,21 +264,23 @@ class SuspensionNode(Node):
 
     # --- outputs ------------------------------------------------------------------------------
 
-    def _publish(self, out: Any, now_ns: int) -> None:
-        """The sample's outputs as CDR (the same bytes replay writes), published and recorded."""
-        encoded = output_cdr(out, self.frame_id)
-        for pub, (_topic, data) in zip(self._pub_list, encoded, strict=True):
-            pub.publish(data)
+    def _publish(self, encoded: list[tuple[str, bytes]], now_ns: int) -> None:
+        """Outputs as CDR (the same bytes replay writes), published and recorded by topic name."""
+        pub, names = self._pub, self._topic_name
+        for topic, data in encoded:
+            pub[topic].publish(data)
         if self.recorder is not None:
-            self.recorder.write_many(
-                [(name, data) for name, (_t, data) in zip(self._record_names, encoded, strict=True)], now_ns)
-        self.published += 1
+            self.recorder.write_many([(names[topic], data) for topic, data in encoded], now_ns)
 
     # --- diagnostics --------------------------------------------------------------------------
 
     def diagnostics(self) -> diag.DiagnosticArray:
-        """The /diagnostics message for the period since the last call."""
-        name = self.get_name()
+        """The /diagnostics message for the period since the last call.
+
+        Status names and hardware_id carry the fully qualified node name (``/front_left/
+        suspension_node: inputs``), as diagnostic_updater does, so corners in namespaces differ.
+        """
+        name = self.get_fully_qualified_name()
         now = time.monotonic()
         period = max(now - self._last_report, 1e-9)
         self._last_report = now

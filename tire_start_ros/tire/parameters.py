@@ -58,6 +58,11 @@ WARMUP_PARAMETERS: list[ParamSpec] = [
     ParamSpec("adverse_tire_pressure", 0.192e6, "Pa",
               "gauge pressure of the adverse preset: 20 % below 0.24 MPa (seed, measured)",
               0.0, 1.0e6, True, group=G),
+    ParamSpec("tire_reference_state", "normal", "-",
+              "the state at which tire_stiffness and tire_damping hold while warmup runs: the "
+              "warm-up laws are scaled to pass through them there (normal: normal_tire_temperature "
+              "and _pressure; adverse: the cold-soaked adverse state)", group=G,
+              choices=("normal", "adverse")),
     ParamSpec("stiffness_pressure_share", 0.7, "1",
               "pneumatic share of c1 at the normal state (MF-Tyre PFZ1 ~ 0.7)", 0.0, 0.99, group=G),
     ParamSpec("damping_pressure_share", 0.2, "1",
@@ -111,6 +116,7 @@ class WarmupParams:
     adverse_tire_damping: float
     adverse_tire_temperature: float
     adverse_tire_pressure: float
+    tire_reference_state: str
     stiffness_pressure_share: float
     damping_pressure_share: float
     speed_dependent_damping: bool
@@ -153,6 +159,27 @@ class WarmupParams:
             self.normal_tire_damping, self.normal_tire_temperature, self.normal_tire_pressure,
             self.adverse_tire_damping, self.adverse_tire_temperature, self.adverse_tire_pressure,
         )  # fmt: skip
+
+    def scaled_to(self, tire_stiffness: float, tire_damping: float) -> WarmupParams:
+        """The laws scaled so they pass through (tire_stiffness, tire_damping) at the reference state.
+
+        Both preset anchors of each law are multiplied by one factor, so the shape (the pneumatic
+        share and the cold stiffening α of (C1)) is kept and only the level moves: the user's c1 and
+        k1 mean what they say at ``tire_reference_state``, and a changed value changes the output.
+        """
+        adverse = self.tire_reference_state == "adverse"
+        c_ref = self.adverse_tire_stiffness if adverse else self.normal_tire_stiffness
+        k_ref = self.adverse_tire_damping if adverse else self.normal_tire_damping
+        c_scale = float(tire_stiffness) / c_ref
+        k_scale = float(tire_damping) / k_ref if k_ref > 0.0 else 1.0
+        if c_scale == 1.0 and k_scale == 1.0:
+            return self
+        return self.replace(
+            normal_tire_stiffness=self.normal_tire_stiffness * c_scale,
+            adverse_tire_stiffness=self.adverse_tire_stiffness * c_scale,
+            normal_tire_damping=self.normal_tire_damping * k_scale,
+            adverse_tire_damping=self.adverse_tire_damping * k_scale,
+        )
 
     def as_dict(self) -> dict[str, float | bool | str]:
         return asdict(self)

@@ -64,7 +64,7 @@ def _check_inputs(ambient_c: object, speed_mps: object, dt: object) -> tuple[flo
     if not 0.0 <= v <= MAX_SPEED_MPS:
         raise ParameterError(f"speed must be in [0, {MAX_SPEED_MPS:g}] m/s, got {speed_mps!r}")
     if not 0.0 <= h <= MAX_DT_S:
-        raise ParameterError(f"dt must be finite and >= 0 s, got {dt!r}")
+        raise ParameterError(f"dt must be finite and in [0, {MAX_DT_S:g}] s, got {dt!r}")
     return a, v, h
 
 
@@ -151,6 +151,24 @@ class TireWarmup:
         tau_parked = p.tire_heat_capacity / p.tire_heat_loss_parked
         warm.reset(warm.temperature_c, 1.0 - math.exp(-soak_s / tau_parked))
         return warm
+
+    @property
+    def parked_time_constant(self) -> float:
+        """τ_parked = C / G_parked (s): how fast a standing tire cools to the air (≈ 1 h calibrated)."""
+        g = self.params.tire_heat_loss_parked
+        return self.params.tire_heat_capacity / g if g > 0.0 else math.inf
+
+    def park(self, ambient_c: float, duration_s: float) -> TireState:
+        """The tire after standing ``duration_s`` in ``ambient_c`` air: cooled (exact exponential
+        at speed 0, any duration) with the flat spot set again as in :meth:`cold_start`.
+
+        What a stamp jump longer than τ_parked means to the node: the car stood in between.
+        """
+        tau = self.parked_time_constant
+        duration = min(max(float(duration_s), 0.0), 1000.0 * tau, MAX_DT_S)  # beyond: exp() is 0
+        self.step(float(ambient_c), 0.0, duration)
+        self.reset(self._temperature, 1.0 - math.exp(-duration / tau))
+        return self.state
 
     def reset(self, temperature_c: float, flat_spot_fraction: float = 0.0, phase: float = 0.0) -> None:
         """Restart from a tire temperature (°C); the flat spot (if any) is in the contact patch."""

@@ -1,0 +1,206 @@
+"""The loader's grid follows real-world stamps (issue 11, D13).
+
+One record (the generator's, no hidden effect, true constants) is written twice: with exact integer
+nanosecond stamps by this project's writer, and with float-second stamps near 1.7e9 s by rosbags (a
+writer this project did not write), the way a real logger stamps: ``sec = int(t)``,
+``nanosec = int((t - sec) * 1e9)``. Each kind of stamp trouble is added to the float-stamp bag; the
+loaded data must give the same baseline fit % (x1, x2) to 0.1 point as the exact bag, and the same
+diagnosis.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rosbags import rosbag2, typesys
+
+from tire_start_ros.analysis import stats, synth
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.analysis.diagnose import (
+    HOLDOUT_FRACTION,
+    MODE_OVERSAMPLING,
+    decimate,
+    diagnose,
+    highest_mode_hz,
+)
+from tire_start_ros.analysis.effects import linear_outputs
+from tire_start_ros.analysis.load import load_bag
+from tire_start_ros.config.params_file import load_model_params
+
+NORMAL = load_model_params("normal")
+# On float stamps the old loader's median-interval grid failed the 0.1-point check at every length
+# tried (x1 fit 98.31 instead of 98.63 % at 10 s, 98.28 / 98.84 at 20 s, 97.71 / 98.82 at 30 s,
+# 95.69 / 98.99 at 150 s and 500 Hz) and named a wrong cause (parameter_mismatch at 10 s, tire_warmup
+# at 20 s and more, instead of none). 20 s keeps the two diagnoses at ~8 s each.
+DURATION, RATE, SEED = 20.0, 200.0, 7
+T0 = 1.7e9 + 0.123  # s, float, like time.time() on a logger
+TS = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
+
+
+def _stamp(t: float) -> tuple[int, int]:
+    sec = int(t)
+    return sec, int((t - sec) * 1e9)
+
+
+def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=(), input_offset: float = 0.0,
+                    seed: int = 0):
+    """``data`` as an MCAP bag written by rosbags, stamped from float seconds near 1.7e9.
+
+    ``jitter``: stamps moved by uniform ±jitter of the interval (the samples stay uniform);
+    ``drop``: sample indices not written (all topics); ``repeat``: indices written twice;
+    ``input_offset``: inputs stamped this many intervals after the outputs (another clock).
+    """
+    rng = np.random.default_rng(seed)
+    types = TS.types
+    header, stamp_t = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    float64, vector3 = types["std_msgs/msg/Float64"], types["geometry_msgs/msg/Vector3"]
+    wrench, wrench_stamped = types["geometry_msgs/msg/Wrench"], types["geometry_msgs/msg/WrenchStamped"]
+    temperature = types["sensor_msgs/msg/Temperature"]
+    dt = data.dt
+    every_1hz, every_10hz = int(round(RATE)), int(round(RATE / 10.0))
+    events = []
+    for k in range(data.n):
+        if k in drop:
+            continue
+        t_out = T0 + k * dt
+        if jitter:
+            t_out += rng.uniform(-jitter, jitter) * dt
+        t_in = t_out + input_offset * dt
+        so, no = _stamp(t_out)
+        si, ni = _stamp(t_in)
+        log_out, log_in = so * 10**9 + no, si * 10**9 + ni
+        force = wrench(vector3(0.0, 0.0, float(data.force[k])), vector3(0.0, 0.0, 0.0))
+        msgs = [
+            ("/road/height", log_in, float64(float(data.road_height[k]))),
+            ("/wheel/force", log_in, wrench_stamped(header(stamp_t(si, ni), ""), force)),
+            ("/measured/x1", log_out, float64(float(data.x1[k]))),
+            ("/measured/x2", log_out, float64(float(data.x2[k]))),
+        ]
+        if k % every_1hz == 0:
+            msgs.append(("/ambient/temperature", log_in,
+                         temperature(header(stamp_t(si, ni), ""), float(data.ambient_c[k]), 0.0)))
+        if k % every_10hz == 0:
+            msgs.append(("/vehicle/speed", log_in, float64(float(data.speed[k]))))
+        for m in msgs * (2 if k in repeat else 1):
+            events.append(m)
+    events.sort(key=lambda e: e[1])  # in log-time order, as a recorder writes
+    with rosbag2.Writer(path, version=9, storage_plugin=rosbag2.StoragePlugin.MCAP) as w:
+        conns = {}
+        for topic, log, msg in events:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=TS)
+            w.write(conns[topic], log, TS.serialize_cdr(msg, msg.__msgtype__))
+    return path
+
+
+def baseline_fit(d: Dataset) -> dict[str, float]:
+    """The diagnosis's baseline fit %: nominal model simulated over the (decimated) record, fit % on the
+    last 30 % (diagnose.py step 2; the same number while the first recalibration does not change the
+    decimation, as at 200 Hz where there is none; test_diagnosis_on_float_stamps checks it)."""
+    q = max(1, int(math.floor(1.0 / d.dt / (MODE_OVERSAMPLING * highest_mode_hz(NORMAL)))))
+    w = decimate(d, q)
+    split = int(round((1.0 - HOLDOUT_FRACTION) * w.n))
+    y = linear_outputs(NORMAL, w.dt, w.inputs)
+    return {o: stats.fit_percent(getattr(w, o)[split:], y[split:, i]) for i, o in enumerate(("x1", "x2"))}
+
+
+@pytest.fixture(scope="module")
+def record() -> Dataset:
+    return synth.generate("none", 0.0, SEED, DURATION, RATE, NORMAL).data
+
+
+@pytest.fixture(scope="module")
+def exact(record, tmp_path_factory) -> Dataset:
+    return load_bag(synth.write_bag(record, tmp_path_factory.mktemp("exact") / "bag"))
+
+
+@pytest.fixture(scope="module")
+def float_stamped(record, tmp_path_factory) -> Dataset:
+    return load_bag(write_float_bag(record, tmp_path_factory.mktemp("float") / "bag"))
+
+
+def _same_fit(d: Dataset, exact: Dataset) -> None:
+    got, want = baseline_fit(d), baseline_fit(exact)
+    for o in ("x1", "x2"):
+        assert got[o] == pytest.approx(want[o], abs=0.1), (o, got, want, d.notes)
+
+
+def test_float_second_stamps_keep_the_samples(record, exact, float_stamped):
+    d = float_stamped
+    assert exact.n == record.n and d.n == record.n
+    assert d.dt == pytest.approx(1.0 / RATE, rel=1e-9)
+    for k in ("x1", "x2", "force", "road_height", "speed", "ambient_c"):  # no interpolation at all
+        np.testing.assert_array_equal(getattr(d, k), getattr(exact, k), err_msg=k)
+    assert any("stamps scatter by up to" in n and "kept as they are" in n for n in d.notes), d.notes
+    assert not any("resampled" in n for n in d.notes), d.notes
+    _same_fit(d, exact)
+
+
+def test_jitter_of_three_percent(record, exact, tmp_path):
+    d = load_bag(write_float_bag(record, tmp_path / "bag", jitter=0.03, seed=1))
+    assert d.n == record.n
+    assert any("stamps scatter" in n and "% of a sample" in n for n in d.notes), d.notes
+    np.testing.assert_array_equal(d.x1, exact.x1)
+    np.testing.assert_array_equal(d.force, exact.force)
+    _same_fit(d, exact)
+
+
+def test_a_few_dropped_samples_are_bridged_and_said(record, exact, tmp_path):
+    # Lost samples are lost information: on a 30 s record one lost sample in the validation part
+    # moved x1's fit by up to 0.3 point whatever a loader does (20 random places, interpolated), so
+    # the gaps are in the fit part. The check is that the grid runs on unbroken after them.
+    drop = {500, 1000, 1001, 1500, 1501, 1502}  # at 2.5, 5 and 7.5 s; validation from 14 s
+    d = load_bag(write_float_bag(record, tmp_path / "bag", drop=drop))
+    assert d.n == record.n
+    kept = np.setdiff1d(np.arange(record.n), sorted(drop))
+    for k in ("x1", "x2", "force", "road_height"):
+        np.testing.assert_array_equal(getattr(d, k)[kept], getattr(exact, k)[kept], err_msg=k)
+    for k in ("x2", "force"):  # outputs and inputs interpolated across a short gap
+        a, b = getattr(exact, k)[999], getattr(exact, k)[1002]
+        assert getattr(d, k)[1000] == pytest.approx(a + (b - a) / 3.0, rel=1e-12), k
+    assert any("measured/x1: 6 missing sample(s) in 3 gap(s) (1 at 2.500 s, 2 at 5.000 s, 3 at 7.500 s"
+               in n and "interpolation" in n for n in d.notes), d.notes
+    assert any("wheel/force: 6 missing" in n and "interpolated (linear)" in n for n in d.notes), d.notes
+    _same_fit(d, exact)
+
+
+def test_repeated_stamps_are_dropped_and_said(record, exact, tmp_path):
+    d = load_bag(write_float_bag(record, tmp_path / "bag", repeat={10, 1000, 3210, 3999}))
+    assert d.n == record.n
+    np.testing.assert_array_equal(d.x2, exact.x2)
+    np.testing.assert_array_equal(d.road_height, exact.road_height)
+    assert any("measured/x1: 4 repeated stamp(s)" in n for n in d.notes), d.notes
+    assert any("wheel/force: 4 repeated stamp(s)" in n for n in d.notes), d.notes
+    assert not any("missing sample" in n for n in d.notes), d.notes
+    _same_fit(d, exact)
+
+
+@pytest.mark.parametrize("offset", [0.35, -0.4])
+def test_inputs_on_another_clock_a_fraction_of_a_sample_off(record, exact, tmp_path, offset):
+    d = load_bag(write_float_bag(record, tmp_path / "bag", input_offset=offset))
+    assert d.n == record.n
+    np.testing.assert_array_equal(d.force, exact.force)  # each held input meets the same output sample
+    np.testing.assert_array_equal(d.road_height, exact.road_height)
+    assert any(f"wheel/force: stamped {offset:+.2f} of a sample" in n and "nearest measurement instant" in n
+               for n in d.notes), d.notes
+    _same_fit(d, exact)
+
+
+def test_a_whole_sample_offset_is_kept_and_said(record, exact, tmp_path):
+    """Inputs one sample later than the outputs look just like a delay: left for the analysis."""
+    d = load_bag(write_float_bag(record, tmp_path / "bag", input_offset=1.0))
+    np.testing.assert_array_equal(d.force[1:], exact.force[:-1])
+    assert d.force[0] == 0.0
+    assert any("wheel/force: its samples are the measurements' shifted by +1 sample(s)" in n
+               and "left as stamped" in n for n in d.notes), d.notes
+
+
+def test_diagnosis_on_float_stamps(exact, float_stamped):
+    want, got = diagnose(exact, NORMAL), diagnose(float_stamped, NORMAL)
+    assert got.cause == want.cause == "none", (got.cause, [(c["effect"], c["delta_criterion"])
+                                                          for c in got.candidates])
+    for o in ("x1", "x2"):
+        assert got.baseline["fit_percent"][o] == pytest.approx(want.baseline["fit_percent"][o], abs=0.1)
+        assert got.baseline["fit_percent"][o] == pytest.approx(baseline_fit(float_stamped)[o], abs=1e-9)
