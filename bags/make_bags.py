@@ -17,18 +17,18 @@ from scipy import signal
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tire_start_ros.bags import BagWriter  # noqa: E402
-from tire_start_ros.bags.topics import make_message  # noqa: E402
+from tire_start_ros.analysis.dataset import Dataset  # noqa: E402
+from tire_start_ros.testing.input_bags import write_bag  # noqa: E402
+from tire_start_ros.testing.synth import AMBIENT_C, DRIVE_CYCLE  # noqa: E402
 
 SEED = 20260115
-# 2026-01-15T07:00:00Z, a winter morning.
-START_NS = int(dt.datetime(2026, 1, 15, 7, 0, tzinfo=dt.timezone.utc).timestamp()) * 10**9
+# The drive's documented start (bags/README.md), 2026-01-15T07:00:00Z, a winter morning; the other
+# synthetic bags start at tire_start_ros.testing.input_bags.START_NS.
+DRIVE_START_NS = int(dt.datetime(2026, 1, 15, 7, 0, tzinfo=dt.timezone.utc).timestamp()) * 10**9
 
 DURATION_S = 120.0
-AMBIENT_C = -30.0
-# Drive cycle: (time s, speed m/s), linear in between. Parked, town, highway, slowing, stop.
-DRIVE_CYCLE = [(0, 0.0), (8, 0.0), (25, 14.0), (45, 14.0), (58, 25.0), (90, 25.0), (102, 8.0),
-               (112, 8.0), (118, 0.0), (120, 0.0)]
+# Drive cycle (DRIVE_CYCLE): (time s, speed m/s), linear in between. Parked, town, highway, slowing,
+# stop; the generator stretches the same cycle to its record's duration.
 # Bumps: (time s, peak N, length s), half-sine force pulses.
 BUMPS = [(35.0, 1500.0, 0.05), (70.0, -1200.0, 0.08), (80.0, 1800.0, 0.04), (106.0, 1000.0, 0.06)]
 
@@ -56,27 +56,18 @@ def road_force(t: np.ndarray, speed: np.ndarray, rng: np.random.Generator) -> np
 
 
 def cold_start_drive(out: Path) -> Path:
+    """Inputs only: wheel/force at 1 kHz, vehicle/speed at 10 Hz, ambient/temperature at 1 Hz."""
     rng = np.random.default_rng(SEED)
     bag = out / "cold_start_drive"
     if bag.exists():
         shutil.rmtree(bag)
-    t_force = np.arange(int(DURATION_S * 1000)) * 1e-3
-    force = road_force(t_force, speed_profile(t_force), rng)
-    t_speed = np.arange(int(DURATION_S * 10)) * 0.1
-    speed = np.round(speed_profile(t_speed), 3)
-    t_amb = np.arange(int(DURATION_S))
-    events = [(round(t * 1e9), 0, "ambient/temperature", AMBIENT_C) for t in t_amb]
-    events += [(round(t * 1e9), 1, "vehicle/speed", v) for t, v in zip(t_speed, speed, strict=True)]
-    events += [(round(t * 1e9), 2, "wheel/force", f) for t, f in zip(t_force, force, strict=True)]
-    events.sort()
-    with BagWriter(bag, wall_clock=False) as w:
-        w.add_topic("wheel/force", "geometry_msgs/msg/WrenchStamped")
-        w.add_topic("ambient/temperature", "sensor_msgs/msg/Temperature")
-        w.add_topic("vehicle/speed", "std_msgs/msg/Float64")
-        for offset, _, topic, value in events:
-            stamp = START_NS + offset
-            w.write(topic, make_message(topic, float(value), stamp, frame_id="wheel"), stamp)
-    return bag
+    n = int(DURATION_S * 1000)
+    t = np.arange(n) * 1e-3
+    force = road_force(t, speed_profile(t), rng)
+    speed = np.repeat(np.round(speed_profile(np.arange(int(DURATION_S * 10)) * 0.1), 3), 100)[:n]  # held
+    zeros = np.zeros(n)
+    drive = Dataset(t, force, zeros, zeros, None, None, np.full(n, AMBIENT_C), speed)
+    return write_bag(drive, bag, start_ns=DRIVE_START_NS, frame_id="wheel", road_every=None)
 
 
 MEASURED_DEMO = {"effect": "tire_warmup", "strength": 1.0, "seed": SEED, "duration": 60.0, "rate": 200.0}
@@ -84,8 +75,8 @@ MEASURED_DEMO = {"effect": "tire_warmup", "strength": 1.0, "seed": SEED, "durati
 
 def measured_demo(out: Path) -> Path:
     """Measured-style data for `tire-start diagnose`: the normal car on a cold start at -30 degC with
-    the tire warm-up effect at moderate strength (tire_start_ros/analysis/synth.py), TPMS included."""
-    from tire_start_ros.analysis.synth import generate, write_bag
+    the tire warm-up effect at moderate strength (tire_start_ros/testing/synth.py), TPMS included."""
+    from tire_start_ros.testing.synth import generate
 
     bag = out / "measured_demo"
     if bag.exists():

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from tire_start_ros.bags import BagReader, BagWriter
-from tire_start_ros.bags.topics import make_message
+from tire_start_ros.node.messages import make_message
 
 T0 = 1_700_000_000_000_000_000
 

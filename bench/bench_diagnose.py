@@ -14,11 +14,12 @@ EPOCH_NS = 946_684_800 * 1_000_000_000
 
 
 def make_bag(path: Path, seconds: float) -> str:
-    """A measured-style bag from the analysis's generator (tire warm-up at moderate strength)."""
-    from tire_start_ros.analysis import synth
+    """A measured-style bag from the test generator (tire warm-up at moderate strength)."""
+    from tire_start_ros.testing import synth
+    from tire_start_ros.testing.input_bags import write_bag
 
     data = synth.generate(effect="tire_warmup", strength=1.0, seed=1, duration=seconds, rate=RATE).data
-    synth.write_bag(data, path)
+    write_bag(data, path)
     return "synth: tire_warmup at strength 1 (cold start at −30 °C, speed changes), 1 % sensor noise"
 
 
@@ -36,19 +37,13 @@ def run(quick: bool = False) -> dict[str, Any]:
         t0 = time.perf_counter()
         data = load_bag(tmp / "bag")
         t_load = time.perf_counter() - t0
-        try:
-            from tire_start_ros.analysis.diagnose import diagnose
-        except ImportError:
-            diagnose = None
-        if diagnose is None:
-            t_diag, cause = float("nan"), "-"
-            notes.append("tire_start_ros.analysis.diagnose is not there: only loading was timed")
-        else:
-            t1 = time.perf_counter()
-            diag = diagnose(data, load_model_params("normal"))
-            t_diag = time.perf_counter() - t1
-            cause = diag.cause
-            notes += [n for n in diag.notes if "decimat" in n or "window" in n][:3]
+        from tire_start_ros.analysis.diagnosis import diagnose
+
+        t1 = time.perf_counter()
+        diag = diagnose(data, load_model_params("normal"))
+        t_diag = time.perf_counter() - t1
+        cause = diag.cause
+        notes += [n for n in diag.notes if "decimat" in n or "window" in n][:3]
         total = t_load + t_diag
         rows = [
             [
@@ -74,7 +69,7 @@ def run(quick: bool = False) -> dict[str, Any]:
                 {
                     "goal": f"load + diagnose a 10-minute 1 kHz bag in < {GOAL_S:.0f} s",
                     "value": f"{total:.1f} s" + (" (quick run: 60 s bag)" if quick else ""),
-                    "passed": None if diagnose is None else total < GOAL_S,
+                    "passed": total < GOAL_S,
                 }
             ],
             "notes": notes,

@@ -13,14 +13,15 @@ GOAL = 20.0  # x real time (issue 5)
 
 def make_bag(path: Path, seconds: float) -> int:
     """The replay tests' input bag (force 1 kHz, road 100 Hz, speed 10 Hz, ambient 1 Hz)."""
-    from tire_start_ros.bags.synthetic import write_input_bag
+    from tire_start_ros.testing.input_bags import write_input_bag
 
     write_input_bag(path, seconds=seconds)
     return int(seconds * 1000)
 
 
 def run(quick: bool = False) -> dict[str, Any]:
-    from tire_start_ros.bags.replay import replay
+    from tire_start_ros.config.settings import settings_from_values
+    from tire_start_ros.runtime.replay import replay
 
     seconds = 60.0 if quick else 600.0
     repeats = 1 if quick else 3
@@ -29,7 +30,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         samples = make_bag(tmp / "in", seconds)
         factors, walls = [], []
         for i in range(repeats):
-            result = replay(tmp / "in", {"warmup": True}, tmp / f"out{i}")
+            result = replay(tmp / "in", settings_from_values({"warmup": True}), tmp / f"out{i}")
             factors.append(result.realtime_factor)
             walls.append(result.wall_s)
             size = sum(f.stat().st_size for f in (tmp / f"out{i}").iterdir())
@@ -40,7 +41,7 @@ def run(quick: bool = False) -> dict[str, Any]:
                  f"{median:.1f}× ({min(factors):.1f}–{max(factors):.1f})", f"{size / 1e6:.1f} MB"]]
         return {
             "title": "Replay: the node's model over a bag, as fast as possible",
-            "description": "`tire_start_ros.bags.replay.replay` with warm-up on: read and decode the "
+            "description": "`tire_start_ros.runtime.replay.replay` with warm-up on: read and decode the "
                            "inputs, run RealtimeSuspension, encode and write the inputs and all 8 output "
                            "topics per sample (zstd). Median (min–max) over repeats.",
             "tables": [{"caption": "replay wall time and speed", "header": ["bag", "wall time",

@@ -18,6 +18,7 @@ pytest.importorskip("rclpy")
 pytest.importorskip("mcap")
 
 from tire_start_ros.bags import BagError, BagReader, BagWriter  # noqa: E402
+from tire_start_ros.node.messages import message_cdr  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -61,7 +62,7 @@ def small_bag(path: Path, n: int = 3000, compression: str = "zstd") -> Path:
     with BagWriter(path, compression=compression) as w:
         w.add_topic("x", "std_msgs/msg/Float64")
         for i in range(n):
-            w.write("x", Float64(data=float(i)), T0 + i * 1_000_000)  # 1 chunk per second
+            w.write("x", message_cdr(Float64(data=float(i))), T0 + i * 1_000_000)  # 1 chunk per second
     return path
 
 
@@ -191,12 +192,13 @@ def test_missing_and_disagreeing_metadata(tmp_path):
 DISKFULL = r"""
 import sys
 from tire_start_ros.bags import BagWriter, BagWriteError
+from tire_start_ros.node.messages import message_cdr
 from std_msgs.msg import Float64
 w = BagWriter(sys.argv[1], compression="none")
 w.add_topic("x", "std_msgs/msg/Float64")
 try:
     for i in range(10**7):
-        w.write("x", Float64(data=float(i)), 1_700_000_000_000_000_000 + i * 1_000_000)
+        w.write("x", message_cdr(Float64(data=float(i))), 1_700_000_000_000_000_000 + i * 1_000_000)
     w.close()
 except BagWriteError as exc:
     print("ERROR", exc)

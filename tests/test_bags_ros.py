@@ -14,7 +14,8 @@ import pytest
 pytest.importorskip("rclpy")
 
 from tire_start_ros.bags import BagReader, BagWriter  # noqa: E402
-from tire_start_ros.bags.topics import make_message, stamp_ns  # noqa: E402
+from tire_start_ros.bags.topics import stamp_ns  # noqa: E402
+from tire_start_ros.node.messages import make_message, message_cdr  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -32,9 +33,9 @@ def test_play_with_clock_is_recorded(tmp_path):
         w.add_topic("vehicle/speed", "std_msgs/msg/Float64")
         for i in range(200):  # 2 s at 100 Hz; stamps 3 ms before the log time
             log = T0 + i * 10_000_000
-            w.write("wheel/force", make_message("wheel/force", float(i), log - 3_000_000), log)
+            w.write("wheel/force", message_cdr(make_message("wheel/force", float(i), log - 3_000_000)), log)
             if i % 10 == 0:
-                w.write("vehicle/speed", make_message("vehicle/speed", i / 10, log), log)
+                w.write("vehicle/speed", message_cdr(make_message("vehicle/speed", i / 10, log)), log)
     out = tmp_path / "rec"
     rec = subprocess.Popen(cmd("record", str(out), "wheel/force", "/vehicle/speed", "clock", "--json"),
                            cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -104,8 +105,8 @@ def test_play_loop_topics_and_ctrl_c(tmp_path):
         w.add_topic("vehicle/speed", "std_msgs/msg/Float64")
         for i in range(20):  # 0.2 s
             log = T0 + i * 10_000_000
-            w.write("wheel/force", make_message("wheel/force", float(i), log), log)
-            w.write("vehicle/speed", make_message("vehicle/speed", 1.0, log), log)
+            w.write("wheel/force", message_cdr(make_message("wheel/force", float(i), log)), log)
+            w.write("vehicle/speed", message_cdr(make_message("vehicle/speed", 1.0, log)), log)
     p = subprocess.Popen(cmd("play", str(src), "--loop", "--topics", "vehicle/speed", "--json"), cwd=ROOT,
                          env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(4.0)  # process start-up (imports, DDS) can take a second or two on a busy machine
@@ -129,7 +130,7 @@ def test_record_ten_topics_at_1khz_loses_nothing(tmp_path):
         for i in range(3000):
             log = T0 + i * 1_000_000
             for n in names:
-                w.write(n, make_message("vehicle/speed", float(i), log), log)
+                w.write(n, message_cdr(make_message("vehicle/speed", float(i), log)), log)
     out = tmp_path / "rec10"
     rec = subprocess.Popen(cmd("record", str(out), *names), cwd=ROOT, env=ENV, stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)

@@ -16,18 +16,17 @@ from mcap.reader import make_reader  # noqa: E402
 from mcap.stream_reader import StreamReader  # noqa: E402
 
 from tire_start_ros.bags import BagReader, BagWriter, sample_time_ns  # noqa: E402
-from tire_start_ros.bags import schemas as schemas_mod  # noqa: E402
 from tire_start_ros.bags.qos import FIELDS, qos_profiles_yaml  # noqa: E402
-from tire_start_ros.bags.samples import joint_state_cdr  # noqa: E402
 from tire_start_ros.bags.schemas import SEPARATOR, schema_text, type_hash  # noqa: E402
 from tire_start_ros.bags.topics import (  # noqa: E402
     DIAGNOSTICS,
     TOPIC_TYPES,
     VALUE_TOPICS,
-    make_message,
     message_value,
     stamp_ns,
 )
+from tire_start_ros.node.messages import make_message, message_cdr  # noqa: E402
+from tire_start_ros.runtime.outputs import joint_state_cdr  # noqa: E402
 
 T0 = 1_700_000_000_123_456_789
 N = 50
@@ -53,9 +52,9 @@ def write_all(path: Path, compression: str) -> dict[str, list[tuple[int, float]]
             log = T0 + i * 1_000_000
             for t in VALUE_TOPICS:
                 v = 0.001 * i - 3.5 + len(t)
-                w.write(t, make_message(t, v, log - 7000), log)
+                w.write(t, message_cdr(make_message(t, v, log - 7000)), log)
                 expected.setdefault(t, []).append((log, v))
-            w.write(DIAGNOSTICS and "diagnostics", _diag(i), log)
+            w.write(DIAGNOSTICS and "diagnostics", message_cdr(_diag(i)), log)
             state = joint_state_cdr(log - 7000, "", (i, -i), (0.5, 0.25), (1.0, 2.0))
             w.write("suspension/state", state, log)
     return expected
@@ -202,25 +201,36 @@ def test_qos_yaml_fields():
     assert doc[0]["deadline"] == {"sec": 0, "nsec": 0}
 
 
-def test_fallback_decoder_when_type_not_installed(tmp_path, monkeypatch):
+def test_messages_decode_from_the_bag_schema_without_ros_classes(tmp_path):
+    """The bag layer decodes through the stored schema (mcap_ros2), not rclpy's installed class."""
     path = tmp_path / "fb"
     write_all(path, "zstd")
-
-    real = schemas_mod.message_class
-
-    def fake(type_name):
-        if type_name == "geometry_msgs/msg/WrenchStamped":
-            raise schemas_mod.SchemaError("not installed")
-        return real(type_name)
-
-    import tire_start_ros.bags.reader as reader_mod
-
-    monkeypatch.setattr(reader_mod, "message_class", fake)
     msgs = list(BagReader(path).messages(["wheel/force"]))
     assert len(msgs) == N
     assert type(msgs[0].message).__module__ != "geometry_msgs.msg._wrench_stamped"
     assert message_value("wheel/force", msgs[3].message) == pytest.approx(0.003 - 3.5 + len("wheel/force"))
     assert sample_time_ns(msgs[3].message, msgs[3].log_time_ns) == msgs[3].log_time_ns - 7000
+
+
+def test_a_channel_without_schema_decodes_with_the_installed_definition(tmp_path):
+    """A bare MCAP whose channel has no schema (schema id 0): the type's .msg text is used."""
+    from mcap.writer import Writer
+
+    from tire_start_ros.bags.cdr import wrench_stamped
+
+    path = tmp_path / "noschema.mcap"
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2")
+        ch = w.register_channel("/wheel/force", "cdr", schema_id=0)
+        w.add_message(ch, T0, wrench_stamped(T0 - 5, 42.5, "w"), T0)
+        w.finish()
+    r = BagReader(path)
+    assert r.topics() == {"/wheel/force": ("", 1)}
+    (raw,) = [m[3] for m in r.raw_messages()]
+    msg = r.decode("/wheel/force", "geometry_msgs/msg/WrenchStamped", raw)
+    assert message_value("wheel/force", msg) == 42.5
+    assert msg.header.frame_id == "w" and sample_time_ns(msg, T0) == T0 - 5
 
 
 def test_threads_and_chunk_interval(tmp_path):
@@ -301,8 +311,8 @@ def test_fast_cdr_equals_rclpy(topic, frame):
     from rclpy.serialization import deserialize_message, serialize_message
 
     from tire_start_ros.bags.cdr import canonical_cdr, decode_value, encode_value
-    from tire_start_ros.bags.schemas import message_class
     from tire_start_ros.bags.topics import topic_type
+    from tire_start_ros.node.messages import message_class
 
     ty = topic_type(topic)
     for value, stamp in ((-12.25, T0), (1e-300, 0), (3.0e5, T0 + 999_999_999)):

@@ -12,7 +12,8 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from tire_start_ros.bags import cdr
 from tire_start_ros.bags.mcap_writer import FastMcapWriter
-from tire_start_ros.bags.schemas import message_class, schema_text
+from tire_start_ros.bags.schemas import schema_text
+from tire_start_ros.node.messages import message_class
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 stamps = st.integers(min_value=0, max_value=2**31 * 10**9 - 1)
@@ -41,7 +42,7 @@ def test_encoders_decode_with_rclpy(stamp, value, frame):
 @settings(max_examples=100, deadline=None)
 @given(stamps, finite, frames)
 def test_fast_decoder_reads_what_rclpy_writes(stamp, value, frame):
-    from tire_start_ros.bags.topics import make_message
+    from tire_start_ros.node.messages import make_message
 
     for topic, type_name in (("wheel/force", "geometry_msgs/msg/WrenchStamped"),
                              ("ambient/temperature", "sensor_msgs/msg/Temperature"),

@@ -5,19 +5,22 @@ from __future__ import annotations
 import csv
 import json
 import re
-from dataclasses import dataclass, field
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tire_start_ros.analysis import synth
 from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.analysis.diagnosis import result as R
 from tire_start_ros.analysis.report import write_report
 from tire_start_ros.bags import cdr
 from tire_start_ros.bags.topics import topic_type
 from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.cli.main import main
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.testing import synth
+from tire_start_ros.testing.input_bags import write_bag
 
 REPO = Path(__file__).resolve().parents[1]
 RIG = REPO.parent / "shared" / "datasets" / "quanser_rig"
@@ -41,93 +44,86 @@ def fit_percent(y, yhat):
 
 
 def generated_bag(path, effect="tire_warmup", seed=3, duration=60.0):
-    """A measured-style bag from the analysis's generator (one hidden effect at strength 1)."""
-    return synth.write_bag(synth.generate(effect, 1.0, seed, duration=duration, rate=200.0).data, path)
+    """A measured-style bag from the test generator (one hidden effect at strength 1)."""
+    return write_bag(synth.generate(effect, 1.0, seed, duration=duration, rate=200.0).data, path)
 
 
 # -- the report on a hand-made diagnosis (no dependence on the method) --------------------------------
-@dataclass
-class FakeDiagnosis:
-    baseline: dict
-    recalibrated: dict
-    cause: str
-    detail: dict
-    candidates: list
-    extended: dict
-    validation: str
-    predictions: dict
-    residual_analysis: dict
-    notes: list = field(default_factory=list)
-
-
 def fake_diagnosis(cause="tire_warmup", n=3000, dt=0.01):
+    """A Diagnosis with made-up numbers, built from the result types the method returns."""
     rng = np.random.default_rng(0)
     t = np.arange(n) * dt
     x2 = 0.01 * np.sin(2 * np.pi * 1.2 * t) * np.exp(-t / 20)
     x1 = 0.002 * np.sin(2 * np.pi * 9 * t + 0.3)
-    pred = {
-        "t": t,
-        "x1_measured": x1 + rng.normal(0, 1e-5, n),
-        "x2_measured": x2 + rng.normal(0, 1e-4, n),
-        "x1_baseline": 0.8 * x1,
-        "x2_baseline": 1.1 * x2,
-        "x1_extended": 0.99 * x1,
-        "x2_extended": 1.01 * x2,
-    }
+    pred = R.Predictions(
+        t=t,
+        x1_measured=x1 + rng.normal(0, 1e-5, n),
+        x2_measured=x2 + rng.normal(0, 1e-4, n),
+        x1_baseline=0.8 * x1,
+        x2_baseline=1.1 * x2,
+        x1_extended=0.99 * x1,
+        x2_extended=1.01 * x2,
+    )
     lags = np.arange(0, 31)
     acf = {"x1": np.r_[1.0, 0.8 ** lags[1:]], "x2": np.r_[1.0, rng.normal(0, 0.02, 30)]}
     ccf = {k: {i: rng.normal(0, 0.05, 61) for i in ("force", "road_height")} for k in ("x1", "x2")}
-    sig = {
-        "title": "residual envelope against tire temperature",
-        "xlabel": "tire temperature (°C)",
-        "ylabel": "RMS residual (mm)",
-        "x": list(np.linspace(-30, 20, 20)),
-        "y": list(np.linspace(3, 0.5, 20)),
-        "note": "the residual shrinks as the tire warms",
-    }
+    nominal = QuarterCarParams(25.0, 400.0, 1.5e6, 2.0e4, 10.0, 1.5e3)
+    refit = replace(nominal, tire_stiffness=1.7e6)
     cands = [
-        {
-            "effect": e,
-            "params": {"scale": 1.0 - 0.1 * i},
-            "uncertainty": {"scale": 0.05},
-            "criterion": -1e4 + 50 * i,
-            "delta_criterion": -200.0 + 50 * i,
-            "fit_percent": {"x1": 95.0 - i, "x2": 97.0 - i},
-            "signature": {**sig, "title": f"{e} signature"},
-        }
+        R.Candidate(
+            effect=e,
+            summary=f"{e} summary",
+            params={"scale": 1.0 - 0.1 * i},
+            units={"scale": ""},
+            uncertainty={"scale": 0.05},
+            constants=refit,
+            criterion=-1e4 + 50 * i,
+            delta_criterion=-200.0 + 50 * i,
+            residual_power_ratio=0.5,
+            fit_percent={"x1": 95.0 - i, "x2": 97.0 - i},
+            fit_seconds=1.0,
+            signature=R.Signature(e, np.linspace(-30, 20, 20), np.linspace(3, 0.5, 20),
+                                  facts={"kind": "residual_vs_temperature", "output": "x1"}),
+        )
         for i, e in enumerate(EFFECTS[2:])
     ]
     if cause in EFFECTS[2:]:
-        cands.sort(key=lambda c: c["effect"] != cause)
-    return FakeDiagnosis(
-        baseline={
-            "fit_percent": {"x1": 60.2, "x2": -12.5},
-            "whiteness_p": {"x1": 1e-12, "x2": 0.3},
-            "cross_correlation_max": {
+        cands.sort(key=lambda c: c.effect != cause)
+    moved = R.MovedConstant(1.5e6, 1.7e6, 13.3, 2.0, 6.0)
+    detail = {
+        "none": R.NoCause("nothing beats the nominal model", -1.0, cands[0].effect, -200.0),
+        "parameter_mismatch": R.MismatchCause(["tire_stiffness"], {"tire_stiffness": moved}, -50.0,
+                                              cands[0].effect, -5.0),
+    }.get(cause) or R.EffectCause(cause, "summary", {"scale": 1.0}, {"scale": 0.05}, {"scale": ""}, -200.0,
+                                  cands[1].effect, -150.0)
+    return R.Diagnosis(
+        baseline=R.Baseline(
+            fit_percent={"x1": 60.2, "x2": -12.5},
+            whiteness_p={"x1": 1e-12, "x2": 0.3},
+            ljung_box_q={"x1": 500.0, "x2": 20.0},
+            cross_correlation_max={
                 "x1": {"force": 0.4, "road_height": 0.02},
                 "x2": {"force": 0.01, "road_height": 0.3},
             },
-            "cross_correlation_bound": 0.047,
-        },
-        recalibrated={
-            "params": {"tire_stiffness": 1.7e6, "wheel_mass": 25.0},
-            "fit_percent": {"x1": 80.0, "x2": 90.0},
-            "moved": {"tire_stiffness": {"nominal": 1.5e6, "fitted": 1.7e6, "change_percent": 13.3}},
-        },
+            cross_correlation_bound=0.047,
+        ),
+        recalibrated=R.Recalibration(
+            params=refit,
+            fit_percent={"x1": 80.0, "x2": 90.0},
+            moved={"tire_stiffness": moved},
+            offsets={"x1": 0.0, "x2": 0.0},
+            criterion=-9800.0,
+            delta_criterion_vs_nominal=-50.0,
+            residual_power_ratio_vs_nominal=0.8,
+        ),
         cause=cause,
-        detail={"effect": cause, "params": {"scale": 1.0}},
+        detail=detail,
         candidates=cands,
-        extended={"fit_percent": {"x1": 95.0, "x2": 97.0}},
+        extended=R.Extended(cause, {"x1": 95.0, "x2": 97.0}, {"x1": 0.5, "x2": 0.5}),
         validation="the last 30 % of fit.bag (t ≥ 42 s)",
         predictions=pred,
-        residual_analysis={
-            "lags": lags,
-            "acf": acf,
-            "ccf": ccf,
-            "bound": 0.047,
-            "ccf_lags": np.arange(-30, 31),
-        },
-        notes=["decimated 1000 Hz → 100 Hz with block-averaged inputs"],
+        residual_analysis=R.ResidualAnalysis(lags, np.arange(-30, 31), acf, ccf, 0.047),
+        notes=["fit data: fit note: resampled", "decimated 1000 Hz → 100 Hz with block-averaged inputs"],
     )
 
 
@@ -169,9 +165,9 @@ def test_report_from_a_hand_made_diagnosis(tmp_path, cause):
 def test_report_with_one_output_and_no_candidates(tmp_path):
     diag = fake_diagnosis("none")
     for k in ("x2_measured", "x2_baseline", "x2_extended"):
-        diag.predictions[k] = np.full(len(diag.predictions["t"]), np.nan)
+        setattr(diag.predictions, k, np.full(len(diag.predictions.t), np.nan))
     diag.candidates = []
-    diag.residual_analysis = {}
+    diag.residual_analysis = R.ResidualAnalysis(np.zeros(0), np.zeros(0), {}, {}, 0.047)
     index = write_report(diag, None, None, tmp_path / "rep")
     imgs = _referenced_images(index)
     assert "fit.png" in imgs and "signature.png" not in imgs
@@ -205,21 +201,15 @@ def test_predictions_writer_recomputes(tmp_path):
     from tire_start_ros.cli.diagnose import PREDICTION_COLUMNS, write_predictions
 
     diag = fake_diagnosis()
-    del diag.predictions["x2_extended"]
+    diag.predictions.x2_extended = np.full(len(diag.predictions.t), np.nan)  # x2 not measured
     path = write_predictions(diag.predictions, tmp_path / "p.csv")
     with open(path) as f:
         assert next(csv.reader(f)) == list(PREDICTION_COLUMNS)
     a = np.genfromtxt(path, delimiter=",", names=True)
     assert np.all(np.isnan(a["x2_extended"]))
     assert fit_percent(a["x1_measured"], a["x1_baseline"]) == pytest.approx(
-        fit_percent(diag.predictions["x1_measured"], diag.predictions["x1_baseline"]), abs=1e-6
+        fit_percent(diag.predictions.x1_measured, diag.predictions.x1_baseline), abs=1e-6
     )
-
-
-needs_method = pytest.mark.skipif(
-    not (REPO / "tire_start_ros" / "analysis" / "diagnose.py").is_file(),
-    reason="the diagnosis method is not there yet",
-)
 
 
 def check_document(doc):
@@ -237,7 +227,6 @@ def check_document(doc):
     json.dumps(doc, allow_nan=False)
 
 
-@needs_method
 def test_diagnose_end_to_end(tmp_path, capsys):
     bag = generated_bag(tmp_path / "bag")
     rc, out, err = run_cli(
@@ -257,6 +246,11 @@ def test_diagnose_end_to_end(tmp_path, capsys):
     assert rc == 0, err
     doc = json.loads(out)  # the one JSON document, nothing else on stdout
     check_document(doc)
+    assert len(doc["candidates"]) == 7
+    for c in doc["candidates"]:  # every signature labelled by the report's table, from its numbers
+        sig = c["signature"]
+        assert sig["kind"] and sig["xlabel"] and sig["note"], c
+        assert sig["title"] != f"{c['effect']}: signature", c
     a = np.genfromtxt(tmp_path / "p.csv", delimiter=",", names=True)
     assert list(a.dtype.names) == [
         "t",
@@ -282,7 +276,6 @@ def test_diagnose_end_to_end(tmp_path, capsys):
     assert rc == 0 and "cause: " in out and "seed model (nominal constants): fit" in out
 
 
-@needs_method
 def test_diagnose_with_validate_bag(tmp_path, capsys):
     a = generated_bag(tmp_path / "a", seed=5, duration=30.0)
     b = generated_bag(tmp_path / "b", seed=6, duration=30.0)
@@ -293,7 +286,6 @@ def test_diagnose_with_validate_bag(tmp_path, capsys):
     assert "b" in doc["validation"]
 
 
-@needs_method
 @pytest.mark.skipif(not RIG.is_dir(), reason="rig data not available (../shared/datasets/quanser_rig)")
 def test_rig_run1_validated_on_run3(tmp_path, capsys):
     bags = {}

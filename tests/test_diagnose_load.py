@@ -208,7 +208,8 @@ def test_corrupt_chunk_is_skipped_and_said(tmp_path):
 
 
 def test_fast_chunk_path_agrees_with_the_reader(tmp_path, monkeypatch):
-    import tire_start_ros.analysis.load as load
+    """The bag layer's chunk walk (BagReader.read_arrays) and its general path load the same data."""
+    import tire_start_ros.bags.arrays as arrays
 
     rng = np.random.default_rng(2)
     t, f, x1, x2 = signals(3000)
@@ -217,7 +218,7 @@ def test_fast_chunk_path_agrees_with_the_reader(tmp_path, monkeypatch):
                                      "measured/x1": (t, x1 + rng.normal(0, 1e-6, 3000)),
                                      "measured/x2": (t, x2), "measured/tire_temperature": (slow, slow)})
     fast = load_bag(bag)
-    monkeypatch.setattr(load, "_fast_raw", lambda reader, names: None)
+    monkeypatch.setattr(arrays, "walk_chunks", lambda files, topics: None)
     slow_path = load_bag(bag)
     for k in ("t", "force", "x1", "x2", "tire_temperature_c"):
         np.testing.assert_array_equal(getattr(fast, k), getattr(slow_path, k))

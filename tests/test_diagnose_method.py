@@ -16,10 +16,13 @@ import numpy as np
 import pytest
 
 from tire_start_ros.analysis import effects as E
-from tire_start_ros.analysis import stats, synth
+from tire_start_ros.analysis import stats
 from tire_start_ros.analysis.dataset import Dataset
-from tire_start_ros.analysis.diagnose import DiagnoseError, diagnose
+from tire_start_ros.analysis.diagnosis import DiagnoseError, diagnose
+from tire_start_ros.analysis.report.plots import signature_text
 from tire_start_ros.config.params_file import load_model_params
+from tire_start_ros.testing import synth
+from tire_start_ros.testing.truth import truth_simulate
 
 NORMAL = load_model_params("normal")
 DURATION, RATE = 60.0, 200.0
@@ -104,22 +107,22 @@ def test_effect_simulation_matches_per_sample_truth(effect, fine_data):
     z = E.linear_states(p, d.dt, u)
     eff = E.get_effect(effect)
     if effect == "progressive_stiffness":
-        truth = synth.truth_simulate(p, d.dt, u, {"b2": 0.4, "qs": (p.m1 + p.m2) * E.G / p.c1})
+        truth = truth_simulate(p, d.dt, u, {"b2": 0.4, "qs": (p.m1 + p.m2) * E.G / p.c1})
         model = eff.simulate(p, d, np.array([0.4, 0.0]))
     elif effect == "tire_liftoff":
         load = 1.5 * float(np.std(E.tire_force(p, z, d.road_height)))
-        truth = synth.truth_simulate(p, d.dt, u, {"static_load": load})
+        truth = truth_simulate(p, d.dt, u, {"static_load": load})
         model = eff.simulate(p, d, np.array([load]))
     elif effect == "damper_friction":
         ff = 0.15 * float(np.std(E.strut_force(p, z, d.road_height)))
-        truth = synth.truth_simulate(p, d.dt, u, {"friction": ff, "v0": 0.01})
+        truth = truth_simulate(p, d.dt, u, {"friction": ff, "v0": 0.01})
         model = E.friction_outputs(p, d.dt, u, ff, 0.01)
     elif effect == "sensor_delay":
-        truth = synth.truth_simulate(p, d.dt, u, {}, delay=2.7e-3)
+        truth = truth_simulate(p, d.dt, u, {}, delay=2.7e-3)
         model = eff.simulate(p, d, np.array([2.7e-3]))
     elif effect == "speed_damping":
         k1 = p.k1 * eff.factor(d, 1.0) * 50.0
-        truth = synth.truth_simulate(p, d.dt, u, {}, k1=k1)
+        truth = truth_simulate(p, d.dt, u, {}, k1=k1)
         level = p.k1 * 50.0 * float(np.mean(eff.factor(d, 1.0)))  # simulate normalises by the mean factor
         model = eff.simulate(p.with_tire(p.c1, level), d, np.array([1.0]), eff.prepare(d, p))
         lin = E.linear_outputs(p.with_tire(p.c1, p.k1 * 50.0), d.dt, u)
@@ -135,7 +138,7 @@ def test_effect_simulation_matches_per_sample_truth(effect, fine_data):
             np.repeat(d.speed, sub),
         )
         dip = E.flat_spot_profile(fine, np.repeat(rise, sub), 1e-3, 10.0, oversample=1).reshape(d.n, sub)
-        truth = synth.truth_simulate(p, d.dt, u, {}, road_sub=dip, sub=sub)
+        truth = truth_simulate(p, d.dt, u, {}, road_sub=dip, sub=sub)
         model = eff.simulate(p, d, np.array([1e-3, 10.0]), eff.prepare(d, p))
     assert np.max(np.abs(truth - lin)) > 0  # the effect does something
     # friction: the fitted force is held per sample (a stiff damping delayed by half a sample), hence 85
@@ -144,7 +147,7 @@ def test_effect_simulation_matches_per_sample_truth(effect, fine_data):
 
 def test_linear_truth_equals_the_exact_zoh_model(fine_data):
     d = fine_data
-    truth = synth.truth_simulate(NORMAL, d.dt, d.inputs, {})
+    truth = truth_simulate(NORMAL, d.dt, d.inputs, {})
     lin = E.linear_outputs(NORMAL, d.dt, d.inputs)
     assert min(stats.fit_percent(truth[:, i], lin[:, i]) for i in range(2)) > 99.99
 
@@ -156,29 +159,22 @@ def test_linear_truth_equals_the_exact_zoh_model(fine_data):
 def test_diagnose_names_the_hidden_effect(effect):
     syn, seed, strength = _case(effect)
     d = diagnose(syn.data, NORMAL)
-    ranked = [(c["effect"], round(c["delta_criterion"], 1)) for c in d.candidates]
+    ranked = [(c.effect, round(c.delta_criterion, 1)) for c in d.candidates]
     print(f"cause {d.cause}; candidates {ranked}")
     assert d.cause == effect, f"seed {seed} strength {strength:.3f}: got {d.cause}, candidates {ranked}"
-    gain = d.extended["fit_percent"]
-    assert all(gain[o] >= d.recalibrated["fit_percent"][o] - 0.05 for o in gain)
+    gain = d.extended.fit_percent
+    assert all(gain[o] >= d.recalibrated.fit_percent[o] - 0.05 for o in gain)
     doc = d.to_json()
     json.dumps(doc, allow_nan=False)
     assert doc["candidates"][0]["effect"] == effect
-    assert set(d.predictions) == {
-        "t",
-        "x1_measured",
-        "x2_measured",
-        "x1_baseline",
-        "x2_baseline",
-        "x1_extended",
-        "x2_extended",
-    }
-    fp = stats.fit_percent(d.predictions["x1_measured"], d.predictions["x1_extended"])
+    assert all(len(getattr(d.predictions, c)) == len(d.predictions.t) for c in d.predictions.COLUMNS)
+    fp = stats.fit_percent(d.predictions.x1_measured, d.predictions.x1_extended)
     assert fp == pytest.approx(gain["x1"])
     if effect == "tire_warmup":  # the signature shows c1 falling as the tire warms, as the law says
-        sig = doc["candidates"][0]["signature"]
-        x, y, model = (np.asarray(sig[k]) for k in ("x", "y", "y_model"))
-        assert x[-1] - x[0] > 5.0, sig["note"]  # kelvin of warm-up over the record
+        sig = d.candidates[0].signature
+        x, y, model = sig.x, sig.y, sig.lines["y_model"]
+        assert sig.facts["kind"] == "stiffness_per_window"
+        assert x[-1] - x[0] > 5.0, signature_text(sig).note  # kelvin of warm-up over the record
         assert np.corrcoef(x, y)[0, 1] < -0.8
         assert np.max(np.abs(y - model)) < 0.25 * (np.max(model) - np.min(model)), (y, model)
 
@@ -187,7 +183,7 @@ def test_clean_data_gives_none():
     for k in range(2):
         syn, seed, _ = _case("none", f"none-{k}")
         d = diagnose(syn.data, NORMAL)
-        ranked = [(c["effect"], round(c["delta_criterion"], 1)) for c in d.candidates]
+        ranked = [(c.effect, round(c.delta_criterion, 1)) for c in d.candidates]
         assert d.cause == "none", f"false alarm, seed {seed}: {d.cause} {ranked}"
 
 
@@ -198,16 +194,16 @@ def test_a_constant_off_by_20_percent_is_parameter_mismatch():
     truth_p["suspension_stiffness"] *= 1.2
     syn = synth.generate("none", 0.0, seed, DURATION, RATE, load_model_params("normal").__class__(**truth_p))
     d = diagnose(syn.data, NORMAL)
-    assert d.cause == "parameter_mismatch", [(c["effect"], c["delta_criterion"]) for c in d.candidates]
-    assert d.detail["parameters"][0] == "suspension_stiffness"
-    assert d.detail["moved"]["suspension_stiffness"]["change_percent"] == pytest.approx(20.0, abs=2.0)
+    assert d.cause == "parameter_mismatch", [(c.effect, c.delta_criterion) for c in d.candidates]
+    assert d.detail.parameters[0] == "suspension_stiffness"
+    assert d.detail.moved["suspension_stiffness"].change_percent == pytest.approx(20.0, abs=2.0)
 
 
 def test_generated_parameter_mismatch_names_the_constant():
     syn, seed, _ = _case("parameter_mismatch", "pm-generated")
     d = diagnose(syn.data, NORMAL)
     assert d.cause == "parameter_mismatch"
-    assert d.detail["parameters"][0] == syn.truth["parameter"], (seed, d.detail)
+    assert d.detail.parameters[0] == syn.truth["parameter"], (seed, d.detail)
 
 
 # --- bad input -----------------------------------------------------------------------------
@@ -243,7 +239,7 @@ def test_missing_signals_skip_candidates_with_a_note_and_validate_resamples():
         assert f"{eff} skipped" in notes
     assert "resampled" in notes and "x2 not measured" in notes
     assert stages[-1] == 1.0 and stages == sorted(stages)
-    assert np.all(np.isnan(out.predictions["x2_measured"]))
+    assert np.all(np.isnan(out.predictions.x2_measured))
     json.dumps(out.to_json(), allow_nan=False)
 
 

@@ -32,7 +32,7 @@ rclpy = pytest.importorskip("rclpy")
 from node_helpers import ros2_run_executable, set_stamp, wait_for  # noqa: E402
 
 from tire_start_ros.config.params_file import load_params_file  # noqa: E402
-from tire_start_ros.model.realtime import RealtimeSuspension  # noqa: E402
+from tire_start_ros.runtime.realtime import RealtimeSuspension  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("ros_context")
 
@@ -289,7 +289,7 @@ def _model_x1_from_bag(bag: Path, corner: str) -> tuple[list[float], list[float]
     from tire_start_ros.bags.reader import BagReader
 
     r = BagReader(bag)
-    model = RealtimeSuspension(load_params_file(f"vehicle:/{corner}/suspension_node"))
+    model = RealtimeSuspension.from_values(load_params_file(f"vehicle:/{corner}/suspension_node"))
     recorded = [m.message.data for m in r.messages([f"/{corner}/suspension/x1"])]
     expected = []
     for m in r.messages([f"/{corner}/wheel/force", "/ambient/temperature", "/vehicle/speed"]):

@@ -16,18 +16,20 @@ import numpy as np
 import pytest
 from rosbags import rosbag2, typesys
 
-from tire_start_ros.analysis import stats, synth
+from tire_start_ros.analysis import stats
 from tire_start_ros.analysis.dataset import Dataset
-from tire_start_ros.analysis.diagnose import (
+from tire_start_ros.analysis.diagnosis import diagnose
+from tire_start_ros.analysis.diagnosis.prepare import (
     HOLDOUT_FRACTION,
     MODE_OVERSAMPLING,
     decimate,
-    diagnose,
     highest_mode_hz,
 )
 from tire_start_ros.analysis.effects import linear_outputs
 from tire_start_ros.analysis.load import load_bag
 from tire_start_ros.config.params_file import load_model_params
+from tire_start_ros.testing import synth
+from tire_start_ros.testing.input_bags import write_bag
 
 NORMAL = load_model_params("normal")
 # On float stamps the old loader's median-interval grid failed the 0.1-point check at every length
@@ -97,7 +99,7 @@ def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=()
 
 def baseline_fit(d: Dataset) -> dict[str, float]:
     """The diagnosis's baseline fit %: nominal model simulated over the (decimated) record, fit % on the
-    last 30 % (diagnose.py step 2; the same number while the first recalibration does not change the
+    last 30 % (analysis/diagnosis; the same number while the first recalibration does not change the
     decimation, as at 200 Hz where there is none; test_diagnosis_on_float_stamps checks it)."""
     q = max(1, int(math.floor(1.0 / d.dt / (MODE_OVERSAMPLING * highest_mode_hz(NORMAL)))))
     w = decimate(d, q)
@@ -113,7 +115,7 @@ def record() -> Dataset:
 
 @pytest.fixture(scope="module")
 def exact(record, tmp_path_factory) -> Dataset:
-    return load_bag(synth.write_bag(record, tmp_path_factory.mktemp("exact") / "bag"))
+    return load_bag(write_bag(record, tmp_path_factory.mktemp("exact") / "bag"))
 
 
 @pytest.fixture(scope="module")
@@ -199,8 +201,8 @@ def test_a_whole_sample_offset_is_kept_and_said(record, exact, tmp_path):
 
 def test_diagnosis_on_float_stamps(exact, float_stamped):
     want, got = diagnose(exact, NORMAL), diagnose(float_stamped, NORMAL)
-    assert got.cause == want.cause == "none", (got.cause, [(c["effect"], c["delta_criterion"])
+    assert got.cause == want.cause == "none", (got.cause, [(c.effect, c.delta_criterion)
                                                           for c in got.candidates])
     for o in ("x1", "x2"):
-        assert got.baseline["fit_percent"][o] == pytest.approx(want.baseline["fit_percent"][o], abs=0.1)
-        assert got.baseline["fit_percent"][o] == pytest.approx(baseline_fit(float_stamped)[o], abs=1e-9)
+        assert got.baseline.fit_percent[o] == pytest.approx(want.baseline.fit_percent[o], abs=0.1)
+        assert got.baseline.fit_percent[o] == pytest.approx(baseline_fit(float_stamped)[o], abs=1e-9)

@@ -14,14 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from tire_start_ros.cli.monitor import (
-    SPARK,
-    SPARK_RESOLUTION,
-    remapped_topics,
-    scale_text,
-    spark_scale,
-    sparkline,
-)
+from tire_start_ros.cli.monitor import remapped_topics
+from tire_start_ros.cli.monitor_view import SPARK, SPARK_RESOLUTION, scale_text, spark_scale, sparkline
 
 MS = 1_000_000
 FIELD_TOPICS = ("suspension/x1", "suspension/x2", "suspension/tire_wrench", "suspension/strut_wrench",

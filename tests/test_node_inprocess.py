@@ -15,8 +15,8 @@ rclpy = pytest.importorskip("rclpy")
 from node_helpers import Harness, diag_values, stamp_of  # noqa: E402
 
 from tire_start_ros.config.params_file import load_model_params, load_params_file  # noqa: E402
-from tire_start_ros.model.realtime import RealtimeSuspension  # noqa: E402
 from tire_start_ros.model.simulate import simulate  # noqa: E402
+from tire_start_ros.runtime.realtime import RealtimeSuspension  # noqa: E402
 
 MS = 1_000_000
 T0 = 5_000_000_000  # first stamp, 5 s of sim time
@@ -56,7 +56,7 @@ def test_sim_time_run_matches_realtime_suspension_offline():
     every published x1, x2 (and c1, k1, tire temperature) equals RealtimeSuspension fed the same."""
     values = {**load_params_file("adverse"), "coefficient_update_period": 0.0}
     h = Harness(values, sim_time=True)
-    offline = RealtimeSuspension(values)
+    offline = RealtimeSuspension.from_values(values)
     stamps: list[int] = []
     forces: list[float] = []
     try:
@@ -154,7 +154,7 @@ def test_output_decimation_and_warmup_switch():
         h.forces([(T0 + k * MS, 100.0) for k in range(50)])
         h.wait(lambda: h.node.accepted == 50, what="50 samples")
         h.settle_outputs(10, "tire/damping")
-        offline = RealtimeSuspension({**load_params_file("adverse"), "warmup": False})
+        offline = RealtimeSuspension.from_values({**load_params_file("adverse"), "warmup": False})
         offline.on_ambient_temperature(-30.0)
         expected = [offline.on_force(T0 + k * MS, 100.0) for k in range(50)][::5]
         stamps = [stamp_of(m) for m in h.got["suspension/tire_wrench"]]
@@ -188,7 +188,7 @@ def test_local_parameter_refusals_name_the_parameter():
         # an integer for a double is accepted (ParamSpec.check converts it)
         r = h.node.set_parameters([Parameter("soak_hours", value=12)])[0]
         assert r.successful, r.reason
-        assert h.node.model.values["soak_hours"] == 12.0
+        assert h.node.model.settings.soak_hours == 12.0
     finally:
         h.close()
 

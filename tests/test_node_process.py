@@ -21,7 +21,8 @@ rclpy = pytest.importorskip("rclpy")
 from node_helpers import NodeProcess, ros2_run_executable, set_stamp, wait_for  # noqa: E402
 
 from tire_start_ros.config.params_file import load_params_file  # noqa: E402
-from tire_start_ros.model.realtime import RealtimeSuspension  # noqa: E402
+from tire_start_ros.config.settings import settings_from_values  # noqa: E402
+from tire_start_ros.runtime.realtime import RealtimeSuspension  # noqa: E402
 
 MS = 1_000_000
 T0 = 1_000_000_000
@@ -171,13 +172,13 @@ def test_set_parameters_service_refuses_and_switches_preset_keeping_the_state(tm
         assert c.c1[300:] == [normal["tire_stiffness"]] * 100
         # the state was kept: the model fed the same samples, changed at the same sample, agrees
         adverse = load_params_file("adverse")
-        model = RealtimeSuspension(adverse)
+        model = RealtimeSuspension.from_values(adverse)
         model.on_ambient_temperature(-30.0)
         expected = [model.on_force(T0 + k * MS, 1000.0).x1 for k in range(300)]
-        model.set_parameters({**adverse, **change}, reset=False)
+        model.configure(*settings_from_values({**adverse, **change}).model)
         expected += [model.on_force(T0 + k * MS, 1000.0).x1 for k in range(300, 400)]
         assert max(abs(a - b) for a, b in zip(c.x1, expected, strict=True)) <= 1e-9
-        reset = RealtimeSuspension({**adverse, **change})  # what losing the state would give
+        reset = RealtimeSuspension.from_values({**adverse, **change})  # what losing the state would give
         assert abs(c.x1[300] - reset.on_force(T0 + 300 * MS, 1000.0).x1) > 1e-5
         assert all(math.isfinite(v) for v in c.x1)
     finally:
@@ -203,7 +204,7 @@ def _bag_check(bag: Path, n_forces: int | None) -> None:
     assert topics["/suspension/x1"][1] == n_forces
     assert topics["/diagnostics"][1] >= 1
     # the recorded outputs are the model's answer to the recorded inputs, to 1e-9
-    model = RealtimeSuspension(load_params_file("adverse"))
+    model = RealtimeSuspension.from_values(load_params_file("adverse"))
     x1_bag = [m.message.data for m in r.messages(["/suspension/x1"])]
     x1_model = []
     for m in r.messages(["/wheel/force", "/ambient/temperature"]):

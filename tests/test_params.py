@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from tire_start_ros.config.params_file import load_model_params, load_params_file, preset_dir
-from tire_start_ros.model.params import ParameterError, QuarterCarParams
+from tire_start_ros.core.errors import ParameterError
+from tire_start_ros.model.params import QuarterCarParams
 
 CONTRACT = {
     "adverse": (25, 700, 1.7e6, 2.2e4, 12, 2.0e3),

@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 from tire_start_ros.cli.main import main
 from tire_start_ros.config.params_file import load_params_file, model_params
 from tire_start_ros.config.schema import all_specs
+from tire_start_ros.config.settings import settings_from_values
+from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.model.laplace import poles
-from tire_start_ros.model.params import ParameterError
-from tire_start_ros.model.realtime import RealtimeSuspension
 
 SPECS = all_specs()
 NAMES = sorted(SPECS)
@@ -49,7 +49,7 @@ def _load_and_build(path: Path) -> dict | None:
     """None when refused; a refusal must be a ParameterError that names the file."""
     try:
         values = load_params_file(path)
-        RealtimeSuspension(values)  # the cross-field checks the node and the CLI run
+        settings_from_values(values)  # the cross-field checks the node and the CLI run
         poles(model_params(values))
         return values
     except ParameterError as exc:

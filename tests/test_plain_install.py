@@ -267,7 +267,7 @@ def test_the_node_says_in_one_line_what_to_install(plain):
 def test_with_ros_the_live_command_starts(tmp_path):
     """The other half: under the [ros] install (this suite's venv) the same play runs and publishes."""
     pytest.importorskip("rclpy", reason="this suite runs without the [ros] extra")
-    from tire_start_ros.cli.common import missing_ros
+    from tire_start_ros.node.entry import missing_ros
 
     assert missing_ros() is None
     csv = tmp_path / "log.csv"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,9 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tire_start_ros.config.params_file import load_params_file, model_params
-from tire_start_ros.model.params import ParameterError
-from tire_start_ros.model.realtime import RealtimeSuspension
+from tire_start_ros.config.settings import RealtimeSettings, settings_from_values
+from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.model.simulate import input_matrix, simulate
+from tire_start_ros.runtime.realtime import RealtimeSuspension
+from tire_start_ros.tire.parameters import WarmupParams
 
 MS = 1_000_000  # ns
 
@@ -26,7 +29,7 @@ def test_constant_coefficients_equal_the_offline_state_space():
     rng = np.random.default_rng(4)
     force = rng.normal(0, 800, 3000)
     road = np.repeat(rng.normal(0, 0.01, 300), 10)
-    rt = RealtimeSuspension(values)
+    rt = RealtimeSuspension.from_values(values)
     out = []
     for k in range(len(force)):
         rt.on_road_height(float(road[k]))
@@ -37,7 +40,7 @@ def test_constant_coefficients_equal_the_offline_state_space():
 
 
 def test_cold_start_moves_from_the_adverse_towards_the_normal_tire():
-    rt = RealtimeSuspension({"warmup": True})
+    rt = RealtimeSuspension.from_values({"warmup": True})
     assert rt.on_ambient_temperature(-30.0)
     assert rt.on_speed(25.0)
     first = rt.on_force(0, 0.0)
@@ -54,7 +57,7 @@ def test_cold_start_moves_from_the_adverse_towards_the_normal_tire():
 
 
 def test_warmup_off_keeps_the_parameters_coefficients_but_reports_the_tire():
-    rt = RealtimeSuspension(load_params_file("normal") | {"warmup": False})
+    rt = RealtimeSuspension.from_values(load_params_file("normal") | {"warmup": False})
     rt.on_ambient_temperature(-30.0)
     rt.on_speed(20.0)
     outs = run(rt, [0.0] * 2000)
@@ -64,7 +67,7 @@ def test_warmup_off_keeps_the_parameters_coefficients_but_reports_the_tire():
 
 
 def test_flat_spot_is_a_once_per_revolution_road_input_that_fades():
-    rt = RealtimeSuspension({"warmup": True})
+    rt = RealtimeSuspension.from_values({"warmup": True})
     rt.on_ambient_temperature(-30.0)
     rt.on_speed(15.0)
     zr = np.array([o.road_height for o in run(rt, [0.0] * 2000)])  # 2 s at 1 kHz
@@ -75,7 +78,7 @@ def test_flat_spot_is_a_once_per_revolution_road_input_that_fades():
 
 
 def test_non_finite_values_are_dropped_and_counted():
-    rt = RealtimeSuspension({"warmup": False})
+    rt = RealtimeSuspension.from_values({"warmup": False})
     run(rt, [100.0] * 10)
     before = rt.stepper.physical
     assert rt.on_force(10 * MS, math.nan) is None
@@ -91,7 +94,7 @@ def test_non_finite_values_are_dropped_and_counted():
 
 
 def test_repeated_stamp_is_dropped():
-    rt = RealtimeSuspension({"warmup": False})
+    rt = RealtimeSuspension.from_values({"warmup": False})
     run(rt, [100.0] * 5)
     assert rt.on_force(4 * MS, 100.0) is None
     assert rt.counters["stamp_repeated"] == 1
@@ -99,7 +102,7 @@ def test_repeated_stamp_is_dropped():
 
 
 def test_stamp_going_back_resets_cleanly_as_a_looping_bag():
-    rt = RealtimeSuspension({"warmup": False})
+    rt = RealtimeSuspension.from_values({"warmup": False})
     first = run(rt, [500.0] * 200)
     again = run(rt, [500.0] * 200)  # the same stamps again: a bag restarting
     assert rt.counters["stamp_backwards"] == 1
@@ -107,7 +110,7 @@ def test_stamp_going_back_resets_cleanly_as_a_looping_bag():
 
 
 def test_a_gap_is_counted_and_bridged_exactly():
-    rt = RealtimeSuspension({"warmup": False, "max_input_gap": 0.1})
+    rt = RealtimeSuspension.from_values({"warmup": False, "max_input_gap": 0.1})
     run(rt, [1000.0] * 10)
     out = rt.on_force(10 * MS + 5_000_000_000, 1000.0)  # 5 s later
     assert rt.counters["gap"] == 1
@@ -116,7 +119,7 @@ def test_a_gap_is_counted_and_bridged_exactly():
 
 @pytest.mark.parametrize(("value", "hint"), [(243.15, "kelvin"), (-80.0, "outside"), (75.0, "outside")])
 def test_temperature_out_of_range_is_dropped(value, hint):
-    rt = RealtimeSuspension({"warmup": True})
+    rt = RealtimeSuspension.from_values({"warmup": True})
     assert not rt.on_ambient_temperature(value)
     assert rt.counters["temperature_out_of_range"] == 1
     assert hint in rt.last_problem
@@ -132,17 +135,17 @@ def test_speed_out_of_range_is_dropped():
 
 
 def test_samples_before_any_temperature_are_counted_and_use_the_parameters():
-    rt = RealtimeSuspension(load_params_file("adverse"))
+    rt = RealtimeSuspension.from_values(load_params_file("adverse"))
     outs = run(rt, [0.0] * 3)
     assert rt.counters["no_temperature"] == 3
     assert outs[-1].tire_stiffness == 1.7e6
 
 
 def test_parameter_change_keeps_the_motion():
-    rt = RealtimeSuspension(load_params_file("adverse") | {"warmup": False})
+    rt = RealtimeSuspension.from_values(load_params_file("adverse") | {"warmup": False})
     outs = run(rt, [1000.0] * 50)
     x_before = rt.stepper.physical
-    rt.set_parameters(load_params_file("normal") | {"warmup": False})
+    rt.configure(*settings_from_values(load_params_file("normal") | {"warmup": False}).model)
     assert rt.stepper.physical == x_before
     nxt = rt.on_force(50 * MS, 1000.0)
     assert nxt.tire_stiffness == 1.5e6
@@ -150,15 +153,20 @@ def test_parameter_change_keeps_the_motion():
 
 
 def test_invalid_parameters_are_refused_and_change_nothing():
-    rt = RealtimeSuspension(load_params_file("adverse"))
+    rt = RealtimeSuspension.from_values(load_params_file("adverse"))
     with pytest.raises(ParameterError, match="wheel_mass"):
-        rt.set_parameters({"wheel_mass": -1.0})
-    assert rt.base.wheel_mass == 25.0
+        settings_from_values({"wheel_mass": -1.0})
+    # Typed objects that are each valid, but whose warm-up laws cannot pass through k1 = 0:
+    # configure refuses them before it changes anything.
+    zero_damping = replace(rt.base, tire_damping=0.0, wheel_mass=30.0)
+    with pytest.raises(ParameterError, match="tire_damping"):
+        rt.configure(zero_damping, WarmupParams.from_values(), RealtimeSettings(warmup=False))
+    assert rt.base.wheel_mass == 25.0 and rt.use_warmup
 
 
 def test_same_inputs_give_identical_outputs():
     def one():
-        rt = RealtimeSuspension({"warmup": True})
+        rt = RealtimeSuspension.from_values({"warmup": True})
         rt.on_ambient_temperature(-30.0)
         rt.on_speed(12.0)
         rng = np.random.default_rng(9)
@@ -180,7 +188,7 @@ events = st.lists(
 @settings(max_examples=150, deadline=None)
 @given(events)
 def test_no_input_sequence_crashes_or_poisons_the_state(seq):
-    rt = RealtimeSuspension({"warmup": True, "max_input_gap": 0.01})
+    rt = RealtimeSuspension.from_values({"warmup": True, "max_input_gap": 0.01})
     stamp = 0
     for kind, step, value in seq:
         if kind == "force":
@@ -201,7 +209,7 @@ def test_no_input_sequence_crashes_or_poisons_the_state(seq):
 
 
 def test_implausible_magnitudes_are_dropped():
-    rt = RealtimeSuspension({"warmup": False})
+    rt = RealtimeSuspension.from_values({"warmup": False})
     assert rt.on_force(0, 1e12) is None
     assert not rt.on_road_height(1e300)
     assert not rt.on_actuator_force(-1e9)
@@ -216,7 +224,7 @@ EPOCH_NS = 1_765_000_000_000_000_000  # a wall-clock stamp, as `ros2 topic pub` 
 def test_a_forward_jump_of_any_size_never_raises_and_restarts_the_tire_sensibly():
     """now, then sec=1000 (backwards: reset), then now again (forwards by ~1.8e9 s): the jump is
     counted, the car stood in between, so the tire has cooled to the air and the motion is at rest."""
-    rt = RealtimeSuspension(load_params_file("normal"))
+    rt = RealtimeSuspension.from_values(load_params_file("normal"))
     rt.on_ambient_temperature(-30.0)
     rt.on_speed(25.0)
     warm = run(rt, [1000.0] * 50, dt_ns=10**9 // 5, t0=EPOCH_NS)[-1]  # 10 s of driving
@@ -240,7 +248,7 @@ def test_a_forward_jump_of_any_size_never_raises_and_restarts_the_tire_sensibly(
 @pytest.mark.parametrize("jump_s", [0.6, 30.0, 1800.0, 3 * 3600.0, 1e7, 1e9, 1e12])
 def test_forward_jumps_from_seconds_to_centuries_are_handled(jump_s):
     """Shorter than tau_parked (1 h): a gap, bridged exactly, the tire still warm; longer: a jump."""
-    rt = RealtimeSuspension(load_params_file("normal") | {"max_input_gap": 0.5})
+    rt = RealtimeSuspension.from_values(load_params_file("normal") | {"max_input_gap": 0.5})
     rt.on_ambient_temperature(-10.0)
     rt.on_speed(20.0)
     run(rt, [500.0] * 20, dt_ns=MS)
@@ -258,8 +266,9 @@ def test_forward_jumps_from_seconds_to_centuries_are_handled(jump_s):
 
 def test_with_warmup_on_the_set_tire_constants_scale_the_law():
     """normal reference: c1 = tire_stiffness at +20 degC / 0.24 MPa; the cold start is scaled too."""
-    base = RealtimeSuspension(load_params_file("normal"))
-    stiff = RealtimeSuspension(load_params_file("normal") | {"tire_stiffness": 3e6, "tire_damping": 20.0})
+    base = RealtimeSuspension.from_values(load_params_file("normal"))
+    normal = load_params_file("normal")
+    stiff = RealtimeSuspension.from_values(normal | {"tire_stiffness": 3e6, "tire_damping": 20.0})
     for rt in (base, stiff):
         rt.on_ambient_temperature(-30.0)
     a, b = base.on_force(0, 0.0), stiff.on_force(0, 0.0)
@@ -267,7 +276,7 @@ def test_with_warmup_on_the_set_tire_constants_scale_the_law():
     assert b.tire_stiffness == pytest.approx(1.7e6 * 2.0, rel=1e-4)  # the same law, twice the level
     assert b.tire_damping == pytest.approx(a.tire_damping * 2.0, rel=1e-9)
     # at the reference state itself the law gives the set value exactly
-    warm = RealtimeSuspension(load_params_file("normal") | {"tire_stiffness": 3e6, "soak_hours": 0.0})
+    warm = RealtimeSuspension.from_values(normal | {"tire_stiffness": 3e6, "soak_hours": 0.0})
     warm.on_ambient_temperature(20.0)
     assert warm.on_force(0, 0.0).tire_stiffness == pytest.approx(3e6, rel=1e-9)
 
@@ -276,9 +285,9 @@ def test_the_adverse_preset_states_its_constants_at_the_cold_state():
     """adverse.yaml: tire_reference_state adverse, so its 1.7e6 N/m is the cold start's c1."""
     values = load_params_file("adverse")
     assert values["tire_reference_state"] == "adverse"
-    rt = RealtimeSuspension(values)
+    rt = RealtimeSuspension.from_values(values)
     rt.on_ambient_temperature(-30.0)
     assert rt.on_force(0, 0.0).tire_stiffness == pytest.approx(1.7e6, rel=1e-4)
-    changed = RealtimeSuspension(values | {"tire_stiffness": 1.9e6})
+    changed = RealtimeSuspension.from_values(values | {"tire_stiffness": 1.9e6})
     changed.on_ambient_temperature(-30.0)
     assert changed.on_force(0, 0.0).tire_stiffness == pytest.approx(1.9e6, rel=1e-4)

@@ -13,13 +13,14 @@ from rosbags.highlevel import AnyReader
 
 from tire_start_ros.bags import cdr
 from tire_start_ros.bags.reader import BagReader
-from tire_start_ros.bags.replay import replay
-from tire_start_ros.bags.synthetic import START_NS as T0
-from tire_start_ros.bags.synthetic import write_input_bag as make_input_bag
 from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.config.params_file import load_params_file, model_params
-from tire_start_ros.model.realtime import RealtimeSuspension
+from tire_start_ros.config.settings import settings_from_values
 from tire_start_ros.model.simulate import input_matrix, simulate
+from tire_start_ros.runtime.realtime import RealtimeSuspension
+from tire_start_ros.runtime.replay import replay
+from tire_start_ros.testing.input_bags import START_NS as T0
+from tire_start_ros.testing.input_bags import write_input_bag as make_input_bag
 
 REPO = Path(__file__).resolve().parents[1]
 BUNDLED = REPO / "bags" / "cold_start_drive"
@@ -35,7 +36,7 @@ def outputs(bag: Path, topic: str) -> np.ndarray:
 def test_constant_coefficients_equal_the_offline_state_space_to_1e_9(tmp_path):
     force, road = make_input_bag(tmp_path / "in")
     values = load_params_file("adverse") | {"warmup": False}
-    replay(tmp_path / "in", values, tmp_path / "out")
+    replay(tmp_path / "in", settings_from_values(values), tmp_path / "out")
     x1 = outputs(tmp_path / "out", "suspension/x1")
     x2 = outputs(tmp_path / "out", "suspension/x2")
     y = simulate(model_params(values), 1e-3, input_matrix(len(force), force=force, road_height=road))
@@ -47,8 +48,8 @@ def test_constant_coefficients_equal_the_offline_state_space_to_1e_9(tmp_path):
 def test_warm_up_replay_equals_the_model_fed_by_hand(tmp_path):
     force, road = make_input_bag(tmp_path / "in", seconds=3.0)
     values = {"warmup": True, "tire_state_rate": 0.0}  # the tire topics with every sample
-    replay(tmp_path / "in", values, tmp_path / "out")
-    model = RealtimeSuspension(values)
+    replay(tmp_path / "in", settings_from_values(values), tmp_path / "out")
+    model = RealtimeSuspension.from_values(values)
     expected = []
     for m in BagReader(tmp_path / "in").messages():
         topic = m.topic.strip("/")
@@ -69,8 +70,8 @@ def test_warm_up_replay_equals_the_model_fed_by_hand(tmp_path):
 
 def test_the_same_bag_twice_gives_identical_payloads(tmp_path):
     make_input_bag(tmp_path / "in", seconds=2.0)
-    replay(tmp_path / "in", {"warmup": True}, tmp_path / "a")
-    replay(tmp_path / "in", {"warmup": True}, tmp_path / "b")
+    replay(tmp_path / "in", settings_from_values({"warmup": True}), tmp_path / "a")
+    replay(tmp_path / "in", settings_from_values({"warmup": True}), tmp_path / "b")
     a = [(m.topic, m.log_time_ns, m.message) for m in BagReader(tmp_path / "a").raw_messages()]
     b = [(m.topic, m.log_time_ns, m.message) for m in BagReader(tmp_path / "b").raw_messages()]
     assert a == b and len(a) > 2000 * 6
@@ -78,7 +79,7 @@ def test_the_same_bag_twice_gives_identical_payloads(tmp_path):
 
 def test_output_bag_reads_with_rosbags_and_holds_inputs_and_outputs(tmp_path):
     make_input_bag(tmp_path / "in", seconds=1.0)
-    result = replay(tmp_path / "in", {"warmup": True}, tmp_path / "out")
+    result = replay(tmp_path / "in", settings_from_values({"warmup": True}), tmp_path / "out")
     with AnyReader([tmp_path / "out"]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         types = {c.topic: c.msgtype for c in reader.connections}
@@ -111,12 +112,13 @@ def test_tire_state_at_its_own_rate_in_stamp_time(tmp_path):
     """tire/* at tire_state_rate Hz of stamp time: 2 s at 1 kHz and 4 Hz -> stamps 0, 250 ms, ...;
     each value is the model's at that stamp."""
     make_input_bag(tmp_path / "in", seconds=2.0)
-    replay(tmp_path / "in", {"warmup": True, "tire_state_rate": 4.0}, tmp_path / "out")
+    replay(tmp_path / "in", settings_from_values({"warmup": True, "tire_state_rate": 4.0}), tmp_path / "out")
     r = BagReader(tmp_path / "out")
     msgs = list(r.messages(["tire/temperature"]))
     stamps = [m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec for m in msgs]
     assert stamps == [T0 + k * 250_000_000 for k in range(8)]
-    replay(tmp_path / "in", {"warmup": True, "tire_state_rate": 0.0}, tmp_path / "every")
+    every_sample = settings_from_values({"warmup": True, "tire_state_rate": 0.0})
+    replay(tmp_path / "in", every_sample, tmp_path / "every")
     every = {m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec: m.message.temperature
              for m in BagReader(tmp_path / "every").messages(["tire/temperature"])}
     assert len(every) == 2000
@@ -125,8 +127,17 @@ def test_tire_state_at_its_own_rate_in_stamp_time(tmp_path):
 
 def test_decimation_writes_every_nth_sample(tmp_path):
     make_input_bag(tmp_path / "in", seconds=1.0)
-    replay(tmp_path / "in", {"output_decimation": 10}, tmp_path / "out")
+    replay(tmp_path / "in", settings_from_values({"output_decimation": 10}), tmp_path / "out")
     assert BagReader(tmp_path / "out").topics()["/suspension/x1"][1] == 100
+
+
+def test_the_settings_frame_id_stamps_the_outputs_as_the_node_would(tmp_path):
+    """A parameter file's frame_id reaches the replay's headers (the node's own setting)."""
+    make_input_bag(tmp_path / "in", seconds=0.05)
+    replay(tmp_path / "in", settings_from_values({"frame_id": "front_left_wheel"}), tmp_path / "out")
+    r = BagReader(tmp_path / "out")
+    for topic in ("suspension/tire_wrench", "suspension/state", "tire/temperature"):
+        assert {m.message.header.frame_id for m in r.messages([topic])} == {"front_left_wheel"}, topic
 
 
 def tire_start(*args: str) -> subprocess.CompletedProcess:

@@ -206,7 +206,7 @@ def test_presets_give_doubles_to_a_yaml_1_1_reader(preset):
 
 
 def test_number_text_is_read_strictly():
-    from tire_start_ros.config.schema import number_from_text
+    from tire_start_ros.core.specs import number_from_text
 
     assert number_from_text("1.6e6") == 1.6e6 and number_from_text("-5") == -5
     assert number_from_text("2500.") == 2500.0 and number_from_text(".5e-3") == 0.0005
@@ -230,7 +230,7 @@ def test_in_process_node_keeps_declared_types():
         for value in (1500000, "1.6e6"):
             assert node.set_parameters([Parameter("tire_stiffness", value=value)])[0].successful
             assert node.get_parameter("tire_stiffness").type_ == Parameter.Type.DOUBLE
-        assert node.model.values["tire_stiffness"] == 1.6e6  # and the model has it
+        assert node.model.base.tire_stiffness == 1.6e6  # and the model has it
         assert node.set_parameters([Parameter("output_decimation", value=2.0)])[0].successful
         assert node.get_parameter("output_decimation").value == 2
         refused = node.set_parameters([Parameter("soak_hours", value="long")])[0]

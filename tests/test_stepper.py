@@ -108,21 +108,23 @@ def test_advance_refuses_a_negative_or_nan_step():
 @pytest.mark.parametrize("dt", [1e-5, 1.0003e-3, 0.05, 2.0])
 def test_any_dt_discretisation_equals_the_block_exponential(preset_params, dt):
     """Jittery stamps make every dt new: the modal formula must equal Van Loan's exponential."""
-    from tire_start_ros.model.state_space import zoh_discretize
+    from tire_start_ros.model.state_space import continuous, zoh_discretize
 
-    stepper = StateSpaceStepper(preset_params)
-    assert stepper._modal is not None
-    Phi, Gamma = zoh_discretize(stepper._A, stepper._B, dt)
+    A, B, modal = continuous(preset_params)
+    assert modal is not None
+    Phi, Gamma = zoh_discretize(A, B, dt)
     ref = np.hstack([Phi, Gamma])
-    got = np.array(stepper._discretization(dt))
+    got = np.array(StateSpaceStepper(preset_params)._discretization(dt))
     assert np.max(np.abs(got - ref) / np.abs(ref).max(axis=1, keepdims=True)) < 1e-11
 
 
 def test_nearly_repeated_poles_use_the_block_exponential():
     from test_model_methods import nearly_repeated_pole_params  # tests/ is on sys.path (pytest)
 
+    from tire_start_ros.model.state_space import continuous
+
     stepper = StateSpaceStepper(nearly_repeated_pole_params())
-    assert stepper._modal is None
+    assert continuous(stepper.params)[2] is None
     stepper.set_inputs(1.0)
     stepper.advance(0.3)
     assert np.all(np.isfinite(stepper.state))

@@ -9,11 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tire_start_ros.model.params import ParameterError
+from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.tire import pressure
 from tire_start_ros.tire.coefficients import CoefficientLaw, formula_1_damping, speed_damping_factor
+from tire_start_ros.tire.drive import cold_soak_report
 from tire_start_ros.tire.parameters import WarmupParams
-from tire_start_ros.tire.warmup import TireWarmup, cold_soak_report
+from tire_start_ros.tire.warmup import TireWarmup
 
 SET_P, SET_T, COLD_T = 0.24e6, 20.0, -30.0
 

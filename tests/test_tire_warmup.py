@@ -10,10 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tire_start_ros.config.schema import all_specs
-from tire_start_ros.model.params import ParameterError
+from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.tire import flat_spot, thermal
+from tire_start_ros.tire.drive import simulate_drive
 from tire_start_ros.tire.parameters import WARMUP_PARAMETER_NAMES, WarmupParams
-from tire_start_ros.tire.warmup import TireWarmup, simulate_drive
+from tire_start_ros.tire.warmup import TireWarmup
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from tire_start_ros.config.params_file import (
     matching_sections,
     split_node_selector,
 )
-from tire_start_ros.model.params import ParameterError
+from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.node.vehicle import CORNERS, SHARED_REMAPS, corner_nodes
 
 REPO = Path(__file__).resolve().parents[1]

@@ -7,9 +7,17 @@ outputs at the same instants. Bags are turned into Datasets by
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+
+from tire_start_ros.tire.parameters import WarmupParams
+
+# What the analysis needs to fit at all: the loader refuses less, the diagnosis checks it again on
+# Datasets built by hand (one definition for both).
+MIN_SAMPLES = 200
+MIN_DURATION_S = 2.0
 
 
 @dataclass
@@ -28,6 +36,11 @@ class Dataset:
     tire_pressure_pa: np.ndarray | None = None  # (N,) Pa gauge, measured (TPMS)
     source: str = ""
     notes: list[str] = field(default_factory=list)  # what loading did (resampling, gaps, ...)
+    # The warm-up settings of the parameter file (None: WarmupParams.from_values() defaults) and the
+    # soak before the record (h, the node's `soak_hours`): the effects read them so the analysis
+    # warms the tire exactly as the node would.
+    warmup: WarmupParams | None = None
+    soak_hours: float = 10.0
 
     @property
     def dt(self) -> float:
@@ -48,11 +61,27 @@ class Dataset:
         return {k: v for k, v in (("x1", self.x1), ("x2", self.x2)) if v is not None}
 
     def slice(self, start: int, stop: int) -> Dataset:
-        """Samples [start, stop) as a new Dataset (the same grid)."""
-        def cut(a: np.ndarray | None) -> np.ndarray | None:
-            return None if a is None else a[start:stop]
+        """Samples [start, stop) as a new Dataset (the same grid, the same settings)."""
+        return self.map_signals(lambda a: a[start:stop])
 
-        return Dataset(self.t[start:stop], self.force[start:stop], self.road_height[start:stop],
-                       self.actuator_force[start:stop], cut(self.x1), cut(self.x2), cut(self.ambient_c),
-                       cut(self.speed), cut(self.tire_temperature_c), cut(self.tire_pressure_pa),
-                       self.source, list(self.notes))
+    def map_signals(self, fn: Callable[[np.ndarray], np.ndarray]) -> Dataset:
+        """A copy with ``fn`` applied to every per-sample array (absent ones stay None)."""
+        return self.with_signals(**{name: None if getattr(self, name) is None else fn(getattr(self, name))
+                                    for name in SIGNALS})
+
+    def with_signals(self, **arrays: np.ndarray | None) -> Dataset:
+        """A copy with some per-sample arrays replaced and everything else kept.
+
+        Every Dataset-building helper (slicing, decimation, resampling, concatenation) goes through
+        here, so the metadata (source, a copy of the notes, the warm-up settings, the soak) is kept
+        in one place.
+        """
+        unknown = set(arrays) - set(SIGNALS)
+        if unknown:
+            raise TypeError(f"not per-sample arrays of a Dataset: {', '.join(sorted(unknown))}")
+        return replace(self, **arrays, notes=list(self.notes))
+
+
+# The per-sample arrays of a Dataset, in field order (t first).
+SIGNALS = ("t", "force", "road_height", "actuator_force", "x1", "x2", "ambient_c", "speed",
+           "tire_temperature_c", "tire_pressure_pa")

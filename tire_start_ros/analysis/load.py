@@ -41,26 +41,15 @@ from __future__ import annotations
 
 import math
 import os
-import struct
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from tire_start_ros.analysis.dataset import Dataset
-from tire_start_ros.bags import cdr
-from tire_start_ros.bags.reader import BagError, BagReader, sample_time_ns
-from tire_start_ros.bags.topics import message_value
+from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, Dataset
+from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE, StampLine, fit_line
+from tire_start_ros.bags.reader import BagError, BagReader
 
-MIN_SAMPLES = 200
-MIN_DURATION_S = 2.0
 MAX_BAD_FRACTION = 0.05
-# Stamps within this fraction of a sample of their fitted line count as uniform: the samples are kept
-# where they are. A tenth of a sample is far below the half-sample timing error the model's own
-# zero-order hold makes, and far above float-second rounding (~1e-4 of a sample at 500 Hz).
-# Assumption: scatter within it is in the stamps, not in the sampling (either way the time error is
-# at most this fraction of a sample).
-SNAP_TOLERANCE = 0.1
 # Two streams are at the same rate when their fitted intervals agree to this fraction.
 SAME_RATE = 1e-3
 # Gaps up to this many samples are "a few dropped samples"; longer ones get a warning in the note.
@@ -83,159 +72,19 @@ def _hz(dt: float) -> str:
     return f"{1.0 / dt:.4g} Hz"
 
 
-def _decode_batch(type_name: str, datas: list[bytes]) -> tuple[np.ndarray, np.ndarray | None] | None:
-    """Vectorised decode of equal-length one-float CDR messages: (values, stamps ns or None)."""
-    n = len(datas)
-    size = len(datas[0])
-    if any(len(d) != size for d in datas) or size < 12:
-        return None
-    a = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(n, size)
-    if not (np.all(a[:, 0] == 0) and np.all(a[:, 1] == 1)):
-        return None
-    if type_name == "std_msgs/msg/Float64":
-        if size != 12:
-            return None
-        return np.ascontiguousarray(a[:, 4:12]).view("<f8").ravel().copy(), None
-    if type_name == "geometry_msgs/msg/WrenchStamped":
-        skip = 16
-    elif type_name in ("sensor_msgs/msg/Temperature", "sensor_msgs/msg/FluidPressure"):
-        skip = 0
-    else:
-        return None
-    flen = np.ascontiguousarray(a[:, 12:16]).view("<u4").ravel()
-    if not np.all(flen == flen[0]):
-        return None
-    pos = 16 + int(flen[0])
-    pos += -(pos - 4) % 8
-    pos += skip
-    if pos + 8 > size:
-        return None
-    sec = np.ascontiguousarray(a[:, 4:8]).view("<i4").ravel().astype(np.int64)
-    nsec = np.ascontiguousarray(a[:, 8:12]).view("<u4").ravel().astype(np.int64)
-    values = np.ascontiguousarray(a[:, pos:pos + 8]).view("<f8").ravel().copy()
-    return values, sec * 1_000_000_000 + nsec
-
-
-_MESSAGE_OPCODE = 0x05
-_MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
-
-
-def _fast_raw(reader: BagReader, names: dict[str, str]) -> tuple[dict, dict, dict] | None:
-    """The raw messages of intact, indexed MCAP files, parsed chunk by chunk without per-record objects.
-
-    ``mcap``'s record objects cost about 15 µs a message, too slow for a 10-minute 1 kHz bag of four
-    topics; this walks the decompressed chunk bytes directly (with the CRC checked). None when a file
-    needs the reader's recovery or anything is unusual: the caller then uses ``raw_messages``.
-    """
-    files = getattr(reader, "_files", None)
-    if not files or reader.recovered:
-        return None
-    import zlib
-
-    from mcap.data_stream import ReadDataStream
-    from mcap.reader import SeekingReader
-    from mcap.records import Chunk
-
-    by_name = {v: k for k, v in names.items()}
-    logs: dict[str, list[int]] = {k: [] for k in names}
-    datas: dict[str, list[bytes]] = {k: [] for k in names}
-    types: dict[str, str] = {}
-    for f in files:
-        with open(f.path, "rb") as fh:
-            summary = SeekingReader(fh).get_summary()
-            if summary is None:
-                return None
-            wanted = {cid: by_name[ch.topic] for cid, ch in summary.channels.items() if ch.topic in by_name}
-            for cid, key in wanted.items():
-                schema = summary.schemas.get(summary.channels[cid].schema_id)
-                types[key] = schema.name if schema is not None else ""
-            for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-                if not set(wanted).intersection(index.message_index_offsets):
-                    continue
-                fh.seek(index.chunk_start_offset + 9)
-                chunk = Chunk.read(ReadDataStream(fh))
-                if chunk.compression == "zstd":
-                    import zstandard
-
-                    data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-                elif chunk.compression == "":
-                    data = chunk.data
-                else:
-                    return None
-                if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-                    f.skip_chunk(index, "CRC mismatch")  # as the reader does: warn, read the rest
-                    continue
-                pos, end = 0, len(data)
-                unpack_len, unpack_head = _U64.unpack_from, _MESSAGE_HEAD.unpack_from
-                while pos < end:
-                    op = data[pos]
-                    (length,) = unpack_len(data, pos + 1)
-                    body = pos + 9
-                    pos = body + length
-                    if op == _MESSAGE_OPCODE:
-                        cid, _, log = unpack_head(data, body)
-                        key = wanted.get(cid)
-                        if key is not None:
-                            logs[key].append(log)
-                            datas[key].append(data[body + 22:pos])
-    return logs, datas, types
-
-
-_U64 = struct.Struct("<Q")
-
-
 def _read(reader: BagReader, names: dict[str, str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Topic key → (sample times ns, values), sorted by time. ``names``: key → the bag's name."""
-    try:
-        fast = _fast_raw(reader, names)
-    except BagError:
-        raise
-    except Exception:  # noqa: BLE001 - anything unusual: the reader's general path below
-        fast = None
-    if fast is not None:
-        logs, datas, types = fast
-    else:
-        by_name = {v: k for k, v in names.items()}
-        logs = {k: [] for k in names}
-        datas = {k: [] for k in names}
-        types = {}
-        for topic, ty, log, data in reader.raw_messages(list(names.values())):
-            key = by_name[topic]
-            types[key] = ty
-            logs[key].append(log)
-            datas[key].append(data)
+    arrays = reader.read_arrays(names.values())
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    slow: list[str] = []
-    for key in names:
-        if not datas[key]:
+    for key, name in names.items():
+        a = arrays.get(name)
+        if a is None:
             continue
-        log = np.asarray(logs[key], dtype=np.int64)
-        batch = _decode_batch(types[key], datas[key])
-        if batch is None:
-            vals = np.empty(len(log))
-            stamps = np.empty(len(log), dtype=np.int64)
-            for i, d in enumerate(datas[key]):
-                dec = cdr.decode_value(types[key], d)
-                if dec is None:
-                    slow.append(key)
-                    break
-                vals[i] = dec[0]
-                stamps[i] = log[i] if dec[1] is None else dec[1]
-            else:
-                out[key] = (stamps, vals)
-            continue
-        values, stamps = batch
-        out[key] = (log if stamps is None else stamps, values)
-    for key in slow:  # not the contract's plain layout: decode with the message classes / schema
-        t, v = [], []
-        for m in reader.messages([names[key]]):
-            t.append(sample_time_ns(m.message, m.log_time_ns))
-            v.append(message_value(key, m.message))
-        out[key] = (np.asarray(t, dtype=np.int64), np.asarray(v, dtype=float))
-    for key, (t, v) in list(out.items()):
+        t, v = a.stamps_ns, a.values
         if len(t) > 1 and np.any(np.diff(t) < 0):
             order = np.argsort(t, kind="stable")
-            out[key] = (t[order], v[order])
+            t, v = t[order], v[order]
+        out[key] = (t, v)
     return out
 
 
@@ -271,62 +120,6 @@ def _drop_repeats(key: str, t: np.ndarray, v: np.ndarray, notes: list[str]) -> t
     return t[keep], v[keep]
 
 
-@dataclass
-class _Line:
-    """A stream's stamps as a uniform grid: stamp ≈ origin + step·index (ns from the load's origin)."""
-
-    origin: float
-    step: float
-    index: np.ndarray  # int64, index[0] = 0, strictly increasing (jumps at dropped samples)
-    scatter: float  # max |stamp − line|, ns
-
-    @property
-    def uniform(self) -> bool:
-        return self.scatter <= SNAP_TOLERANCE * self.step
-
-    def gaps(self) -> list[tuple[float, int]]:
-        """(stamp of the first missing sample, samples missing) of each gap in the index."""
-        d = np.diff(self.index)
-        return [(self.origin + self.step * (self.index[i] + 1), int(d[i] - 1)) for i in np.flatnonzero(d > 1)]
-
-
-def _least_squares(index: np.ndarray, t: np.ndarray) -> tuple[float, float]:
-    k = index.astype(float)
-    dk = k - k.mean()
-    step = float(np.dot(dk, t - t.mean()) / np.dot(dk, dk))
-    return float(t.mean() - step * k.mean()), step
-
-
-def _fit_line(t: np.ndarray) -> _Line | None:
-    """The least-squares line through stamp against sample index (t strictly increasing, ns).
-
-    Indices come from the intervals rounded to the median one (robust to a few dropped samples: the
-    index jumps), then from the fitted line itself, so a median a fraction off (float stamps) does
-    not accumulate over a long record. None below two samples.
-    """
-    if len(t) < 2:
-        return None
-    d = np.diff(t)
-    step0 = float(np.median(d))
-    index = np.concatenate([[0], np.cumsum(np.maximum(1.0, np.rint(d / step0)))]).astype(np.int64)
-    origin, step = _least_squares(index, t)
-    for _ in range(3):
-        again = np.rint((t - origin) / step).astype(np.int64)
-        if np.any(np.diff(again) < 1):
-            break  # stamps scattered by half a sample or more: keep the interval-based indices
-        again -= again[0]
-        if np.array_equal(again, index):
-            break
-        index = again
-        origin, step = _least_squares(index, t)
-    scatter = float(np.max(np.abs(t - (origin + step * index))))
-    if scatter > 0.5 * step:  # near no uniform grid at all: one sample per index, no gaps to speak of
-        index = np.arange(len(t), dtype=np.int64)
-        origin, step = _least_squares(index, t)
-        scatter = float(np.max(np.abs(t - (origin + step * index))))
-    return _Line(origin, step, index, scatter)
-
-
 def _zoh(p_in: np.ndarray, v_in: np.ndarray, grid: np.ndarray, before: float | None) -> np.ndarray:
     """The last input sample at or before each grid point; ``before`` (or the first) earlier."""
     idx = np.searchsorted(p_in, grid, side="right") - 1
@@ -336,7 +129,7 @@ def _zoh(p_in: np.ndarray, v_in: np.ndarray, grid: np.ndarray, before: float | N
     return out
 
 
-def _gap_note(key: str, line: _Line, g0: float, dt_s: float, how: str, made_up: str) -> str | None:
+def _gap_note(key: str, line: StampLine, g0: float, dt_s: float, how: str, made_up: str) -> str | None:
     gaps = line.gaps()
     if not gaps:
         return None
@@ -355,7 +148,7 @@ def _span_ms(ns: float) -> str:
     return f"{ns * 1e-6:.3g} ms" if abs(ns) >= 1e5 else f"{ns * 1e-3:.3g} µs"
 
 
-def _scatter_note(key: str, line: _Line, b: float) -> str:
+def _scatter_note(key: str, line: StampLine, b: float) -> str:
     return (f"{key}: stamps scatter by up to {_span_ms(line.scatter)} ({100 * line.scatter / b:.2g} % of a "
             f"sample) about a uniform {_hz(line.step * 1e-9)} grid (least squares through stamp against "
             "sample index; e.g. float-second or software stamps): the samples kept as they are, on that grid")
@@ -398,8 +191,8 @@ def _output_notes(outputs: list[str], ref: str, lines: dict, full: dict, pos: di
     return notes
 
 
-def _input_positions(key: str, t: np.ndarray, line: _Line | None, a: float, b: float, n: int,
-                     ref_line: _Line, notes: list[str]) -> tuple[np.ndarray, int | None]:
+def _input_positions(key: str, t: np.ndarray, line: StampLine | None, a: float, b: float, n: int,
+                     ref_line: StampLine, notes: list[str]) -> tuple[np.ndarray, int | None]:
     """Where an input's samples (stamps ``t``, ns) sit on the grid origin a, step b, in samples, and
     the whole samples it was shifted by (None: not placed on the grid, its stamps as they are).
 
@@ -434,7 +227,7 @@ def _input_positions(key: str, t: np.ndarray, line: _Line | None, a: float, b: f
     return np.rint((t - line.origin) / line.step) + shift, shift
 
 
-def _bridge_short_gaps(held: np.ndarray, line: _Line, shift: int, p: np.ndarray, v: np.ndarray,
+def _bridge_short_gaps(held: np.ndarray, line: StampLine, shift: int, p: np.ndarray, v: np.ndarray,
                        j0: int) -> np.ndarray:
     """Grid points inside a gap of at most SHORT_GAP missing samples: linear interpolation of the
     samples either side (the input went on while its messages were lost; holding the last value
@@ -480,7 +273,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     origin_ns = int(min(series[k][0][0] for k in outputs))
     # Lines through every stamp (NaN samples included: their time is real), then the bad values out.
     full = {k: (t - origin_ns).astype(float) for k, (t, _) in series.items()}
-    lines = {k: _fit_line(t) for k, t in full.items()}
+    lines = {k: fit_line(t) for k, t in full.items()}
     for k in list(series):
         t, v = series[k]
         how = "interpolated across" if k in OUTPUTS or k in TPMS else "the previous value held"

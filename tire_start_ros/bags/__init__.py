@@ -1,7 +1,7 @@
 """rosbag2-compatible MCAP bags (contract §3): writer, reader, schemas, QoS and the topic table.
 
-This is ROS adapter code: it needs rclpy and the message packages, plus ``mcap`` and
-``mcap-ros2-support``. The numerical core never imports it.
+Bytes in, bytes out: it needs ``mcap`` and ``mcap-ros2-support``, never rclpy or a message package
+(message objects are :mod:`tire_start_ros.node.messages`'). It knows nothing of the model.
 """
 
 from tire_start_ros.bags.reader import BagError, BagMessage, BagReader, sample_time_ns

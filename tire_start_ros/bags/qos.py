@@ -81,19 +81,3 @@ def parse_qos_profiles(value: Any) -> list[dict[str, Any]]:
     if isinstance(value, str):
         value = yaml.safe_load(value) if value.strip() else []
     return list(value or [])
-
-
-def rclpy_qos(profile: dict[str, Any] | None, depth: int | None = None) -> Any:
-    """An rclpy QoSProfile with the reliability and durability of a recorded profile."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    profile = profile or {}
-    rel = str(profile.get("reliability", "reliable")).lower()
-    dur = str(profile.get("durability", "volatile")).lower()
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth or max(int(profile.get("depth", 10) or 10), 10),
-        reliability=ReliabilityPolicy.BEST_EFFORT if rel == "best_effort" else ReliabilityPolicy.RELIABLE,
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if dur == "transient_local"
-                    else DurabilityPolicy.VOLATILE),
-    )

@@ -1,7 +1,8 @@
 """Read rosbag2 directories and bare ``.mcap`` files (contract §3), recovering damaged files.
 
-Messages decode with the installed ROS 2 classes (``rclpy.serialization``) and fall back to the
-schema stored in the file (``mcap_ros2``) where a type or rclpy itself is not installed. A file
+Messages decode with the schema stored in the file (``mcap_ros2``; the installed or bundled ``.msg``
+definition when the file has none), so the bag layer needs no ROS; :meth:`BagReader.read_arrays`
+decodes the contract's one-float topics in bulk without any message object. A file
 without a valid summary (a recorder killed with SIGKILL, a full disk, a truncated copy) is read
 chunk by chunk: every complete chunk is kept and :attr:`BagReader.warnings` says what was lost.
 """
@@ -10,25 +11,22 @@ from __future__ import annotations
 
 import heapq
 import os
-import struct
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import yaml
-import zstandard
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Schema
 
-from tire_start_ros.bags.schemas import SchemaError, message_class
-from tire_start_ros.bags.topics import stamp_ns
+from tire_start_ros.bags import cdr
+from tire_start_ros.bags.mcap_file import BagError, McapFile
+from tire_start_ros.bags.schemas import SchemaError, full_type, schema_text
+from tire_start_ros.bags.topics import message_value, stamp_ns
 
+if TYPE_CHECKING:
+    import numpy as np
 
-class BagError(Exception):
-    """The path is not a readable bag (missing, empty, not MCAP, ...)."""
+    from tire_start_ros.bags.arrays import TopicArrays
 
 
 class BagMessage(NamedTuple):
@@ -53,154 +51,6 @@ def relative_topic(topic: str, namespace: str | None = None) -> str:
     return name
 
 
-_DECODE_ERRORS = (McapError, ValueError, EOFError, OSError, IndexError, KeyError, TypeError,
-                  MemoryError, struct.error, zstandard.ZstdError)
-
-
-def _kb(n: int) -> str:
-    return f"{n / 1000:.1f} kB" if n < 1_000_000 else f"{n / 1e6:.1f} MB"
-
-
-class _McapFile:
-    """One .mcap file: indexed when its summary is sound, else recovered chunk by chunk."""
-
-    def __init__(self, path: Path, warnings: list[str]) -> None:
-        self.path = path
-        self._warnings = warnings  # the reader's list: a corrupt chunk found while reading adds to it
-        self._skipped: set[int] = set()  # offsets of corrupt chunks already reported
-        size = path.stat().st_size
-        if size == 0:
-            raise BagError(f"{path}: empty file (0 bytes), not an MCAP bag")
-        self.size = size
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, Channel] = {}
-        self.counts: dict[int, int] = {}
-        self.recovered: list[tuple[int, int, int, bytes]] | None = None  # (log, order, channel, data)
-        self.summary_message_count: int | None = None
-        self.sequential_chunks: list[Any] | None = None  # chunk indexes when they do not overlap
-        try:
-            with open(path, "rb") as fh:
-                summary = SeekingReader(fh).get_summary()
-            if summary is None or summary.statistics is None or (
-                    summary.statistics.message_count and not summary.chunk_indexes):
-                raise McapError("no summary")
-        except _DECODE_ERRORS:
-            self._recover(warnings)
-            return
-        self.schemas = dict(summary.schemas)
-        self.channels = dict(summary.channels)
-        self.counts = dict(summary.statistics.channel_message_counts)
-        self.summary_message_count = summary.statistics.message_count
-        chunks = sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset))
-        if all(a.message_end_time <= b.message_start_time for a, b in zip(chunks, chunks[1:], strict=False)):
-            self.sequential_chunks = chunks
-
-    def _recover(self, warnings: list[str]) -> None:
-        msgs: list[tuple[int, int, int, bytes]] = []
-        chunks = bad_chunks = 0
-        good_end = 0
-        reason = "an incomplete record"
-        with open(self.path, "rb") as fh:
-            reader = StreamReader(fh, emit_chunks=True, record_size_limit=self.size)
-            stream = reader._stream  # noqa: SLF001 - its byte count marks the last complete record
-            try:
-                for rec in reader.records:
-                    if isinstance(rec, Chunk):
-                        try:
-                            inner = breakup_chunk(rec, validate_crc=True)
-                        except _DECODE_ERRORS:
-                            bad_chunks += 1
-                            good_end = stream.count
-                            continue
-                        chunks += 1
-                        for r in inner:
-                            self._take(r, msgs)
-                    else:
-                        self._take(rec, msgs)
-                    good_end = stream.count
-                    if isinstance(rec, Footer):
-                        break
-            except _DECODE_ERRORS as exc:
-                if good_end == 0:
-                    raise BagError(f"{self.path}: not an MCAP file ({type(exc).__name__}: {exc})") from None
-                reason = "an incomplete chunk" if msgs or chunks else "an incomplete record"
-        msgs.sort(key=lambda m: (m[0], m[1]))
-        self.recovered = msgs
-        for _, _, cid, _ in msgs:
-            self.counts[cid] = self.counts.get(cid, 0) + 1
-        lost = self.size - good_end
-        text = f"{self.path.name}: no valid summary (truncated or unfinished); recovered {len(msgs)} " \
-               f"messages from {chunks} complete chunks"
-        if lost > 0:
-            text += f"; the last {_kb(lost)} ({reason}) were lost"
-        if bad_chunks:
-            text += f"; {bad_chunks} corrupt chunks were skipped"
-        warnings.append(text)
-
-    def _take(self, rec: Any, msgs: list[tuple[int, int, int, bytes]]) -> None:
-        if isinstance(rec, Schema):
-            self.schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            self.channels[rec.id] = rec
-        elif isinstance(rec, Message):
-            msgs.append((rec.log_time, len(msgs), rec.channel_id, rec.data))
-
-    def _iter_sequential(self, topics: set[str] | None) -> Iterator[tuple[Channel, int, bytes]]:
-        """Fast path: chunks that do not overlap in time are read one after the other."""
-        channels = self.channels
-        wanted = None if topics is None else {cid for cid, ch in channels.items() if ch.topic in topics}
-        with open(self.path, "rb") as fh:
-            for index in self.sequential_chunks or []:
-                if wanted is not None and not wanted.intersection(index.message_index_offsets):
-                    continue
-                try:
-                    fh.seek(index.chunk_start_offset + 9)
-                    chunk = Chunk.read(ReadDataStream(fh))
-                    records = breakup_chunk(chunk, validate_crc=True)
-                except _DECODE_ERRORS as exc:
-                    self.skip_chunk(index, f"{type(exc).__name__}: {exc}")
-                    continue
-                msgs = [r for r in records if isinstance(r, Message)
-                        and (wanted is None or r.channel_id in wanted)]
-                msgs.sort(key=lambda m: m.log_time)  # stable, O(n) when already in order
-                for m in msgs:
-                    yield channels[m.channel_id], m.log_time, m.data
-
-    def skip_chunk(self, index: Any, reason: str) -> None:
-        """A chunk that fails its CRC or does not decode: its messages are left out, the others are
-        read, and one warning per chunk says which log times were lost."""
-        if index.chunk_start_offset in self._skipped:
-            return
-        self._skipped.add(index.chunk_start_offset)
-        self._warnings.append(
-            f"{self.path.name}: corrupt chunk at byte {index.chunk_start_offset} ({reason}): skipped; "
-            f"messages logged {index.message_start_time / 1e9:.3f}–{index.message_end_time / 1e9:.3f} s "
-            "are lost, the rest of the file is read")
-
-    def iter_raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, int, bytes]]:
-        if self.recovered is not None:
-            for log_time, _, cid, data in self.recovered:
-                ch = self.channels.get(cid)
-                if ch is not None and (topics is None or ch.topic in topics):
-                    yield ch, log_time, data
-            return
-        if self.sequential_chunks is not None:
-            yield from self._iter_sequential(topics)
-            return
-        with open(self.path, "rb") as fh:
-            reader = SeekingReader(fh, validate_crcs=True, record_size_limit=self.size)
-            it = reader.iter_messages(topics=sorted(topics) if topics is not None else None,
-                                      log_time_order=True)
-            while True:
-                try:
-                    _, ch, msg = next(it)
-                except StopIteration:
-                    return
-                except _DECODE_ERRORS as exc:
-                    raise BagError(f"{self.path}: corrupt data ({type(exc).__name__}: {exc})") from None
-                yield ch, msg.log_time, msg.data
-
-
 class BagReader:
     """A rosbag2 directory (metadata.yaml + .mcap files) or a bare .mcap file."""
 
@@ -211,7 +61,7 @@ class BagReader:
         if not self.path.exists():
             raise BagError(f"{self.path}: no such bag (neither a directory nor an .mcap file)")
         files = self._files_of_directory() if self.path.is_dir() else [self.path]
-        self._files = [_McapFile(f, self.warnings) for f in files]
+        self._files = [McapFile(f, self.warnings) for f in files]
         self._types: dict[str, str] = {}
         self._counts: dict[str, int] = {}
         for f in self._files:
@@ -330,6 +180,59 @@ class BagReader:
         for topic, ty, log, data in self.raw_messages(topics, namespace):
             yield BagMessage(topic, ty, log, self.decode(topic, ty, data))
 
+    def read_arrays(self, topics: Iterable[str]) -> dict[str, TopicArrays]:
+        """Topic (as stored) → its messages as arrays (:mod:`tire_start_ros.bags.arrays`), in log-time
+        order; absent or empty topics are left out. For the contract's one-float topics: another
+        type raises ValueError naming the topic, a message that does not decode raises BagError."""
+        import numpy as np  # here: the live tools read bags without paying for numpy
+
+        from tire_start_ros.bags.arrays import TopicArrays, decode_batch, in_log_order, walk_chunks
+
+        wanted = set(topics)
+        try:
+            raw = walk_chunks(self._files, wanted)
+        except BagError:
+            raise
+        except Exception:  # noqa: BLE001 - anything unusual in the file: the general path below
+            raw = None
+        if raw is None:
+            raw = {}
+            for topic, ty, log, data in self.raw_messages(wanted):
+                raw.setdefault(topic, (ty, [], []))
+                raw[topic][1].append(log)
+                raw[topic][2].append(data)
+        out: dict[str, TopicArrays] = {}
+        for topic, (ty, logs, datas) in raw.items():
+            if not datas:
+                continue
+            log = np.asarray(logs, dtype=np.int64)
+            batch = decode_batch(ty, datas)
+            if batch is None:
+                stamps, values = self._decode_each(topic, ty, log, datas)
+            else:
+                values, stamps = batch
+            out[topic] = in_log_order(TopicArrays(log if stamps is None else stamps, log, values, ty))
+        return out
+
+    def _decode_each(self, topic: str, type_name: str, log: np.ndarray,
+                     datas: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps, values) message by message: the plain layouts directly, anything else through
+        the schema decoder (:meth:`decode`)."""
+        import numpy as np
+
+        values = np.empty(len(log))
+        stamps = np.empty(len(log), dtype=np.int64)
+        for i, data in enumerate(datas):
+            fast = cdr.decode_value(type_name, data)
+            if fast is None:
+                msg = self.decode(topic, type_name, data)
+                values[i] = message_value(topic, msg)
+                stamps[i] = sample_time_ns(msg, int(log[i]))
+            else:
+                values[i] = fast[0]
+                stamps[i] = log[i] if fast[1] is None else fast[1]
+        return stamps, values
+
     def decode(self, topic: str, type_name: str, data: bytes) -> Any:
         """One message of ``topic`` (as stored) from its CDR bytes; BagError when they do not decode."""
         dec = self._decoders.get(topic)
@@ -342,15 +245,8 @@ class BagReader:
                            f"({type(exc).__name__}: {exc})") from None
 
     def _decoder(self, topic: str, type_name: str) -> Any:
-        """The installed ROS 2 class where there is one, else the schema stored in the bag
-        (``mcap_ros2``): a plain install without rclpy reads every bag that carries its schemas."""
-        try:
-            cls = message_class(type_name)
-            from rclpy.serialization import deserialize_message
-
-            return lambda data: deserialize_message(data, cls)
-        except (SchemaError, ImportError):
-            pass
+        """A decoder from the schema stored in the bag (``mcap_ros2``), else from the installed (or
+        bundled) ``.msg`` definition of the type: no rclpy, so a plain install reads every bag."""
         from mcap_ros2.decoder import DecoderFactory
 
         schema = None
@@ -359,8 +255,12 @@ class BagReader:
                 if ch.topic == topic:
                     schema = f.schemas.get(ch.schema_id)
         if schema is None:
-            raise BagError(f"{self.path}: {topic} has type {type_name!r}, which is not installed, and "
-                           "the bag has no schema for it")
+            try:
+                text = schema_text(type_name)
+            except SchemaError:
+                raise BagError(f"{self.path}: {topic} has type {type_name!r}, which is not installed, "
+                               "and the bag has no schema for it") from None
+            schema = Schema(id=0, name=full_type(type_name), encoding="ros2msg", data=text.encode())
         try:
             decode = DecoderFactory().decoder_for("cdr", schema)
         except Exception as exc:  # noqa: BLE001 - a bad schema text in the file

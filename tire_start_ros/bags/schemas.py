@@ -1,4 +1,4 @@
-"""Message definitions, classes and type hashes from the installed ROS 2 interface packages.
+"""Message definitions and type hashes from the installed ROS 2 interface packages (read as files).
 
 The ``ros2msg`` schema text is built as rosbag2 Jazzy does it: the root type's ``.msg`` file, then
 each dependency once, in order of first use, after a line of 80 ``=`` and ``MSG: pkg/Type``.
@@ -10,13 +10,12 @@ Without ROS installed (a plain ``pip install``), the contract's types come from 
 from __future__ import annotations
 
 import functools
-import importlib
+import importlib.util
 import json
 import os
 import re
 import sys
 from pathlib import Path
-from typing import Any
 
 SEPARATOR = "=" * 80
 
@@ -45,16 +44,6 @@ def full_type(type_name: str) -> str:
     return f"{pkg}/msg/{name}"
 
 
-@functools.cache
-def message_class(type_name: str) -> Any:
-    """The installed Python class for ``pkg/msg/Type`` (SchemaError if not installed)."""
-    pkg, name = split_type(type_name)
-    try:
-        return getattr(importlib.import_module(f"{pkg}.msg"), name)
-    except (ImportError, AttributeError):
-        raise SchemaError(f"message type {type_name} is not installed") from None
-
-
 def _prefixes(pkg: str) -> list[Path]:
     out: list[Path] = []
     try:
@@ -65,11 +54,12 @@ def _prefixes(pkg: str) -> list[Path]:
         pass
     out += [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     out += [Path(sys.prefix), Path(sys.base_prefix)]
-    try:
-        mod = importlib.import_module(pkg)
-        out += list(Path(mod.__file__ or "").resolve().parents)
-    except ImportError:
-        pass
+    try:  # the package's location, found without importing it (the bag layer runs without ROS)
+        spec = importlib.util.find_spec(pkg)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None and spec.origin:
+        out += list(Path(spec.origin).resolve().parents)
     return out
 
 

@@ -1,15 +1,14 @@
 """The contract's topic → type table (§2), in one place for the node, replay, import and analysis.
 
 Keys are the default names without the leading slash (bags store them fully qualified,
-``/wheel/force``). :func:`make_message` builds the message that carries one float on a topic and
-:func:`message_value` reads it back (force.z, temperature, fluid_pressure or data).
+``/wheel/force``). :func:`message_value` reads the float a message carries (force.z, temperature,
+fluid_pressure or data), from an installed message class or one decoded from a bag's schema
+(:func:`tire_start_ros.node.messages.make_message` builds one with ROS).
 """
 
 from __future__ import annotations
 
 from typing import Any
-
-from tire_start_ros.bags.schemas import message_class
 
 FLOAT64 = "std_msgs/msg/Float64"
 WRENCH = "geometry_msgs/msg/WrenchStamped"
@@ -61,31 +60,6 @@ def topic_type(topic: str) -> str:
         return TOPIC_TYPES[key]
     except KeyError:
         raise KeyError(f"unknown topic {topic!r} (known: {', '.join(TOPIC_TYPES)})") from None
-
-
-def _stamp(msg: Any, stamp_ns: int) -> None:
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
-
-
-def make_message(topic: str, value: float, stamp_ns: int, frame_id: str = "") -> Any:
-    """The message for one float sample on a contract topic; header.stamp = stamp_ns if it has one."""
-    type_name = topic_type(topic)
-    if type_name in (DIAGNOSTICS, JOINT_STATE):
-        raise ValueError(f"{topic}: a {type_name.rsplit('/', 1)[-1]} does not carry one value")
-    msg = message_class(type_name)()
-    value = float(value)
-    if type_name == FLOAT64:
-        msg.data = value
-        return msg
-    _stamp(msg, stamp_ns)
-    msg.header.frame_id = frame_id
-    if type_name == WRENCH:
-        msg.wrench.force.z = value
-    elif type_name == TEMPERATURE:
-        msg.temperature = value
-    else:
-        msg.fluid_pressure = value
-    return msg
 
 
 def message_value(topic: str, msg: Any) -> float:

@@ -25,7 +25,6 @@ from typing import Any
 
 import yaml
 
-from tire_start_ros.bags.cdr import canonical_cdr
 from tire_start_ros.bags.mcap_writer import FastMcapWriter
 from tire_start_ros.bags.qos import qos_profiles, qos_profiles_yaml
 from tire_start_ros.bags.schemas import full_type, schema_text, type_hash
@@ -140,7 +139,7 @@ class BagWriter:
 
     # -- messages ----------------------------------------------------------------------------
     def write(self, topic: str, message: Any, log_time_ns: int, publish_time_ns: int | None = None) -> None:
-        """Write one message: a ROS message object (serialised here, padding zeroed) or CDR bytes."""
+        """Write one message's CDR bytes (the bag layer needs no ROS: serialise a message object first)."""
         log_time_ns = int(log_time_ns)
         with self._lock:
             if self._error is not None or self._closed:
@@ -157,9 +156,8 @@ class BagWriter:
             elif isinstance(message, (bytearray, memoryview)):
                 data = bytes(message)
             else:
-                from rclpy.serialization import serialize_message
-
-                data = canonical_cdr(self._topics[name]["type"], serialize_message(message))
+                raise TypeError(f"{topic}: write CDR bytes, not a {type(message).__name__} "
+                                "(tire_start_ros.node.messages.message_cdr serialises a ROS message)")
             self._add_locked(name, channel, data, log_time_ns,
                              log_time_ns if publish_time_ns is None else int(publish_time_ns))
 

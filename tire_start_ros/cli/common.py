@@ -3,30 +3,18 @@
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import json
 import signal
 import sys
 from typing import Any
 
-# The ROS 2 packages the live commands and the node import; a plain `pip install` has none of them.
-ROS_PACKAGES = ("rclpy", "std_msgs", "geometry_msgs", "sensor_msgs", "diagnostic_msgs", "rosgraph_msgs")
-ROS_INSTALL_HINT = "pip install 'tire_start_ros[ros]' (or source a ROS 2 Jazzy install)"
+from tire_start_ros.node.entry import missing_ros
+
+__all__ = ["RosSession", "UserError", "missing_ros", "print_json", "require_ros"]
 
 
 class UserError(Exception):
     """A mistake in the command line or its input files: reported in one line, exit 2."""
-
-
-def missing_ros() -> str | None:
-    """One line saying that ROS 2 is missing and what to install, or None when it is there."""
-    # Looked up, not imported: the message packages take 0.2 s to import, before the signal
-    # handlers of a recorder are in place.
-    for name in ROS_PACKAGES:
-        if importlib.util.find_spec(name) is None:
-            return (f"the ROS 2 wheels are not installed (no module named {name!r}); "
-                    f"install them: {ROS_INSTALL_HINT}")
-    return None
 
 
 def require_ros() -> None:

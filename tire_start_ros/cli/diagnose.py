@@ -7,22 +7,18 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.analysis.diagnosis.result import Diagnosis, Predictions, json_safe
 from tire_start_ros.cli.common import UserError, print_json
+from tire_start_ros.model.params import QuarterCarParams
 
-PREDICTION_COLUMNS = (
-    "t",
-    "x1_measured",
-    "x2_measured",
-    "x1_baseline",
-    "x2_baseline",
-    "x1_extended",
-    "x2_extended",
-)
+PREDICTION_COLUMNS = Predictions.COLUMNS
 
 EPILOG = """\
 The bag needs at least one measured output (measured/x1, measured/x2) and at least one input
@@ -107,12 +103,12 @@ class _Progress:
             self.bar = None
 
 
-def write_predictions(predictions: dict[str, Any], path: Path) -> Path:
+def write_predictions(predictions: Predictions, path: Path) -> Path:
     """The contract's predictions CSV (absent outputs are ``nan``)."""
-    t = np.asarray(predictions["t"], dtype=float)
+    t = np.asarray(predictions.t, dtype=float)
     cols = []
     for c in PREDICTION_COLUMNS:
-        v = predictions.get(c)
+        v = getattr(predictions, c, None)
         cols.append(np.full(len(t), np.nan) if v is None else np.asarray(v, dtype=float))
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(
@@ -138,27 +134,38 @@ def _rounded(x: Any) -> Any:
 
 
 def _fmt_fit(fp: dict) -> str:
-    return ", ".join(f"{k} {v:.1f} %" if v is not None else f"{k} –" for k, v in (fp or {}).items())
+    return ", ".join(f"{k} {v:.1f} %" if v is not None and math.isfinite(v) else f"{k} –"
+                     for k, v in (fp or {}).items())
 
 
-def run(args: argparse.Namespace) -> int:
+def load_data(args: argparse.Namespace) -> tuple[QuarterCarParams, Dataset, Dataset | None]:
+    """The six constants and the bag(s), each Dataset carrying the parameter file's warm-up settings
+    and soak, typed and checked as the node takes them (the laws scaled through the file's c1, k1)."""
     from tire_start_ros.analysis.load import LoadError, load_bag
     from tire_start_ros.bags.reader import BagError
-    from tire_start_ros.config.params_file import load_model_params
+    from tire_start_ros.config.params_file import load_params_file
+    from tire_start_ros.config.settings import settings_from_values
 
-    params = load_model_params(args.params)
-    t0 = time.perf_counter()
+    settings = settings_from_values(load_params_file(args.params))
     try:
         fit = load_bag(args.bag, namespace=args.namespace)
         validate = load_bag(args.validate, namespace=args.namespace) if args.validate else None
     except (LoadError, BagError) as exc:
         raise UserError(str(exc)) from None
-    t_load = time.perf_counter() - t0
-    try:
-        from tire_start_ros.analysis.diagnose import DiagnoseError, diagnose
-    except ImportError as exc:  # the method is not installed: not a user mistake, but say it plainly
-        raise UserError(f"the diagnosis method is not available ({exc})") from None
 
+    def carry(d: Dataset) -> Dataset:
+        return replace(d, warmup=settings.warmup, soak_hours=settings.realtime.soak_hours)
+
+    return settings.params, carry(fit), None if validate is None else carry(validate)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tire_start_ros.analysis.diagnosis import DiagnoseError, diagnose
+    from tire_start_ros.analysis.report.plots import labelled_signature
+
+    t0 = time.perf_counter()
+    params, fit, validate = load_data(args)
+    t_load = time.perf_counter() - t0
     progress = _Progress()
     try:
         diagnosis = diagnose(fit, params, validate=validate, progress=progress)
@@ -168,12 +175,7 @@ def run(args: argparse.Namespace) -> int:
         progress.close()
     t_fit = time.perf_counter() - t0 - t_load
 
-    doc = diagnosis.to_json()  # JSON-safe already: numpy scalars converted, non-finite -> null
-    doc.setdefault("notes", [])
-    load_notes = [f"fit data: {n}" for n in fit.notes] + (
-        [f"validation data: {n}" for n in validate.notes] if validate is not None else []
-    )
-    doc["load_notes"] = [n for n in load_notes if n not in doc["notes"]]  # the method may list them already
+    doc = diagnosis.to_json(label=labelled_signature)  # JSON-safe: numpy converted, non-finite -> null
     doc["data"] = {
         "fit": str(args.bag),
         "validate": str(args.validate) if args.validate else None,
@@ -192,52 +194,46 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(doc)
         return 0
-    _print_text(doc)
+    _print_text(diagnosis, doc["data"])
     return 0
 
 
-def _print_text(doc: dict) -> None:
-    b, rec, ext = doc.get("baseline", {}), doc.get("recalibrated", {}), doc.get("extended", {})
-    print(f"validation data: {doc.get('validation')}")
-    print(f"seed model (nominal constants): fit {_fmt_fit(b.get('fit_percent'))}")
-    wp = b.get("whiteness_p") or {}
-    if wp:
+def _print_text(d: Diagnosis, data: dict[str, Any]) -> None:
+    b, rec, ext = d.baseline, d.recalibrated, d.extended
+    print(f"validation data: {d.validation}")
+    print(f"seed model (nominal constants): fit {_fmt_fit(b.fit_percent)}")
+    if b.whiteness_p:
         print(
             "  residual whiteness (Ljung-Box p): "
-            + ", ".join(f"{k} {v:.3g}" if v is not None else f"{k} –" for k, v in wp.items())
+            + ", ".join(f"{k} {v:.3g}" if math.isfinite(v) else f"{k} –" for k, v in b.whiteness_p.items())
         )
-    ccm, bound = b.get("cross_correlation_max") or {}, b.get("cross_correlation_bound")
-    for k, d in ccm.items():
+    bound = b.cross_correlation_bound
+    for k, corr in b.cross_correlation_max.items():
         print(
             f"  max |input-residual correlation| {k}: "
-            + ", ".join(f"{i} {v:.2f}" for i, v in (d or {}).items() if v is not None)
-            + (f" (99 % bound {bound:.3f})" if bound is not None else "")
+            + ", ".join(f"{i} {v:.2f}" for i, v in corr.items() if math.isfinite(v))
+            + (f" (99 % bound {bound:.3f})" if math.isfinite(bound) else "")
         )
-    if rec:
-        print(f"six constants refit: fit {_fmt_fit(rec.get('fit_percent'))}")
-        for name, m in (rec.get("moved") or {}).items():
-            if m.get("change_percent") is not None:
-                print(
-                    f"  {name}: {m.get('nominal'):.4g} -> {m.get('fitted'):.4g} "
-                    f"({m['change_percent']:+.1f} %)"
-                )
-    print(f"cause: {doc.get('cause')}")
-    if doc.get("detail"):
-        print("  detail: " + json.dumps(_rounded(doc["detail"]), allow_nan=False)[:600])
-    print(f"extended model: fit {_fmt_fit(ext.get('fit_percent'))}")
-    cands = doc.get("candidates") or []
-    if cands:
+    print(f"six constants refit: fit {_fmt_fit(rec.fit_percent)}")
+    for name, m in rec.moved.items():
+        if m.change_percent is not None:
+            print(f"  {name}: {m.nominal:.4g} -> {m.fitted:.4g} ({m.change_percent:+.1f} %)")
+    print(f"cause: {d.cause}")
+    detail = json_safe(d.detail.to_json())
+    if detail:
+        print("  detail: " + json.dumps(_rounded(detail), allow_nan=False)[:600])
+    print(f"extended model: fit {_fmt_fit(ext.fit_percent)}")
+    if d.candidates:
         print("candidates (best first; delta criterion < 0 beats the recalibrated model):")
-        for c in cands:
-            dc = c.get("delta_criterion")
-            params = ", ".join(f"{k}={v:.4g}" for k, v in (c.get("params") or {}).items() if v is not None)
+        for c in d.candidates:
+            dc = c.delta_criterion
+            params = ", ".join(f"{k}={v:.4g}" for k, v in c.params.items() if math.isfinite(v))
             print(
-                f"  {c.get('effect'):<22} delta {dc if dc is None else f'{dc:+.1f}':>9}  "
-                f"fit {_fmt_fit(c.get('fit_percent'))}  {params}"
+                f"  {c.effect:<22} delta {'None' if not math.isfinite(dc) else f'{dc:+.1f}':>9}  "
+                f"fit {_fmt_fit(c.fit_percent)}  {params}"
             )
-    for n in (doc.get("load_notes") or []) + (doc.get("notes") or []):
+    for n in d.notes:
         print(f"note: {n}")
-    data = doc.get("data", {})
     if data.get("predictions"):
         print(f"wrote {data['predictions']}")
     if data.get("report"):

@@ -17,8 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tire_start_ros.bags.cli import open_bag, print_warnings
     from tire_start_ros.bags.reader import BagError
+    from tire_start_ros.cli.bag_open import open_bag, print_warnings
 
     reader = open_bag(args.bag, "info")
     seen = len(reader.warnings)

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 from tire_start_ros import __version__
 from tire_start_ros.cli.common import UserError, print_json
-from tire_start_ros.model.params import ParameterError
+from tire_start_ros.core.errors import ParameterError
 
 __all__ = ["UserError", "main", "print_json"]
 
@@ -28,7 +28,22 @@ SUBCOMMANDS = ("simulate", "reproduce", "warmup", "record", "play", "replay", "i
                "diagnose", "synth")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def subcommands_for(argv: Sequence[str]) -> tuple[str, ...]:
+    """The subcommand modules to import for this command line.
+
+    Importing all of them costs ~0.5 s (``synth`` alone pulls in scipy.signal), more than
+    ``tire-start simulate`` needs for a small run. When the first non-option word names a
+    subcommand (module ``import_csv`` is command ``import-csv``), only its module is imported;
+    otherwise (``--help``, no command, a typo) all are, so the listing and the "invalid choice"
+    message show every subcommand.
+    """
+    word = next((a for a in argv if not a.startswith("-")), None)
+    only = tuple(n for n in SUBCOMMANDS if n.replace("_", "-") == word)
+    return only or SUBCOMMANDS
+
+
+def build_parser(subcommands: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The parser with ``subcommands`` (default: all of :data:`SUBCOMMANDS`) registered."""
     parser = argparse.ArgumentParser(
         prog="tire-start",
         description="Quarter car with a cold-start tire: simulate, reproduce the seed paper, "
@@ -37,13 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in SUBCOMMANDS:
+    for name in SUBCOMMANDS if subcommands is None else subcommands:
         importlib.import_module(f"tire_start_ros.cli.{name}").register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(subcommands_for(argv))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -47,8 +47,8 @@ def run(args: argparse.Namespace) -> int:
     _positive("clock-rate", args.clock_rate)
     if not (args.delay >= 0 and math.isfinite(args.delay)):
         raise UserError(f"--delay must be a non-negative number, got {args.delay}")
-    from tire_start_ros.bags.cli import open_bag, print_warnings
     from tire_start_ros.bags.reader import BagError
+    from tire_start_ros.cli.bag_open import open_bag, print_warnings
 
     reader = open_bag(args.bag, "play")
     seen = len(reader.warnings)
@@ -66,8 +66,9 @@ def run(args: argparse.Namespace) -> int:
 
     import rclpy
 
-    from tire_start_ros.bags.qos import rclpy_qos
-    from tire_start_ros.bags.schemas import SchemaError, message_class
+    from tire_start_ros.bags.schemas import SchemaError
+    from tire_start_ros.node.messages import message_class
+    from tire_start_ros.node.qos import recorded_qos
 
     session = RosSession()
     context, stop = session.context, session.stop
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                       file=sys.stderr)
                 continue
             profiles = reader.offered_qos(topic)
-            qos = rclpy_qos(profiles[0] if profiles else None, 10000)
+            qos = recorded_qos(profiles[0] if profiles else None, 10000)
             pubs[topic] = node.create_publisher(cls, topic, qos)
         clock_pub = None
         if args.clock:

@@ -92,8 +92,9 @@ def run(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from tire_start_ros.bags.schemas import SchemaError, message_class
+    from tire_start_ros.bags.schemas import SchemaError
     from tire_start_ros.bags.writer import BagWriteError, BagWriter
+    from tire_start_ros.node.messages import message_class
 
     wanted = list(dict.fromkeys(_resolve(args.namespace, t) for t in args.topics))
     session = RosSession()

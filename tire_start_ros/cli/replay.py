@@ -31,13 +31,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from tire_start_ros.bags.reader import BagError
-    from tire_start_ros.bags.replay import plot_replay, replay
     from tire_start_ros.bags.writer import BagWriteError
+    from tire_start_ros.config.settings import settings_from_values
+    from tire_start_ros.runtime.replay import plot_replay, replay
 
-    values = load_params_file(args.params)
+    settings = settings_from_values(load_params_file(args.params))
     progress, finish = _progress_bar()
     try:
-        result = replay(args.bag, values, args.out, compression=args.compression,
+        result = replay(args.bag, settings, args.out, compression=args.compression,
                         namespace=args.namespace, progress=progress)
     except (BagError, BagWriteError) as exc:
         raise UserError(str(exc)) from None

@@ -23,7 +23,7 @@ def register(subparsers: Any) -> None:
         help="write a measured-style bag from a ground truth with one hidden effect",
         description="Quarter car on a cold-start drive (-30 degC, speed changes), ISO 8608 road and wheel "
         "force, with one effect (or none) at a dimensionless strength (1 = moderate, see "
-        "tire_start_ros/analysis/synth.py), plus 1 %% white sensor noise on x1 and x2.",
+        "tire_start_ros/testing/synth.py), plus 1 %% white sensor noise on x1 and x2.",
     )
     parser.add_argument(
         "--effect", default="none", choices=ALL_CAUSES, help="the hidden effect (default none)"
@@ -45,8 +45,10 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tire_start_ros.analysis.synth import generate, write_bag
+    from tire_start_ros.analysis.dataset import MIN_SAMPLES
     from tire_start_ros.config.params_file import load_model_params
+    from tire_start_ros.testing.input_bags import write_bag
+    from tire_start_ros.testing.synth import generate
 
     for name in ("strength", "duration", "rate", "noise"):
         v = getattr(args, name)
@@ -54,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(
                 f"--{name} must be a finite number{' > 0' if name in ('duration', 'rate') else ' >= 0'}"
             )
-    if args.duration * args.rate < 200:
-        raise UserError("--duration x --rate must give at least 200 samples")
+    if args.duration * args.rate < MIN_SAMPLES:
+        raise UserError(f"--duration x --rate must give at least {MIN_SAMPLES} samples")
     if args.out.exists():
         if not args.force:
             raise UserError(f"{args.out} exists (use --force to overwrite)")

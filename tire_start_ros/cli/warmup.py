@@ -11,14 +11,9 @@ from typing import Any
 import numpy as np
 
 from tire_start_ros.cli.common import UserError, print_json
+from tire_start_ros.tire.drive import DriveResult, cold_soak_report, simulate_drive
 from tire_start_ros.tire.parameters import WarmupParams
-from tire_start_ros.tire.warmup import (
-    AMBIENT_RANGE_C,
-    MAX_SPEED_MPS,
-    DriveResult,
-    cold_soak_report,
-    simulate_drive,
-)
+from tire_start_ros.tire.warmup import AMBIENT_RANGE_C, MAX_SPEED_MPS
 
 DT_S = 1.0  # offline step; the update is exact, 1 s only sets the output resolution
 

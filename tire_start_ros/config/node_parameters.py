@@ -3,9 +3,9 @@
 ROS-free, so parameter files validate without rclpy; the node declares these as ROS parameters.
 """
 
-from tire_start_ros.config.schema import ParamSpec, register
+from tire_start_ros.core.specs import ParamSpec
 
-NODE_PARAMETERS = [
+NODE_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("warmup", True, "-", "run the tire warm-up model; false keeps c1 and k1 at "
               "tire_stiffness and tire_damping (the seed's constant-coefficient model)", group="node"),
     ParamSpec("soak_hours", 10.0, "h", "hours the car stood parked in the first ambient temperature "
@@ -43,8 +43,7 @@ NODE_PARAMETERS = [
     ParamSpec("executor", "events", "-", "rclpy executor of the node process: events (rclpy's "
               "C++ EventsExecutor, experimental in Jazzy, much less CPU per message) or single_threaded",
               group="node", choices=("events", "single_threaded")),
-]
-register(NODE_PARAMETERS)
+)
 
 # Settings fixed for the life of the node (subscriptions, publishers, the bag and the timer exist).
 READ_ONLY = frozenset({"record", "input_qos", "input_depth", "output_reliability", "output_depth",

@@ -18,7 +18,8 @@ from typing import Any
 import yaml
 
 from tire_start_ros.config.schema import all_specs
-from tire_start_ros.model.params import MODEL_PARAMETER_NAMES, ParameterError, QuarterCarParams
+from tire_start_ros.core.errors import ParameterError
+from tire_start_ros.model.params import MODEL_PARAMETER_NAMES, QuarterCarParams
 
 NODE_NAME = "suspension_node"
 

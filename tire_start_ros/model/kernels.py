@@ -54,9 +54,3 @@ class Kernel:
             M = Phi @ M
         return out
 
-
-def _check() -> None:  # pragma: no cover - tiny self-check for interactive use
-    from tire_start_ros.config.params_file import load_model_params
-
-    k = Kernel(load_model_params("adverse"))
-    print(k.form, k(np.array([0.0, 0.01])))

@@ -9,14 +9,13 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields, replace
 
+from tire_start_ros.core.errors import ParameterError
+from tire_start_ros.core.specs import ParamSpec
+
 # Fastest mode accepted, rad/s (see QuarterCarParams._check_time_scales).
 MAX_RATE = 2.5e7
 # Largest constant accepted, SI units (kg, N/m, N*s/m): products of four stay far from overflow.
 MAX_MAGNITUDE = 1e15
-
-
-class ParameterError(ValueError):
-    """A parameter value that the model cannot use. The message names the parameter."""
 
 
 @dataclass(frozen=True)
@@ -110,3 +109,17 @@ class QuarterCarParams:
 
 
 MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(QuarterCarParams))
+
+# The six constants' outside (contract §1); defaults are the normal (warm) preset,
+# msg_config/normal.yaml. config.schema.all_specs collects this list.
+MODEL_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec("wheel_mass", 25.0, "kg", "m1: unsprung mass (wheel)", 0.0, None, True),
+    ParamSpec("body_mass", 700.0, "kg", "m2: sprung mass per wheel", 0.0, None, True),
+    ParamSpec("tire_stiffness", 1.5e6, "N/m", "c1: tire radial stiffness; with warmup on, c1 at "
+              "tire_reference_state (the warm-up law is scaled through it)", 0.0, None, True),
+    ParamSpec("suspension_stiffness", 2.2e4, "N/m", "c2: suspension spring", 0.0, None, True),
+    ParamSpec("tire_damping", 10.0, "N*s/m", "k1: tire damping (the seed's kappa1); with warmup "
+              "on, k1 at tire_reference_state (the law is scaled through it)", 0.0),
+    ParamSpec("suspension_damping", 2.0e3, "N*s/m", "k2: suspension damper (kappa2)", 0.0),
+)
+assert tuple(spec.name for spec in MODEL_PARAMETERS) == MODEL_PARAMETER_NAMES

@@ -13,6 +13,8 @@ are u = [F, zr, Fa]; the outputs x1 and x2 are states, so there is no direct fee
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -83,3 +85,108 @@ def internal_state(x: np.ndarray, p: QuarterCarParams, road_height: float) -> np
     z = np.array(x, dtype=float)
     z[W] = x[W] - p.k1 / p.m1 * road_height
     return z
+
+
+# --- the one discretisation of the stepper and the simulator ------------------------------------
+
+# Eigenvector matrices worse conditioned than this fall back to the block exponential.
+MODAL_CONDITION_LIMIT = 1e6
+_CACHE_SIZE = 4096
+Modal = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (V, lambda, V^-1, V^-1 B)
+_modal_cache: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, Modal | None]] = {}
+_discrete_cache: dict[tuple[tuple[float, ...], float], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def params_key(p: QuarterCarParams) -> tuple[float, ...]:
+    return (p.m1, p.m2, p.c1, p.c2, p.k1, p.k2)
+
+
+def modal_form(A: np.ndarray, B: np.ndarray) -> Modal | None:
+    """(V, lambda, V^-1, V^-1 B) of A = V diag(lambda) V^-1, or None where that is not safe.
+
+    Then Phi(dt) = V diag(e^(lambda dt)) V^-1 and Gamma(dt) = V diag((e^(lambda dt) - 1)/lambda)
+    V^-1 B exactly, a few microseconds for any dt instead of a 7x7 matrix exponential. Repeated
+    poles (ill-conditioned V) or a pole at 0 use :func:`zoh_discretize`.
+    """
+    lam, V = np.linalg.eig(A)
+    tiny_pole = np.min(np.abs(lam)) < 1e-9 * max(1.0, np.max(np.abs(lam)))
+    if tiny_pole or np.linalg.cond(V) > MODAL_CONDITION_LIMIT:
+        return None
+    Vinv = np.linalg.inv(V)
+    return V, lam, Vinv, Vinv @ B
+
+
+def continuous(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, Modal | None]:
+    """(A, B, modal form or None) of these constants, cached (a fit asks for the same ones often)."""
+    key = params_key(p)
+    hit = _modal_cache.get(key)
+    if hit is None:
+        if len(_modal_cache) >= _CACHE_SIZE:
+            _modal_cache.pop(next(iter(_modal_cache)))
+        A, B, _ = state_matrices(p)
+        hit = _modal_cache[key] = (A, B, modal_form(A, B))
+    return hit
+
+
+def discretize(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Gamma) of the exact zero-order-hold step of length dt (cached; do not modify them).
+
+    The modal form where it is safe, else the Van Loan block exponential: the stepper's per-sample
+    step and the whole-record simulator both take their matrices from here.
+    """
+    key = (params_key(p), float(dt))
+    hit = _discrete_cache.get(key)
+    if hit is None:
+        if len(_discrete_cache) >= _CACHE_SIZE:
+            _discrete_cache.pop(next(iter(_discrete_cache)))
+        A, B, modal = continuous(p)
+        if modal is not None:
+            V, lam, Vinv, VinvB = modal
+            Phi = ((V * np.exp(lam * dt)) @ Vinv).real
+            Gamma = ((V * (np.expm1(lam * dt) / lam)) @ VinvB).real
+        else:
+            Phi, Gamma = zoh_discretize(A, B, dt)
+        Phi.setflags(write=False)
+        Gamma.setflags(write=False)
+        hit = _discrete_cache[key] = (Phi, Gamma)
+    return hit
+
+
+Rows = tuple[tuple[float, ...], ...]
+
+
+def step_rows(p: QuarterCarParams, dt: float) -> Rows:
+    """The rows of [Phi | Gamma] as plain floats: what :func:`zoh_step` takes."""
+    Phi, Gamma = discretize(p, dt)
+    return tuple(tuple(float(v) for v in row) for row in np.hstack([Phi, Gamma]))
+
+
+def zoh_step(rows: Rows, z: tuple[float, ...] | list[float], u: tuple[float, float, float]
+             ) -> tuple[float, float, float, float]:
+    """One exact step z <- Phi z + Gamma u on plain floats (a 4x4 product in Python costs less
+    than numpy's call overhead at this size): the step of the stepper and of the simulator's loop."""
+    z0, z1, z2, z3 = z
+    u0, u1, u2 = u
+    r0, r1, r2, r3 = rows
+    return (
+        r0[0] * z0 + r0[1] * z1 + r0[2] * z2 + r0[3] * z3 + r0[4] * u0 + r0[5] * u1 + r0[6] * u2,
+        r1[0] * z0 + r1[1] * z1 + r1[2] * z2 + r1[3] * z3 + r1[4] * u0 + r1[5] * u1 + r1[6] * u2,
+        r2[0] * z0 + r2[1] * z1 + r2[2] * z2 + r2[3] * z3 + r2[4] * u0 + r2[5] * u1 + r2[6] * u2,
+        r3[0] * z0 + r3[1] * z1 + r3[2] * z2 + r3[3] * z3 + r3[4] * u0 + r3[5] * u1 + r3[6] * u2,
+    )
+
+
+# --- the forces, one definition (the node's outputs, the simulator's terms, the analysis) -------
+
+
+def tire_force(p: QuarterCarParams, x1: Any, v1: Any, zr: Any) -> Any:
+    """Dynamic road force on the wheel, c1 (zr − x1) − k1 x1' (N, up +; floats or arrays).
+
+    From the static equilibrium (displacements are), so the static load is not in it; the road
+    velocity's impulse k1 zr' is in v1's jump at a road step, not here."""
+    return p.c1 * (zr - x1) - p.k1 * v1
+
+
+def strut_force(p: QuarterCarParams, x1: Any, v1: Any, x2: Any, v2: Any) -> Any:
+    """Spring + damper force on the body, c2 (x1 − x2) + k2 (x1' − x2') (N; floats or arrays)."""
+    return p.c2 * (x1 - x2) + p.k2 * (v1 - v2)

@@ -1,5 +1,5 @@
 """The real-time ROS 2 node ``suspension_node`` (issue 4): a thin rclpy adapter around
-:class:`tire_start_ros.model.realtime.RealtimeSuspension`.
+:class:`tire_start_ros.runtime.realtime.RealtimeSuspension`.
 
 Started with ``ros2 run tire_start_ros suspension_node`` or ``python -m tire_start_ros.node.suspension_node``.
 """

@@ -6,9 +6,9 @@ read-only for settings that cannot change while the node runs). Each keeps its d
 or a numeric string given for a double into that double before rclpy checks the type (``ros2 param
 set ... 1500000`` and ``ros2 param set ... 1.6e6``, which the CLI's YAML 1.1 reads as a string), and
 :func:`coerce_overrides` does the same for ``-p`` and ``--params-file`` values, which do not pass
-through that callback. :func:`validate` is what the on-set-parameters callback runs: each value
-through ``ParamSpec.check``, the string choices, then the merged dict through a throw-away
-``RealtimeSuspension`` so cross-field problems are caught too.
+through that callback. :func:`settings_for` is what the on-set-parameters callback runs: the merged
+values into typed settings (each value checked once, the cross-field checks once); the node keeps
+that object and applies it in the post-set callback.
 """
 
 from __future__ import annotations
@@ -21,9 +21,10 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.parameter import Parameter
 
 from tire_start_ros.config.node_parameters import READ_ONLY
-from tire_start_ros.config.schema import INT64_MAX, ParamSpec, all_specs, range_text
-from tire_start_ros.model.params import ParameterError
-from tire_start_ros.model.realtime import RealtimeSuspension
+from tire_start_ros.config.schema import all_specs
+from tire_start_ros.config.settings import Settings, settings_from_values
+from tire_start_ros.core.errors import ParameterError
+from tire_start_ros.core.specs import INT64_MAX, ParamSpec, range_text
 
 _TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -116,18 +117,15 @@ def declare_all(node: Any) -> dict[str, Any]:
     return {name: node.get_parameter(name).value for name in specs}
 
 
-def validate(current: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
-    """The merged, checked parameter dict, or ParameterError naming the parameter at fault."""
-    specs = all_specs()
-    merged = dict(current)
-    for name, value in changes.items():
-        spec = specs.get(name)
-        if spec is None:
-            continue  # use_sim_time and other rclpy parameters
-        merged[name] = spec.check(value)
-    RealtimeSuspension(merged)  # cross-field checks of the model and the warm-up (throw-away)
-    return merged
+def settings_for(current: Mapping[str, Any], changes: Mapping[str, Any]) -> Settings:
+    """The typed settings after ``changes`` (names outside the table, use_sim_time say, ignored).
+
+    Each value is checked once and the cross-field checks run once, in
+    :func:`~tire_start_ros.config.settings.settings_from_values`; the object is what the node then
+    applies (no throw-away model). Raises ParameterError naming the parameter at fault.
+    """
+    return settings_from_values({**current, **changes})
 
 
 __all__ = ["READ_ONLY", "ParameterError", "coerce_overrides", "coerce_parameters", "declare_all",
-           "descriptor", "range_text", "refusal_reason", "validate"]
+           "descriptor", "range_text", "refusal_reason", "settings_for"]

@@ -1,6 +1,8 @@
-"""QoS of suspension_node's subscriptions and publishers, from its parameters."""
+"""rclpy QoS profiles: suspension_node's subscriptions and publishers, and a recorded profile's."""
 
 from __future__ import annotations
+
+from typing import Any
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -29,3 +31,17 @@ def output_qos(reliability: str, depth: int) -> QoSProfile:
     rel = ReliabilityPolicy.BEST_EFFORT if reliability == "best_effort" else ReliabilityPolicy.RELIABLE
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def recorded_qos(profile: dict[str, Any] | None, depth: int | None = None) -> QoSProfile:
+    """A QoSProfile with the reliability and durability of a recorded profile (``tire-start play``)."""
+    profile = profile or {}
+    rel = str(profile.get("reliability", "reliable")).lower()
+    dur = str(profile.get("durability", "volatile")).lower()
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth or max(int(profile.get("depth", 10) or 10), 10),
+        reliability=ReliabilityPolicy.BEST_EFFORT if rel == "best_effort" else ReliabilityPolicy.RELIABLE,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if dur == "transient_local"
+                    else DurabilityPolicy.VOLATILE),
+    )

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from tire_start_ros.model.params import ParameterError
+from tire_start_ros.core.errors import ParameterError
 
 FORMULA_1_SPEED_RANGE = (1.0, 25.0)  # m/s
 FORMULA_1_FREQUENCY_RANGE = (5.0, 100.0)  # Hz
@@ -56,9 +56,16 @@ class CoefficientLaw:
     rubber_temperature_coefficient: float  # 1/K; > 0 means stiffer (lossier) when cold
     reference_temperature: float  # °C
 
-    def __call__(self, temperature_c: float, pressure_pa: float) -> float:
-        return self.pressure_gain * pressure_pa + self.rubber_at_reference * math.exp(
-            -self.rubber_temperature_coefficient * (temperature_c - self.reference_temperature)
+    def __call__(self, temperature_c: ArrayLike, pressure_pa: ArrayLike) -> float | np.ndarray:
+        """X at a tire temperature (°C) and gauge pressure (Pa): floats give a float, arrays an
+        array (the analysis evaluates a whole record's trajectory at once)."""
+        if isinstance(temperature_c, (int, float)) and isinstance(pressure_pa, (int, float)):
+            return self.pressure_gain * pressure_pa + self.rubber_at_reference * math.exp(
+                -self.rubber_temperature_coefficient * (temperature_c - self.reference_temperature)
+            )
+        t = np.asarray(temperature_c, dtype=float)
+        return self.pressure_gain * np.asarray(pressure_pa, dtype=float) + self.rubber_at_reference * np.exp(
+            -self.rubber_temperature_coefficient * (t - self.reference_temperature)
         )
 
     @classmethod
@@ -112,3 +119,22 @@ def speed_damping_factor(
     lf0 = math.log(min(max(reference_frequency, f_lo), f_hi))
     # ln c = ln 1313.2 − 1.196 ln V + (0.114 ln V − 0.364) ln ω
     return math.exp(-1.196 * (lv - lv0) + 0.114 * (lv * lf - lv0 * lf0) - 0.364 * (lf - lf0))
+
+
+def formula_1_speed_exponent(frequency_hz: float) -> float:
+    """(C2) at a fixed excitation frequency f is a power law in V: c ∝ V^(0.114 ln f − 1.196)."""
+    f_lo, f_hi = FORMULA_1_FREQUENCY_RANGE
+    return 0.114 * math.log(min(max(float(frequency_hz), f_lo), f_hi)) - 1.196
+
+
+def speed_damping_factors(
+    speed_mps: ArrayLike, frequency_hz: float, reference_speed: float, reference_frequency: float
+) -> np.ndarray:
+    """:func:`speed_damping_factor` for an array of speeds (the same clipping), as an array."""
+    v_lo, v_hi = FORMULA_1_SPEED_RANGE
+    f_lo, f_hi = FORMULA_1_FREQUENCY_RANGE
+    lv = np.log(np.clip(np.asarray(speed_mps, dtype=float), v_lo, v_hi))
+    lf = math.log(min(max(frequency_hz, f_lo), f_hi))
+    lv0 = math.log(min(max(reference_speed, v_lo), v_hi))
+    lf0 = math.log(min(max(reference_frequency, f_lo), f_hi))
+    return np.exp(-1.196 * (lv - lv0) + 0.114 * (lv * lf - lv0 * lf0) - 0.364 * (lf - lf0))

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import re
 
-from tire_start_ros.model.params import ParameterError
+from tire_start_ros.core.errors import ParameterError
 
 INCH = 0.0254  # m
 ETRTO_RADIAL_CIRCUMFERENCE_FACTOR = 3.05

@@ -1,4 +1,4 @@
-"""Warm-up model parameters, registered in the shared schema (group ``warmup``).
+"""Warm-up model parameters (group ``warmup``; ``config.schema.all_specs`` collects them).
 
 Defaults are the calibrated values (see thermal.py, pressure.py, coefficients.py, flat_spot.py
 for the calibration and its sources); assumptions are marked in the descriptions.
@@ -6,15 +6,16 @@ for the calibration and its sources); assumptions are marked in the descriptions
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 
-from tire_start_ros.config.schema import ParamSpec, register
-from tire_start_ros.model.params import ParameterError
+from tire_start_ros.core.errors import ParameterError
+from tire_start_ros.core.specs import ParamSpec
 
 G = "warmup"
 
-WARMUP_PARAMETERS: list[ParamSpec] = [
+WARMUP_PARAMETERS: tuple[ParamSpec, ...] = (
     # Inflation (pressure.py)
     ParamSpec("set_pressure", 0.24e6, "Pa", "gauge pressure the tire was set to (seed: 0.24 MPa)",
               1.0e4, 1.0e6, group=G),
@@ -89,8 +90,7 @@ WARMUP_PARAMETERS: list[ParamSpec] = [
     ParamSpec("flat_spot_recovery_rise", 10.0, "K",
               "temperature rise above the soaked state at which the flat spot is gone (assumption)",
               0.0, 100.0, True, group=G),
-]
-register(WARMUP_PARAMETERS)
+)
 
 WARMUP_PARAMETER_NAMES: tuple[str, ...] = tuple(spec.name for spec in WARMUP_PARAMETERS)
 
@@ -174,12 +174,22 @@ class WarmupParams:
         k_scale = float(tire_damping) / k_ref if k_ref > 0.0 else 1.0
         if c_scale == 1.0 and k_scale == 1.0:
             return self
-        return self.replace(
-            normal_tire_stiffness=self.normal_tire_stiffness * c_scale,
-            adverse_tire_stiffness=self.adverse_tire_stiffness * c_scale,
-            normal_tire_damping=self.normal_tire_damping * k_scale,
-            adverse_tire_damping=self.adverse_tire_damping * k_scale,
-        )
+        # The reference anchors become exactly the given c1, k1, so scaling again is a no-op.
+        stiffness = {"normal": self.normal_tire_stiffness * c_scale,
+                     "adverse": self.adverse_tire_stiffness * c_scale}
+        damping = {"normal": self.normal_tire_damping * k_scale,
+                   "adverse": self.adverse_tire_damping * k_scale}
+        reference = "adverse" if adverse else "normal"
+        stiffness[reference] = float(tire_stiffness)
+        if k_ref > 0.0:
+            damping[reference] = float(tire_damping)
+        anchors = {"normal_tire_stiffness": stiffness["normal"],
+                   "adverse_tire_stiffness": stiffness["adverse"],
+                   "normal_tire_damping": damping["normal"], "adverse_tire_damping": damping["adverse"]}
+        # Only the four new anchors need checking (the rest is unchanged); __post_init__ then checks
+        # the scaled laws through both presets.
+        specs = {spec.name: spec for spec in WARMUP_PARAMETERS}
+        return dataclasses.replace(self, **{name: specs[name].check(v) for name, v in anchors.items()})
 
     def as_dict(self) -> dict[str, float | bool | str]:
         return asdict(self)

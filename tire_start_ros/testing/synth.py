@@ -1,10 +1,15 @@
 """Ground truth for the diagnosis: measured-style data from a quarter car with one hidden effect.
 
-``generate(effect, strength, seed, ...)`` returns a :class:`Synthetic` (a :class:`Dataset` the
-diagnosis sees, and a ``truth`` dict kept apart from it); ``write_bag`` writes the Dataset as a bag
-of contract §2 topics. The truth is simulated by its own per-sample integrator (classical RK4 on
-the physical equations of contract §1 with substeps, the effect's force added inside the
-derivative), not by the fitting formulation of effects.py, so the tests are no inverse crime.
+A test oracle (see :mod:`tire_start_ros.testing`). ``generate(effect, strength, seed, ...)``
+returns a :class:`Synthetic` (a :class:`Dataset` the diagnosis sees, and a ``truth`` dict kept
+apart from it); :func:`tire_start_ros.testing.input_bags.write_bag` writes the Dataset as a bag of
+contract §2 topics. The outputs are simulated by :func:`tire_start_ros.testing.truth.truth_simulate`
+(classical RK4 on the physical equations with substeps, the effect's force inside the
+derivative), not by the model or the effects' fitting formulations, so the tests are no inverse
+crime. Shared with the product on purpose: the warm-up laws of ``tire/`` (the truth of a tire
+warm-up follows them, through the analysis's warm-up trajectory) and the flat-spot road profile;
+the linear model's states are used only to size a strength (the RMS tire or strut force), never as
+the truth.
 
 Drive cycle: the bundled cold-start drive's profile (parked, town 14 m/s, highway 25 m/s, slowing,
 stop) stretched to the duration, at −30 °C ambient after a 10 h soak. Speed is held at 10 Hz as a
@@ -36,7 +41,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,6 +59,7 @@ from tire_start_ros.analysis.effects import (
 )
 from tire_start_ros.config.params_file import load_model_params
 from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.testing.truth import truth_simulate
 
 AMBIENT_C = -30.0
 DRIVE_CYCLE = [
@@ -68,9 +73,8 @@ DRIVE_CYCLE = [
     (112, 8.0),
     (118, 0.0),
     (120, 0.0),
-]  # bags/make_bags.py, over 120 s
+]  # the bundled cold-start drive's (bags/make_bags.py), over 120 s
 MISMATCH_NAMES = ("wheel_mass", "body_mass", "tire_stiffness", "suspension_stiffness", "suspension_damping")
-START_NS = 1_800_000_000 * 10**9
 
 
 @dataclass
@@ -108,90 +112,6 @@ def road_profile(
         acc = acc * math.exp(-leak * ds[k]) + dz[k]
         z[k] = acc
     return z
-
-
-def _deriv(
-    x1: float,
-    v1: float,
-    x2: float,
-    v2: float,
-    zr: float,
-    f: float,
-    fa: float,
-    c1: float,
-    k1: float,
-    p: QuarterCarParams,
-    eff: dict[str, float],
-) -> tuple[float, float, float, float]:
-    ft = c1 * (zr - x1) - k1 * v1
-    if "b2" in eff:
-        q = (zr - x1) / eff["qs"]
-        ft += c1 * eff["qs"] * eff["b2"] * q * q
-    if "static_load" in eff and ft < -eff["static_load"]:
-        ft = -eff["static_load"]
-    fs_ = p.c2 * (x1 - x2) + p.k2 * (v1 - v2)
-    fr = eff["friction"] * math.tanh((v1 - v2) / eff["v0"]) if "friction" in eff else 0.0
-    return v1, (ft - fs_ + f - fa - fr) / p.m1, v2, (fs_ + fa + fr) / p.m2
-
-
-def truth_simulate(
-    p: QuarterCarParams,
-    dt: float,
-    u: np.ndarray,
-    eff: dict[str, Any],
-    c1: np.ndarray | None = None,
-    k1: np.ndarray | None = None,
-    road_sub: np.ndarray | None = None,
-    sub: int | None = None,
-    delay: float = 0.0,
-) -> np.ndarray:
-    """Per-sample reference: RK4 with ``sub`` substeps per sample, inputs held per sample.
-
-    ``road_sub`` (N, sub) overrides the road height per substep (the flat spot); a change of the road
-    height makes v1 jump by k1·Δzr/m1 while in contact (the impulse of k1·zr'), as contract §1.
-    Returns [x1, x2] at t_n (or at t_n − delay, by linear interpolation of the substep grid).
-    """
-    n = len(u)
-    wmax = math.sqrt((p.c1 + p.c2) / p.m1 * 1.3)
-    if sub is None:
-        stiff = eff.get("friction", 0.0) / eff.get("v0", 1.0) * (1.0 / p.m1 + 1.0 / p.m2)
-        sub = max(2, int(math.ceil(dt * max(wmax / 0.15, stiff / 1.0))))
-    h = dt / sub
-    c1 = np.full(n, p.c1) if c1 is None else c1
-    k1 = np.full(n, p.k1) if k1 is None else k1
-    fine = np.empty((n * sub + 1, 2))
-    x1 = v1 = x2 = v2 = 0.0
-    zr_prev = 0.0
-    j = 0
-    for i in range(n):
-        f, zr0, fa = float(u[i, 0]), float(u[i, 1]), float(u[i, 2])
-        c, k = float(c1[i]), float(k1[i])
-        for s in range(sub):
-            fine[j, 0], fine[j, 1] = x1, x2
-            j += 1
-            zr = zr0 + (float(road_sub[i, s]) if road_sub is not None else 0.0)
-            if zr != zr_prev:
-                contact = ("static_load" not in eff) or (
-                    eff["static_load"] + c * (zr_prev - x1) - k * v1 > 0.0
-                )
-                if contact:
-                    v1 += k / p.m1 * (zr - zr_prev)
-                zr_prev = zr
-            a = _deriv(x1, v1, x2, v2, zr, f, fa, c, k, p, eff)
-            b = _deriv(x1 + 0.5 * h * a[0], v1 + 0.5 * h * a[1], x2 + 0.5 * h * a[2], v2 + 0.5 * h * a[3],
-                       zr, f, fa, c, k, p, eff)
-            cc = _deriv(x1 + 0.5 * h * b[0], v1 + 0.5 * h * b[1], x2 + 0.5 * h * b[2], v2 + 0.5 * h * b[3],
-                        zr, f, fa, c, k, p, eff)
-            d = _deriv(x1 + h * cc[0], v1 + h * cc[1], x2 + h * cc[2], v2 + h * cc[3],
-                       zr, f, fa, c, k, p, eff)
-            x1 += h / 6.0 * (a[0] + 2 * b[0] + 2 * cc[0] + d[0])
-            v1 += h / 6.0 * (a[1] + 2 * b[1] + 2 * cc[1] + d[1])
-            x2 += h / 6.0 * (a[2] + 2 * b[2] + 2 * cc[2] + d[2])
-            v2 += h / 6.0 * (a[3] + 2 * b[3] + 2 * cc[3] + d[3])
-    fine[j] = x1, x2
-    tf = np.arange(n * sub + 1) * h
-    tn = np.arange(n) * dt - delay
-    return np.column_stack([np.interp(tn, tf, fine[:, 0], left=0.0), np.interp(tn, tf, fine[:, 1], left=0.0)])
 
 
 def generate(
@@ -301,56 +221,3 @@ def generate(
         data.tire_temperature_c = np.round(tr["temperature"][idx], 2)
         data.tire_pressure_pa = np.round(tr["pressure"][idx], 0)
     return Synthetic(data, truth)
-
-
-def write_bag(data: Dataset, path: str | Path) -> Path:
-    """The Dataset as a bag: wheel/force, road/height, ambient/temperature (1 Hz), vehicle/speed
-    (10 Hz), measured/x1, measured/x2 and, when present, measured/tire_temperature/pressure (1 Hz)."""
-    from tire_start_ros.bags import cdr
-    from tire_start_ros.bags.writer import BagWriter
-
-    path = Path(path)
-    rate = 1.0 / data.dt
-    every_1hz = max(1, int(round(rate)))
-    every_10hz = max(1, int(round(rate / 10.0)))
-    stamps = START_NS + np.round((data.t - data.t[0]) * 1e9).astype(np.int64)
-    with BagWriter(path, wall_clock=False) as w:
-        w.add_topic("wheel/force", "geometry_msgs/msg/WrenchStamped")
-        w.add_topic("road/height", "std_msgs/msg/Float64")
-        if data.ambient_c is not None:
-            w.add_topic("ambient/temperature", "sensor_msgs/msg/Temperature")
-        if data.speed is not None:
-            w.add_topic("vehicle/speed", "std_msgs/msg/Float64")
-        if np.any(data.actuator_force != 0.0):
-            w.add_topic("suspension/actuator_force", "std_msgs/msg/Float64")
-        outs = data.outputs
-        actuator = bool(np.any(data.actuator_force != 0.0))
-        for name in outs:
-            w.add_topic(f"measured/{name}", "std_msgs/msg/Float64")
-        tpms = data.tire_temperature_c is not None and data.tire_pressure_pa is not None
-        if tpms:
-            w.add_topic("measured/tire_temperature", "sensor_msgs/msg/Temperature")
-            w.add_topic("measured/tire_pressure", "sensor_msgs/msg/FluidPressure")
-        for k in range(data.n):
-            s = int(stamps[k])
-            msgs: list[tuple[str, bytes]] = []
-            if k % every_1hz == 0 and data.ambient_c is not None:
-                msgs.append(("ambient/temperature", cdr.temperature(s, float(data.ambient_c[k]))))
-            if k % every_1hz == 0 and tpms:
-                msgs.append(
-                    ("measured/tire_temperature", cdr.temperature(s, float(data.tire_temperature_c[k])))
-                )
-                msgs.append(
-                    ("measured/tire_pressure", cdr.fluid_pressure(s, float(data.tire_pressure_pa[k])))
-                )
-            if k % every_10hz == 0 and data.speed is not None:
-                msgs.append(("vehicle/speed", cdr.float64(float(data.speed[k]))))
-            msgs.append(("road/height", cdr.float64(float(data.road_height[k]))))
-            if actuator:
-                msgs.append(("suspension/actuator_force", cdr.float64(float(data.actuator_force[k]))))
-            msgs.append(("wheel/force", cdr.wrench_stamped(s, float(data.force[k]))))
-            for name, y in outs.items():
-                msgs.append((f"measured/{name}", cdr.float64(float(y[k]))))
-            for topic, payload in msgs:
-                w.write(topic, payload, s)
-    return path

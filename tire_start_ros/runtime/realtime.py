@@ -42,11 +42,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from tire_start_ros.config.params_file import model_params
-from tire_start_ros.config.schema import all_specs
+from tire_start_ros.config.settings import RealtimeSettings, settings_from_values
 from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.state_space import strut_force, tire_force
 from tire_start_ros.model.stepper import StateSpaceStepper
 from tire_start_ros.tire.parameters import WarmupParams
+from tire_start_ros.tire.schedule import coefficients_due
 from tire_start_ros.tire.warmup import MAX_DT_S, TireWarmup
 
 COUNTERS = ("non_finite", "stamp_repeated", "stamp_backwards", "gap", "stamp_jump",
@@ -80,36 +81,45 @@ def _finite(value: float) -> bool:
 
 
 class RealtimeSuspension:
-    """Event-driven quarter car with tire warm-up; see the module docstring for the policy."""
+    """Event-driven quarter car with tire warm-up; see the module docstring for the policy.
 
-    def __init__(self, values: Mapping[str, Any] | None = None) -> None:
+    Takes the typed settings (validated once, by :func:`~tire_start_ros.config.settings.settings_from_values`
+    or the dataclasses' constructors); :meth:`from_values` builds them from a flat parameter dict.
+    Omitted settings take the table's defaults.
+    """
+
+    def __init__(self, params: QuarterCarParams | None = None, warmup: WarmupParams | None = None,
+                 settings: RealtimeSettings | None = None) -> None:
+        if params is None or warmup is None:
+            defaults = settings_from_values()
+            params = defaults.params if params is None else params
+            warmup = defaults.warmup if warmup is None else warmup
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)
         self.last_problem = ""
-        self.set_parameters(values or {}, reset=True)
+        self.configure(params, warmup, settings or RealtimeSettings(), reset=True)
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any] | None = None) -> RealtimeSuspension:
+        """The model of a flat parameter dict (schema names; missing ones take the defaults; names
+        outside the table ignored). Raises ParameterError naming the parameter."""
+        return cls(*settings_from_values(values).model)
 
     # --- configuration ----------------------------------------------------------------------
 
-    def set_parameters(self, values: Mapping[str, Any], reset: bool = False) -> None:
-        """Apply a full parameter dict (schema names; missing ones take defaults).
-
-        The dynamic state, the held inputs and the tire temperature are kept unless ``reset``.
-        Raises ParameterError (naming the parameter) and changes nothing if a value is invalid.
-        """
-        specs = all_specs()
-        merged = {name: spec.default for name, spec in specs.items()}
-        for name, value in values.items():
-            if name in specs:
-                merged[name] = specs[name].check(value)
-        base = model_params(merged)
+    def configure(self, params: QuarterCarParams, warmup: WarmupParams, settings: RealtimeSettings,
+                  reset: bool = False) -> None:
+        """Apply new settings. The dynamic state, the held inputs and the tire temperature are kept
+        unless ``reset``. ``warmup`` is scaled through c1 and k1 (a no-op when it already is, as
+        from settings_from_values); if that refuses it, ParameterError and nothing changes."""
         # With warm-up on, tire_stiffness and tire_damping are c1, k1 at tire_reference_state: the
         # laws are scaled through them (README, parameter table), so a set value always matters.
-        warm_params = WarmupParams.from_values(merged).scaled_to(base.c1, base.k1)
-        self.values = merged
-        self.base = base
+        warm_params = warmup.scaled_to(params.c1, params.k1)
+        self.base = params
         self.warm_params = warm_params
-        self.use_warmup = bool(merged["warmup"])
-        self.update_period_ns = int(round(float(merged["coefficient_update_period"]) * 1e9))
-        self.max_gap_ns = int(round(float(merged["max_input_gap"]) * 1e9))
+        self.settings = settings
+        self.use_warmup = bool(settings.warmup)
+        self.update_period_ns = int(round(float(settings.coefficient_update_period) * 1e9))
+        self.max_gap_ns = int(round(float(settings.max_input_gap) * 1e9))
         g_parked = warm_params.tire_heat_loss_parked
         tau_parked = warm_params.tire_heat_capacity / g_parked if g_parked > 0.0 else math.inf
         self.max_jump_ns = int(min(tau_parked, MAX_DT_S) * 1e9)  # longer: the car stood (stamp_jump)
@@ -153,7 +163,7 @@ class RealtimeSuspension:
                                 f"ambient temperature {celsius:g} degC outside -60..60{hint}")
         self.ambient_c = float(celsius)
         if self.tire is None:
-            self.tire = TireWarmup.cold_start(self.ambient_c, self.values["soak_hours"], self.warm_params)
+            self.tire = TireWarmup.cold_start(self.ambient_c, self.settings.soak_hours, self.warm_params)
             self._tire_state = self.tire.state
             self._apply_coefficients()
         return True
@@ -244,7 +254,7 @@ class RealtimeSuspension:
         self.stepper.advance(dt)
         if self.tire is not None:
             self._tire_state = self.tire.step(self.ambient_c, self.speed, dt)
-            if self._last_update_ns is None or stamp_ns - self._last_update_ns >= self.update_period_ns:
+            if coefficients_due(stamp_ns, self._last_update_ns, self.update_period_ns):
                 self._apply_coefficients()
                 self._last_update_ns = stamp_ns
 
@@ -268,8 +278,7 @@ class RealtimeSuspension:
         zr = self.road_height + flat
         return SampleOutput(
             stamp_ns=stamp_ns, x1=x1, x2=x2, v1=v1, v2=v2,
-            tire_force=p.c1 * (zr - x1) - p.k1 * v1,
-            strut_force=p.c2 * (x1 - x2) + p.k2 * (v1 - v2),
+            tire_force=tire_force(p, x1, v1, zr), strut_force=strut_force(p, x1, v1, x2, v2),
             tire_temperature_c=temperature, tire_pressure_pa=pressure,
             tire_stiffness=p.c1, tire_damping=p.k1, road_height=zr,
         )

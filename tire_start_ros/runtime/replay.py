@@ -1,7 +1,7 @@
 """Run the node's model over a bag's inputs with no DDS: fast, deterministic, same numbers.
 
 The inputs are fed in log-time order (the order ``tire-start play`` would deliver them) to the
-same :class:`~tire_start_ros.model.realtime.RealtimeSuspension` the node uses; each wheel-force
+same :class:`~tire_start_ros.runtime.realtime.RealtimeSuspension` the node uses; each wheel-force
 sample's outputs are written with log time = the sample stamp. The input messages are copied to
 the output bag unchanged, so it holds what the live node would record. Output payloads come
 from :mod:`tire_start_ros.bags.cdr` (zero padding), so the same bag twice gives identical bytes.
@@ -10,19 +10,19 @@ from :mod:`tire_start_ros.bags.cdr` (zero padding), so the same bag twice gives 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from tire_start_ros.bags import cdr
 from tire_start_ros.bags.reader import BagReader, relative_topic, sample_time_ns
-from tire_start_ros.bags.samples import SAMPLE_TOPICS, OutputSchedule, sample_cdr, tire_cdr
-from tire_start_ros.bags.topics import INPUT_TOPICS, OUTPUT_TOPICS, message_value
+from tire_start_ros.bags.topics import INPUT_TOPICS, message_value
 from tire_start_ros.bags.writer import BagWriter
-from tire_start_ros.model.realtime import RealtimeSuspension
+from tire_start_ros.config.settings import Settings
+from tire_start_ros.runtime.outputs import OUTPUTS, OutputSchedule, sample_cdr, tire_cdr
+from tire_start_ros.runtime.realtime import RealtimeSuspension
 
 # Kept for the plot: every n-th sample so that at most this many points are drawn.
 PLOT_POINTS = 20_000
@@ -47,15 +47,17 @@ class ReplayResult:
 
 def replay(
     bag: str | Path,
-    values: Mapping[str, Any],
+    settings: Settings,
     out: str | Path,
     compression: str = "zstd",
-    frame_id: str = "",
+    frame_id: str | None = None,
     namespace: str | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> ReplayResult:
-    """Replay ``bag`` through the model with parameters ``values`` and write ``out``.
+    """Replay ``bag`` through the model with ``settings`` and write ``out``.
 
+    ``settings`` as the node has them (:func:`~tire_start_ros.config.settings.settings_from_values`):
+    the model's, the output schedule's and the node's ``frame_id`` (unless ``frame_id`` is given).
     ``progress(done, total)`` is called every 10 000 input messages.
     Raises BagError for an unreadable bag and ValueError when it has no wheel force.
     """
@@ -65,8 +67,9 @@ def replay(
     inputs = [t for t in INPUT_TOPICS if t in present]
     if "wheel/force" not in inputs:
         raise ValueError(f"{bag}: no wheel/force topic to integrate (topics: {', '.join(present) or 'none'})")
-    model = RealtimeSuspension(values)
-    schedule = OutputSchedule(int(model.values["output_decimation"]), float(model.values["tire_state_rate"]))
+    model = RealtimeSuspension(*settings.model)
+    schedule = OutputSchedule.for_settings(settings.realtime)
+    frame_id = settings.node.frame_id if frame_id is None else frame_id
     handlers: dict[str, Callable[[float], bool]] = {
         "ambient/temperature": model.on_ambient_temperature,
         "vehicle/speed": model.on_speed,
@@ -81,8 +84,8 @@ def replay(
     with BagWriter(out, compression=compression, wall_clock=False) as writer:
         for t in inputs:
             writer.add_topic(t, INPUT_TOPICS[t], reader.offered_qos(present[t]) or None)
-        for t in SAMPLE_TOPICS:
-            writer.add_topic(t, OUTPUT_TOPICS[t])
+        for o in OUTPUTS:
+            writer.add_topic(o.topic, o.type_name)
         done = 0
         total = sum(reader.topics()[present[t]][1] for t in inputs)
         for topic, type_name, log_ns, data in reader.raw_messages([present[t] for t in inputs]):

@@ -1,0 +1,209 @@
+"""Step 1 of the diagnosis: the data checked, split into fit and validation parts, and decimated.
+
+Fit and validation data: ``validate`` when given (resampled to the fit data's rate if it differs),
+else the last ``HOLDOUT_FRACTION`` of ``fit`` (the model is then simulated over the whole record so
+the validation part starts from the right state). Both are decimated to ≥ ``MODE_OVERSAMPLING`` ×
+the highest mode frequency of the nominal model and of a first recalibration (inputs
+block-averaged, which is the ZOH input of the coarser grid; outputs taken at block starts; at 8 × the
+decimation error alone was "significant" on long records), and the fit uses at most the first
+``FIT_MAX_SAMPLES`` decimated samples. The notes say so.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, SIGNALS, Dataset
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.state_space import state_matrices
+
+FIT_MAX_SAMPLES = 30000
+MODE_OVERSAMPLING = 20.0
+HOLDOUT_FRACTION = 0.3
+INPUT_NAMES = ("force", "road_height", "actuator_force")
+OUTPUT_NAMES = ("x1", "x2")
+
+
+class DiagnoseError(ValueError):
+    """Data the diagnosis cannot use; the message says what is missing or wrong."""
+
+
+@dataclass
+class Prepared:
+    """The data the fit and the choice work on, and what preparing them did."""
+
+    fit: Dataset  # decimated, at most FIT_MAX_SAMPLES
+    record: Dataset  # decimated record the validation part is simulated over (from its start)
+    validation_slice: slice  # the validation samples of ``record``
+    outputs: list[str]  # the measured outputs compared ("x1", "x2")
+    validation: str  # which data the fit % is measured on, for the reader
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def validation_part(self) -> Dataset:
+        return self.record.slice(self.validation_slice.start, self.validation_slice.stop)
+
+    @property
+    def n_validation(self) -> int:
+        return self.record.n - self.validation_slice.start
+
+
+def check(d: Dataset, what: str) -> None:
+    """Raise :class:`DiagnoseError` naming what makes ``d`` unusable."""
+    if d.x1 is None and d.x2 is None:
+        raise DiagnoseError(f"{what}: no measured/x1 or measured/x2: nothing to compare the model with")
+    if d.n < MIN_SAMPLES or (d.n > 1 and d.t[-1] - d.t[0] < MIN_DURATION_S):
+        dur = float(d.t[-1] - d.t[0]) if d.n > 1 else 0.0
+        raise DiagnoseError(
+            f"{what}: too short to fit: {d.n} samples over {dur:.2f} s "
+            f"(need at least {MIN_SAMPLES} samples and {MIN_DURATION_S:g} s)"
+        )
+    dt = np.diff(d.t)
+    if not np.all(dt > 0) or np.max(np.abs(dt - dt.mean())) > 1e-6 * max(dt.mean(), 1e-12) + 1e-9:
+        raise DiagnoseError(f"{what}: the time grid is not uniform (resample when loading)")
+    for name in SIGNALS[1:]:
+        a = getattr(d, name)
+        if a is not None:
+            if len(a) != d.n:
+                raise DiagnoseError(f"{what}: {name} has {len(a)} samples, the time grid {d.n}")
+            bad = int(np.count_nonzero(~np.isfinite(a)))
+            if bad:
+                raise DiagnoseError(f"{what}: {name} has {bad} NaN/Inf samples")
+    if not any(np.any(getattr(d, n) != 0.0) for n in INPUT_NAMES):
+        raise DiagnoseError(
+            f"{what}: no input: wheel/force, road/height and suspension/actuator_force are "
+            "all absent or zero, so the model has nothing to respond to"
+        )
+
+
+def loader_notes(fit: Dataset, validate: Dataset | None) -> list[str]:
+    """What loading did to each data set, prefixed with which one, each note once.
+
+    The one place the loader's notes are labelled: the document and the report show these.
+    """
+    notes = [f"fit data: {n}" for n in fit.notes]
+    if validate is not None:
+        notes += [f"validation data: {n}" for n in validate.notes]
+    return list(dict.fromkeys(notes))
+
+
+def _block(a: np.ndarray, q: int, n: int, mean: bool) -> np.ndarray:
+    a = np.asarray(a[: n * q], float)
+    return a.reshape(n, q).mean(axis=1) if mean else a[::q][:n]
+
+
+def decimate(d: Dataset, q: int) -> Dataset:
+    """Every q-th output sample; inputs (and slow signals) averaged over each block of q."""
+    if q <= 1:
+        return d
+    n = d.n // q
+    blocks = {
+        name: None if getattr(d, name) is None else _block(getattr(d, name), q, n, name not in OUTPUT_NAMES)
+        for name in SIGNALS[1:]
+    }
+    return d.with_signals(t=d.t[: n * q : q], **blocks)
+
+
+def resample(d: Dataset, dt: float) -> Dataset:
+    """The data on a uniform grid of step dt: inputs held (ZOH), outputs linearly interpolated."""
+    t = np.arange(d.t[0], d.t[-1] + 1e-12, dt)
+    idx = np.clip(np.searchsorted(d.t, t, side="right") - 1, 0, d.n - 1)
+    arrays = {
+        name: None if (a := getattr(d, name)) is None
+        else np.interp(t, d.t, a) if name in OUTPUT_NAMES else np.asarray(a)[idx]
+        for name in SIGNALS[1:]
+    }
+    return d.with_signals(t=t, **arrays)
+
+
+def highest_mode_hz(p: QuarterCarParams) -> float:
+    A, _, _ = state_matrices(p)
+    return float(np.max(np.abs(np.linalg.eigvals(A)))) / (2.0 * math.pi)
+
+
+def decimation_factor(fs: float, f_mode: float) -> int:
+    """The largest q keeping ≥ MODE_OVERSAMPLING samples per period of the mode f_mode."""
+    return max(1, int(math.floor(fs / (MODE_OVERSAMPLING * f_mode))))
+
+
+def measured_outputs(fit: Dataset, validate: Dataset | None) -> list[str]:
+    """The outputs measured in the fit data (and in the validation data, when given)."""
+    both = (fit,) if validate is None else (fit, validate)
+    return [o for o in OUTPUT_NAMES if all(getattr(d, o) is not None for d in both)]
+
+
+def prepare(
+    fit: Dataset,
+    params: QuarterCarParams,
+    validate: Dataset | None,
+    recalibrated_mode_hz: Callable[[Dataset, list[str]], float],
+) -> Prepared:
+    """Check, split and decimate (module docstring). ``recalibrated_mode_hz(data, outputs)`` is the
+    highest mode of a quick recalibration on ``data`` (the fit step provides it)."""
+    check(fit, "fit data")
+    notes = loader_notes(fit, validate)
+    if validate is not None:
+        check(validate, "validation data")
+        outputs = measured_outputs(fit, validate)
+        if not outputs:
+            raise DiagnoseError("the fit and validation data have no measured output in common")
+        if abs(validate.dt - fit.dt) > 1e-6 * fit.dt:
+            notes.append(
+                f"validation data resampled from {1 / validate.dt:.6g} Hz to the fit data's "
+                f"{1 / fit.dt:.6g} Hz (inputs held, outputs interpolated)"
+            )
+            validate = resample(validate, fit.dt)
+    else:
+        outputs = measured_outputs(fit, None)
+    for o in OUTPUT_NAMES:
+        if o not in outputs:
+            notes.append(f"{o} not measured (or not in both data sets): not compared")
+
+    # Decimation: >= MODE_OVERSAMPLING x the highest mode of the nominal model, and of a quick
+    # recalibration at that rate (a nominal model far off may have its modes much lower).
+    fs = 1.0 / fit.dt
+    f_mode = highest_mode_hz(params)
+    q = decimation_factor(fs, f_mode)
+    if q > 1:
+        first = decimate(fit, q)
+        first = first.slice(0, min(first.n, FIT_MAX_SAMPLES, int(0.7 * first.n)))
+        if first.n >= MIN_SAMPLES:
+            f_rec = recalibrated_mode_hz(first, outputs)
+            if f_rec > f_mode:
+                f_mode = f_rec
+                q = decimation_factor(fs, f_mode)
+    if q > 1:
+        notes.append(
+            f"decimated by {q}: {fs:.6g} Hz -> {fs / q:.6g} Hz (>= {MODE_OVERSAMPLING:g} x the "
+            f"highest mode, {f_mode:.1f} Hz, of the nominal or a first recalibrated model); inputs averaged "
+            "over each block, outputs taken at block starts"
+        )
+    if validate is None:
+        whole = decimate(fit, q)
+        n_split = int(round((1.0 - HOLDOUT_FRACTION) * whole.n))
+        record, val_slice, fit_data = whole, slice(n_split, whole.n), whole.slice(0, n_split)
+        validation = (
+            f"last {HOLDOUT_FRACTION:.0%} of the fit data (t >= {whole.t[n_split] - whole.t[0]:.1f} s "
+            "from its start), not used for fitting; simulated from the start of the record"
+        )
+    else:
+        fit_data = decimate(fit, q)
+        record = decimate(validate, q)
+        val_slice = slice(0, record.n)
+        validation = f"validation data ({validate.source or 'second data set'}), not used for fitting"
+    if fit_data.n > FIT_MAX_SAMPLES:
+        notes.append(
+            f"fit on the first {FIT_MAX_SAMPLES} of {fit_data.n} samples "
+            f"({FIT_MAX_SAMPLES * fit_data.dt:.0f} s) to bound the fitting time"
+        )
+        fit_data = fit_data.slice(0, FIT_MAX_SAMPLES)
+    if fit_data.n < MIN_SAMPLES or record.n - val_slice.start < MIN_SAMPLES // 2:
+        raise DiagnoseError(
+            f"too short to fit and validate: {fit_data.n} fit and "
+            f"{record.n - val_slice.start} validation samples after decimation"
+        )
+    return Prepared(fit_data, record, val_slice, outputs, validation, notes)

@@ -1,0 +1,148 @@
+"""``diagnose()``: the steps of the diagnosis in order (prepare, fit, score, choose)."""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import importlib
+from collections.abc import Callable, Iterator
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.analysis.diagnosis import choose, fit, prepare, score
+from tire_start_ros.analysis.diagnosis.result import Candidate, Diagnosis, Extended
+from tire_start_ros.analysis.effects import EFFECTS
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.tire.parameters import WarmupParams
+
+Progress = Callable[[str, float], None]
+
+
+@contextlib.contextmanager
+def single_thread_blas() -> Iterator[None]:
+    """OpenBLAS on one thread while diagnosing, restored afterwards.
+
+    The model's matrices are 4x4 to 7x7: BLAS worker threads only add overhead (2-3x slower here),
+    as tire_start_ros.cli.main says. Best effort through ctypes on the OpenBLAS builds bundled with
+    numpy and scipy; a no-op where they are not found.
+    """
+    restore = []
+    for mod in (np, importlib.import_module("scipy")):
+        libdir = Path(mod.__file__).resolve().parent.parent / f"{mod.__name__}.libs"
+        for lib in sorted(libdir.glob("*openblas*.so*")) if libdir.is_dir() else []:
+            try:
+                handle = ctypes.CDLL(str(lib))
+            except OSError:
+                continue
+            for stem in (
+                "scipy_openblas_{}_num_threads64_",
+                "scipy_openblas_{}_num_threads",
+                "openblas_{}_num_threads",
+            ):
+                getter = getattr(handle, stem.format("get"), None)
+                setter = getattr(handle, stem.format("set"), None)
+                if getter is not None and setter is not None:
+                    n = int(getter())
+                    setter(1)
+                    restore.append((setter, n))
+                    break
+    try:
+        yield
+    finally:
+        for setter, n in restore:
+            setter(n)
+
+
+def diagnose(
+    fit_data: Dataset,
+    params: QuarterCarParams,
+    validate: Dataset | None = None,
+    progress: Progress | None = None,
+    *,
+    warmup: WarmupParams | None = None,
+    soak_hours: float | None = None,
+) -> Diagnosis:
+    """How far the seed's model is from the measurements, which effect explains it, the gain.
+
+    ``warmup``/``soak_hours``, when given, replace the data's own (:attr:`Dataset.warmup`,
+    :attr:`Dataset.soak_hours`): the warm-up settings the effects simulate the tire with.
+    """
+    if warmup is not None or soak_hours is not None:
+        fit_data = _with_settings(fit_data, warmup, soak_hours)
+        validate = None if validate is None else _with_settings(validate, warmup, soak_hours)
+    with single_thread_blas():
+        return _diagnose(fit_data, params, validate, progress or (lambda stage, fraction: None))
+
+
+def _with_settings(d: Dataset, warmup: WarmupParams | None, soak_hours: float | None) -> Dataset:
+    return replace(d, notes=list(d.notes), warmup=d.warmup if warmup is None else warmup,
+                   soak_hours=d.soak_hours if soak_hours is None else float(soak_hours))
+
+
+def _diagnose(
+    data: Dataset, params: QuarterCarParams, validate: Dataset | None, progress: Progress
+) -> Diagnosis:
+    def report(stage: str, frac: float) -> None:
+        progress(stage, float(min(max(frac, 0.0), 1.0)))
+
+    report("checking data", 0.0)
+    prep = prepare.prepare(data, params, validate, lambda d, outs: fit.quick_mode_hz(params, d, outs))
+    notes = prep.notes
+    prob = fit.Problem(params, prep.fit, prep.outputs)
+    val = score.Validation(prob, prep)
+
+    report("baseline", 0.05)
+    y_nom, e_nom = val.simulate(fit.nominal_model(prob))
+    baseline, residual_analysis = val.baseline(y_nom, e_nom)
+
+    report("recalibrating the six constants", 0.1)
+    nom_off, recal_model = fit.recalibrate(prob)
+    recal, y_rec, e_rec = score.recalibration(val, params, recal_model, nom_off)
+    if recal.at_bound:
+        notes.append(score.at_bound_note(recal.at_bound))
+
+    candidates: list[Candidate] = []
+    outputs_of: dict[str, np.ndarray] = {}
+    usable = []
+    for eff in EFFECTS:
+        why = eff.unavailable(prep.fit) or eff.unavailable(prep.record)
+        if why:
+            notes.append(why)
+        else:
+            usable.append(eff)
+    rec_power = val.power(e_rec)
+    for k, eff in enumerate(usable):
+        report(f"fitting {eff.id}", 0.15 + 0.8 * k / max(len(usable), 1))
+        try:
+            m = fit.fit_candidate(prob, eff, recal_model)
+            y_c, e_c = val.simulate(m)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            notes.append(f"{eff.id} skipped: {exc}")
+            continue
+        outputs_of[eff.id] = y_c
+        candidates.append(score.candidate(eff, val, m, y_c, e_c, recal, rec_power))
+
+    report("choosing", 0.97)
+    choose.rank(candidates)
+    cause, detail = choose.choose(candidates, recal)
+    y_ext = outputs_of.get(cause, y_rec)
+    e_ext = val.residuals(y_ext)
+    residual_analysis.acf_extended = val.acf(e_ext)
+    extended = Extended(effect=cause, fit_percent=val.fit_percent(y_ext), whiteness_p=val.whiteness_p(e_ext))
+    notes.append(choose.criterion_note(val.n_eff, val.n))
+    report("done", 1.0)
+    return Diagnosis(
+        baseline=baseline,
+        recalibrated=recal,
+        cause=cause,
+        detail=detail,
+        candidates=candidates,
+        extended=extended,
+        validation=prep.validation,
+        predictions=val.predictions(y_nom, y_ext),
+        residual_analysis=residual_analysis,
+        notes=notes,
+    )

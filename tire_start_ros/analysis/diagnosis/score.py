@@ -1,0 +1,217 @@
+"""Step 3 of the diagnosis: every fitted model scored on the validation data.
+
+Pure simulation over the validation record (from its start), fit % per output (contract §5),
+Ljung–Box whiteness and input–residual cross-correlation with the 99 % bound (the seed's model),
+BIC with effective sample sizes (:func:`tire_start_ros.analysis.stats.criterion`; the effective
+sizes are the recalibrated model's, so every candidate is scored on the same scale), the residual
+power, and each candidate's signature.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tire_start_ros.analysis import stats
+from tire_start_ros.analysis.diagnosis.fit import (
+    FACTOR_BOUNDS,
+    Model,
+    Problem,
+    at_bound,
+    effect_estimates,
+    sd,
+)
+from tire_start_ros.analysis.diagnosis.prepare import INPUT_NAMES, OUTPUT_NAMES, Prepared
+from tire_start_ros.analysis.diagnosis.result import (
+    Baseline,
+    Candidate,
+    MovedConstant,
+    Predictions,
+    Recalibration,
+    ResidualAnalysis,
+    Signature,
+)
+from tire_start_ros.analysis.effects import Effect
+from tire_start_ros.model.params import MODEL_PARAMETER_NAMES, QuarterCarParams
+
+MAX_LAG = 40  # samples of the (decimated) validation grid
+LJUNG_BOX_LAGS = 20
+
+Residuals = dict[str, np.ndarray]
+
+
+class Validation:
+    """The validation part of the record and the scores of a model on it."""
+
+    def __init__(self, prob: Problem, prep: Prepared):
+        self.prob = prob
+        self.record = prep.record
+        self.part = prep.validation_slice
+        self.outputs = prep.outputs
+        self.cols = prob.cols
+        self.y = {o: np.asarray(getattr(self.record, o), float)[self.part] for o in self.outputs}
+        self.n = len(next(iter(self.y.values())))
+        # the inputs present (an all-zero input has no correlation to show)
+        self.inputs = {
+            nm: getattr(self.record, nm)[self.part]
+            for nm in INPUT_NAMES
+            if np.any(getattr(self.record, nm) != 0.0)
+        }
+        self.maxlag = int(min(MAX_LAG, self.n // 4))
+        self.bound = stats.correlation_bound(self.n)
+        self.n_eff: dict[str, float] = {}  # set from the recalibrated model's residual
+
+    def simulate(self, m: Model) -> tuple[np.ndarray, Residuals]:
+        """(N_val, 2) outputs of m on the validation part, and the residual per measured output."""
+        y = self.prob.predict(m, self.record)[self.part]
+        return y, self.residuals(y)
+
+    def residuals(self, y: np.ndarray) -> Residuals:
+        return {o: self.y[o] - y[:, self.cols[j]] for j, o in enumerate(self.outputs)}
+
+    def power(self, e: Residuals) -> float:
+        """Mean over the outputs of the residual power relative to the output's variance."""
+        return float(np.mean([np.mean(e[o] ** 2) / (np.var(self.y[o]) or 1.0) for o in self.outputs]))
+
+    def fit_percent(self, y: np.ndarray) -> dict[str, float]:
+        return {o: stats.fit_percent(self.y[o], y[:, self.cols[j]]) for j, o in enumerate(self.outputs)}
+
+    def whiteness_p(self, e: Residuals) -> dict[str, float]:
+        return {o: stats.ljung_box(e[o], LJUNG_BOX_LAGS)[1] for o in self.outputs}
+
+    def set_effective_samples(self, e: Residuals) -> None:
+        self.n_eff = {o: stats.effective_samples(e[o]) for o in self.outputs}
+
+    def criterion(self, e: Residuals, k: int) -> float:
+        return stats.criterion(e, k, self.n_eff)
+
+    def baseline(self, y: np.ndarray, e: Residuals) -> tuple[Baseline, ResidualAnalysis]:
+        """The seed model's scores and its residual correlations."""
+        ml = self.maxlag
+        lb = {o: stats.ljung_box(e[o], LJUNG_BOX_LAGS) for o in self.outputs}
+        baseline = Baseline(
+            fit_percent=self.fit_percent(y),
+            whiteness_p={o: lb[o][1] for o in self.outputs},
+            ljung_box_q={o: lb[o][0] for o in self.outputs},
+            cross_correlation_max={
+                o: {nm: float(np.max(np.abs(stats.ccf(u, e[o], ml)[ml:]))) for nm, u in self.inputs.items()}
+                for o in self.outputs
+            },
+            cross_correlation_bound=self.bound,
+        )
+        analysis = ResidualAnalysis(
+            lags=np.arange(0, ml + 1),
+            ccf_lags=np.arange(-ml, ml + 1),
+            acf={o: stats.acf(e[o], ml) for o in self.outputs},
+            ccf={o: {nm: stats.ccf(u, e[o], ml) for nm, u in self.inputs.items()} for o in self.outputs},
+            bound=self.bound,
+        )
+        return baseline, analysis
+
+    def acf(self, e: Residuals) -> dict[str, np.ndarray]:
+        return {o: stats.acf(e[o], self.maxlag) for o in self.outputs}
+
+    def predictions(self, y_baseline: np.ndarray, y_extended: np.ndarray) -> Predictions:
+        nan = np.full(self.n, np.nan)
+        cols: dict[str, np.ndarray] = {}
+        for c, o in enumerate(OUTPUT_NAMES):
+            present = o in self.outputs
+            cols[f"{o}_measured"] = self.y[o] if present else nan.copy()
+            cols[f"{o}_baseline"] = y_baseline[:, c] if present else nan.copy()
+            cols[f"{o}_extended"] = y_extended[:, c] if present else nan.copy()
+        return Predictions(t=self.record.t[self.part], **cols)
+
+
+def recalibration(
+    val: Validation, nominal: QuarterCarParams, recal: Model, nominal_offsets: Model
+) -> tuple[Recalibration, np.ndarray, Residuals]:
+    """The recalibrated model's scores (its residual sets the effective sample sizes), and its
+    validation outputs and residuals."""
+    prob = val.prob
+    y_rec, e_rec = val.simulate(recal)
+    _, e_noff = val.simulate(nominal_offsets)
+    val.set_effective_samples(e_rec)
+    crit_rec = val.criterion(e_rec, recal.k)
+    crit_noff = val.criterion(e_noff, nominal_offsets.k)
+    p_rec = prob.params(recal.x)
+    moved = {}
+    for i, name in enumerate(MODEL_PARAMETER_NAMES):
+        s = sd(recal, i)
+        nv, fv = getattr(nominal, name), getattr(p_rec, name)
+        moved[name] = MovedConstant(
+            nominal=nv,
+            fitted=fv,
+            change_percent=100.0 * (fv / nv - 1.0) if nv else None,
+            uncertainty_percent=100.0 * s,
+            z=recal.x[i] / s if s and s > 0 else float("nan"),
+        )
+    result = Recalibration(
+        params=p_rec,
+        fit_percent=val.fit_percent(y_rec),
+        moved=moved,
+        offsets={o: float(recal.x[6 + j] * prob.scale[o]) for j, o in enumerate(prob.outputs)},
+        criterion=crit_rec,
+        delta_criterion_vs_nominal=crit_rec - crit_noff,
+        residual_power_ratio_vs_nominal=val.power(e_rec) / max(val.power(e_noff), 1e-300),
+        at_bound=at_bound(prob, recal),
+    )
+    return result, y_rec, e_rec
+
+
+def at_bound_note(names: list[str]) -> str:
+    return (
+        "recalibration: "
+        + ", ".join(names)
+        + " at the bound of its range (factor "
+        + ", ".join(f"{FACTOR_BOUNDS[n][0]:g}..{FACTOR_BOUNDS[n][1]:g}" for n in names)
+        + " of nominal): the data do not pin it down (e.g. a common scale of masses, springs and "
+        "dampers is only fixed by a force input), or the nominal value is far off"
+    )
+
+
+def signature(
+    eff: Effect, val: Validation, params: QuarterCarParams, theta: np.ndarray, y: np.ndarray, e: Residuals
+) -> Signature:
+    """The effect's evidence: over the whole record where the effect has such, else on the
+    validation part from the candidate's residual."""
+    resid = np.full((val.n, 2), np.nan)
+    for j, o in enumerate(val.outputs):
+        resid[:, val.cols[j]] = e[o]
+    part = val.record.slice(val.part.start, val.part.stop)
+    try:
+        sig = eff.record_signature(val.record, params, theta, val.prob.fit) or eff.signature(
+            part, resid, y, params, theta)
+    except (ValueError, IndexError, FloatingPointError) as exc:
+        return Signature.failed(eff.id, str(exc))
+    return Signature.from_effect(eff.id, sig)
+
+
+def candidate(
+    eff: Effect,
+    val: Validation,
+    m: Model,
+    y: np.ndarray,
+    e: Residuals,
+    recal: Recalibration,
+    rec_power: float,
+) -> Candidate:
+    """A fitted candidate (``y``, ``e``: its validation outputs and residuals, from
+    :meth:`Validation.simulate`) scored, with its signature."""
+    prob = val.prob
+    crit = val.criterion(e, m.k)
+    ps = eff.parameters(prob.fit)
+    theta, unc = effect_estimates(prob, m)
+    constants = prob.params(m.x)
+    return Candidate(
+        effect=eff.id,
+        summary=eff.summary,
+        params={q.name: float(v) for q, v in zip(ps, theta, strict=True)},
+        units={q.name: q.unit for q in ps},
+        uncertainty=unc,
+        constants=constants,
+        criterion=crit,
+        delta_criterion=crit - recal.criterion,
+        residual_power_ratio=val.power(e) / max(rec_power, 1e-300),
+        fit_percent=val.fit_percent(y),
+        fit_seconds=m.fit_seconds,
+        signature=signature(eff, val, constants, theta, y, e),
+    )

@@ -1,0 +1,180 @@
+"""The effect interface the diagnosis calls, and effects combined into one simulation.
+
+An effect is the linear model of contract §1 plus one physical mechanism with a few parameters of
+its own. It does not simulate anything itself: :meth:`Effect.terms` returns the terms it adds to
+the model (a time-varying coefficient, an extra input, a force of the state, an output transform:
+:mod:`tire_start_ros.model.terms`) for given parameters, and :meth:`Effect.simulate` runs them
+through the one simulator of the model core (:func:`tire_start_ros.model.simulator.simulate_record`).
+Beside the terms an effect has its parameters (names, units, bounds), fitting starts, the values
+at which it adds only what the node's model has (:meth:`Effect.neutral`), and a signature: numbers
+that show its evidence in the data (the report labels them). :class:`Combination` is an effect too:
+several effects' terms in one pass, their parameter vectors concatenated.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.simulator import simulate_record
+from tire_start_ros.model.terms import NO_TERMS, Terms
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter of an effect: name, unit, default bounds; ``log``: fitted in log space."""
+
+    name: str
+    unit: str
+    lower: float
+    upper: float
+    log: bool = False
+
+
+class Effect:
+    """Base class. Subclasses set ``id``, ``summary``, ``params`` and implement :meth:`terms`,
+    :meth:`starts` and :meth:`signature`."""
+
+    id = "none"
+    summary = ""
+    params: tuple[Param, ...] = ()
+
+    def unavailable(self, data: Dataset) -> str | None:
+        """Why the effect cannot be tested on this data (None: it can)."""
+        return None
+
+    def parameters(self, data: Dataset) -> tuple[Param, ...]:
+        """The parameters fitted on this data (some effects drop one when a signal is measured)."""
+        return self.params
+
+    def prepare(self, data: Dataset, params: QuarterCarParams) -> dict[str, Any]:
+        """Data-dependent constants computed once (scales for bounds, trajectories)."""
+        return {}
+
+    def bounds(self, ctx: dict[str, Any], data: Dataset) -> list[tuple[float, float]]:
+        return [(q.lower, q.upper) for q in self.parameters(data)]
+
+    def starts(self, ctx: dict[str, Any], data: Dataset) -> list[np.ndarray]:
+        """Starting points of the fit (a small grid; the best on the fit data is refined)."""
+        raise NotImplementedError
+
+    def neutral(self, data: Dataset) -> np.ndarray:
+        """The parameters at which the effect adds only what the node's model already has: the
+        node's warm-up for ``tire_warmup`` and ``flat_spot`` (see there), nothing for the others."""
+        return np.array([max(q.lower, 0.0) if q.lower <= 0.0 <= q.upper else q.lower
+                         for q in self.parameters(data)])
+
+    def terms(
+        self, params: QuarterCarParams, data: Dataset, theta: np.ndarray, ctx: dict[str, Any] | None = None
+    ) -> Terms:
+        """What the effect adds to the linear model at parameters ``theta``."""
+        return NO_TERMS
+
+    def simulate(
+        self, params: QuarterCarParams, data: Dataset, theta: np.ndarray, ctx: dict[str, Any] | None = None
+    ) -> np.ndarray:
+        """[x1, x2] (N, 2) at the samples of ``data``, from rest, inputs held per sample."""
+        return simulate_record(params, data.dt, data.inputs, self.terms(params, data, theta, ctx))
+
+    def signature(
+        self,
+        data: Dataset,
+        residual: np.ndarray,
+        prediction: np.ndarray,
+        params: QuarterCarParams | None = None,
+        theta: np.ndarray | None = None,
+    ) -> dict[str, Any]:
+        """The evidence on the held-out data, as numbers: ``kind``, ``x``, ``y`` (optional lines
+        ``y_model``, ``y_fit``, ``y_reference``), the quantities and units of x and y, and the facts
+        a caption needs. No titles or labels: the report writes those."""
+        raise NotImplementedError
+
+    def record_signature(
+        self, record: Dataset, params: QuarterCarParams, theta: np.ndarray, fit: Dataset | None = None
+    ) -> dict[str, Any] | None:
+        """Evidence over a whole record, for effects whose evidence the held-out part alone hides
+        (None: :meth:`signature` on the held-out part is shown). ``fit``: the data the candidate
+        was fitted on, where its parameters are defined relative to them."""
+        return None
+
+
+class Combination(Effect):
+    """Several effects at once: their terms added into one simulation, their parameter vectors
+    concatenated (names prefixed with the effect's id), their contexts kept apart."""
+
+    def __init__(self, effects: Iterable[Effect]) -> None:
+        self.effects = tuple(effects)
+        if len(self.effects) < 2:
+            raise ValueError("a combination needs at least two effects")
+        ids = [e.id for e in self.effects]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"an effect appears twice in {' + '.join(ids)}")
+        self.id = "+".join(ids)
+        self.summary = "; ".join(e.summary for e in self.effects)
+        self.params = tuple(Param(f"{e.id}.{q.name}", q.unit, q.lower, q.upper, q.log)
+                            for e in self.effects for q in e.params)
+
+    def _split(self, data: Dataset, theta: np.ndarray) -> list[np.ndarray]:
+        theta = np.asarray(theta, dtype=float)
+        out, k = [], 0
+        for e in self.effects:
+            m = len(e.parameters(data))
+            out.append(theta[k : k + m])
+            k += m
+        if k != len(theta):
+            raise ValueError(f"{self.id}: {len(theta)} parameters given, {k} expected")
+        return out
+
+    @staticmethod
+    def _part(ctx: dict[str, Any] | None, i: int) -> dict[str, Any] | None:
+        return None if ctx is None else ctx["parts"][i]
+
+    def unavailable(self, data: Dataset) -> str | None:
+        return next((why for e in self.effects if (why := e.unavailable(data))), None)
+
+    def parameters(self, data: Dataset) -> tuple[Param, ...]:
+        return tuple(Param(f"{e.id}.{q.name}", q.unit, q.lower, q.upper, q.log)
+                     for e in self.effects for q in e.parameters(data))
+
+    def prepare(self, data: Dataset, params: QuarterCarParams) -> dict[str, Any]:
+        return {"parts": [e.prepare(data, params) for e in self.effects]}
+
+    def bounds(self, ctx: dict[str, Any], data: Dataset) -> list[tuple[float, float]]:
+        return [b for i, e in enumerate(self.effects) for b in e.bounds(ctx["parts"][i], data)]
+
+    def starts(self, ctx: dict[str, Any], data: Dataset) -> list[np.ndarray]:
+        """Each effect's grid with the others at their first start (not the full product)."""
+        grids = [e.starts(ctx["parts"][i], data) for i, e in enumerate(self.effects)]
+        first = [g[0] for g in grids]
+        out = [np.concatenate(first)]
+        for i, grid in enumerate(grids):
+            for th in grid[1:]:
+                out.append(np.concatenate([th if j == i else first[j] for j in range(len(grids))]))
+        return out
+
+    def neutral(self, data: Dataset) -> np.ndarray:
+        return np.concatenate([e.neutral(data) for e in self.effects])
+
+    def terms(self, params, data, theta, ctx=None):
+        total = NO_TERMS
+        for i, (e, th) in enumerate(zip(self.effects, self._split(data, theta), strict=True)):
+            total = total + e.terms(params, data, th, self._part(ctx, i))
+        return total
+
+    def signature(self, data, residual, prediction, params=None, theta=None):
+        """Every part's signature under ``parts`` (by effect id); x, y of the first part."""
+        thetas = self._split(data, theta) if theta is not None else [None] * len(self.effects)
+        parts = {e.id: e.signature(data, residual, prediction, params, th)
+                 for e, th in zip(self.effects, thetas, strict=True)}
+        first = parts[self.effects[0].id]
+        return {**first, "kind": "combination", "parts": parts}
+
+
+def combined(effects: Iterable[Effect]) -> Combination:
+    """The effects simulated together in one pass (an :class:`Effect` itself)."""
+    return Combination(effects)

@@ -1,0 +1,252 @@
+"""Effects on the tire coefficients: c1(t), k1(t) of the linear model follow the tire.
+
+* ``tire_warmup``: c1, k1 follow the tire's temperature and pressure, the laws (C1) of
+  tire/coefficients.py;
+* ``speed_damping``: k1 follows the speed with the shape of the seed's formula (1) (C2).
+
+Both return a :class:`~tire_start_ros.model.terms.Coefficients` term: factors per sample, held
+over segments fixed by the data, not by the fitted parameters (warm-up: 0.5 s, or the node's
+update instants; speed: a new one when formula (1)'s factor moved by 2 %; ≤ 160, ≥ 20 ms).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.analysis.effects import signatures as sg
+from tire_start_ros.analysis.effects.base import Effect, Param
+from tire_start_ros.analysis.effects.tire_track import (
+    measured_tire,
+    node_trajectory,
+    warmup_settings,
+    warmup_trajectory,
+)
+from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.terms import Coefficients, Terms
+from tire_start_ros.tire.coefficients import FORMULA_1_SPEED_RANGE, formula_1_speed_exponent
+from tire_start_ros.tire.warmup import TireWarmup
+
+MAX_SEGMENTS = 160
+MIN_SEGMENT_S = 0.02
+# Formula (1)'s speed exponent at tire/'s default reference frequency (39 Hz): 0.114 ln f − 1.196.
+SPEED_EXPONENT = formula_1_speed_exponent(39.0)
+
+
+def segments(c1: np.ndarray, k1: np.ndarray, min_len: int, max_segments: int = MAX_SEGMENTS) -> list[int]:
+    """Segment starts where ln c1 moved by > 0.5 % or ln k1 by > 2 % (coarser until ≤ max_segments)."""
+    n = len(c1)
+    lc = np.log(np.maximum(c1, 1e-9))
+    lk = np.log(np.maximum(k1, 1e-9))
+    quantum = 1.0
+    while True:
+        key = np.round(lc / (0.005 * quantum)) * 1e6 + np.round(lk / (0.02 * quantum))
+        changes = np.flatnonzero(np.diff(key)) + 1
+        starts = [0]
+        for c in changes.tolist():
+            if c - starts[-1] >= min_len:
+                starts.append(c)
+        if len(starts) <= max_segments:
+            return starts
+        quantum *= 2.0
+        if quantum > 1e6:
+            return list(range(0, n, max(1, n // max_segments)))
+
+
+def uniform_segments(n: int, dt: float, length_s: float = 0.5) -> list[int]:
+    return list(range(0, n, max(int(round(length_s / dt)), int(math.ceil(n / MAX_SEGMENTS)), 1)))
+
+
+class TireWarmupEffect(Effect):
+    """``tire_warmup``: c1 and k1 follow the tire's temperature and pressure (tire/coefficients.py).
+
+    c1(t) = c1·(1 + s·(Δc(t) − mean Δc)), k1(t) likewise, Δc = c1_law(T, p)/c1_law(reference) − 1
+    with the laws (C1) of tire/ and the record's warm-up settings, the mean over the fit data (so
+    c1, k1 stay the mean levels). T(t), p(t) are the measured TPMS when present; else the warm-up
+    model from a cold soak of ``soak_hours`` at the first ambient reading, its heat capacity scaled
+    by a fitted factor h (a real tire warms faster or slower than the calibrated one: assumption
+    that the *shape* of the first-order warm-up holds). Parameters: s (dimensionless, 1 = the laws
+    of tire/ exactly), h (dimensionless, log-scaled, only without TPMS).
+
+    ``TireWarmupEffect(node_update_period=P)``: the node's schedule instead (the tire stepped at
+    every sample, c1, k1 handed over every P s of stamp time and held, the model's tire even with
+    TPMS), and no mean removed: c1, k1 are then the values at ``tire_reference_state``, as the
+    node's tire_stiffness and tire_damping. At s = h = 1 this is the node's warm-up.
+    """
+
+    id = "tire_warmup"
+    summary = "c1 and k1 follow the tire temperature/pressure"
+    params = (Param("scale", "", -3.0, 8.0), Param("heat_capacity_factor", "", 0.005, 20.0, log=True))
+
+    def __init__(self, node_update_period: float | None = None) -> None:
+        self.node_update_period = node_update_period
+
+    def measured(self, data: Dataset) -> bool:
+        return self.node_update_period is None and measured_tire(data)
+
+    def unavailable(self, data: Dataset) -> str | None:
+        if self.measured(data) or (data.ambient_c is not None and data.speed is not None):
+            return None
+        return (
+            "tire_warmup skipped: needs measured/tire_temperature and tire_pressure, "
+            "or ambient/temperature and vehicle/speed"
+        )
+
+    def parameters(self, data: Dataset) -> tuple[Param, ...]:
+        return self.params[:1] if self.measured(data) else self.params
+
+    def neutral(self, data: Dataset) -> np.ndarray:
+        return np.ones(len(self.parameters(data)))
+
+    def prepare(self, data: Dataset, params: QuarterCarParams) -> dict[str, Any]:
+        return {"cache": {}, "fit": data}
+
+    def _trajectory(self, data: Dataset, h: float, ctx: dict[str, Any] | None) -> dict[str, np.ndarray]:
+        cache = ctx.setdefault("cache", {}) if ctx is not None else {}
+        key = (id(data), float(h))  # exact: a rounded key would break the finite-difference Jacobian
+        if key not in cache:
+            if len(cache) > 64:
+                cache.clear()
+            cache[key] = self._compute(data, h)
+        return cache[key]
+
+    def _compute(self, data: Dataset, h: float) -> dict[str, np.ndarray]:
+        if self.node_update_period is None:
+            return warmup_trajectory(data, h)
+        tr = node_trajectory(data, self.node_update_period, h)
+        c_ref, k_ref = TireWarmup(warmup_settings(data, h)).reference_coefficients
+        applied = np.column_stack([tr.applied_stiffness, tr.applied_damping])
+        changes = np.flatnonzero(np.any(np.diff(applied, axis=0) != 0.0, axis=1)) + 1
+        return {"temperature": tr.temperature_c, "dc1": tr.applied_stiffness / c_ref - 1.0,
+                "dk1": tr.applied_damping / k_ref - 1.0 if k_ref > 0.0 else 0.0 * tr.applied_damping,
+                "starts": np.concatenate([[0], changes])}
+
+    def starts(self, ctx: dict[str, Any], data: Dataset) -> list[np.ndarray]:
+        if self.measured(data):
+            return [np.array([s]) for s in (0.0, 0.5, 1.0, 2.0)]
+        return [np.array([0.0, 1.0])] + [
+            np.array([s, h]) for s in (0.5, 1.0, 2.0) for h in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+        ]
+
+    def factors(self, data: Dataset, theta: np.ndarray, ctx: dict[str, Any] | None,
+                reference: Dataset | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """(c1 factor, k1 factor, trajectory) per sample at parameters ``theta``."""
+        h = 1.0 if self.measured(data) else float(theta[1])
+        tr = self._trajectory(data, h, ctx)
+        s = float(theta[0])
+        if self.node_update_period is not None:
+            mc = mk = 0.0
+        else:  # relative to the mean over the fit data, so the constants keep their meaning (mean level)
+            if reference is None:
+                reference = ctx["fit"] if ctx is not None and "fit" in ctx else data
+            ref = tr if reference is data else self._trajectory(reference, h, ctx)
+            mc, mk = float(np.mean(ref["dc1"])), float(np.mean(ref["dk1"]))
+        c1f = np.maximum(1.0 + s * (tr["dc1"] - mc), 0.05)
+        k1f = np.maximum(1.0 + s * (tr["dk1"] - mk), 0.0)
+        return c1f, k1f, tr
+
+    def terms(self, params, data, theta, ctx=None):
+        c1f, k1f, tr = self.factors(data, theta, ctx)
+        starts = tr["starts"] if "starts" in tr else uniform_segments(data.n, data.dt)
+        return Terms(Coefficients(tuple(int(a) for a in starts), c1f, k1f))
+
+    def record_signature(self, record, params, theta, fit=None):
+        """Tire stiffness estimated window by window against tire temperature, with the fitted law.
+
+        The warm-up changes c1 most early in a drive, before the held-out part, so this uses the
+        whole record: the points are c1 estimated per window with the other constants fixed
+        (:func:`signatures.windowed_tire_stiffness`), ``y_model`` the candidate's c1(T),
+        ``y_reference`` the constant c1 of the seed's model."""
+        h = 1.0 if self.measured(record) else float(theta[1])
+        try:
+            c1f, _, tr = self.factors(record, theta, None, reference=fit if fit is not None else record)
+        except ValueError:
+            return None
+        starts, est = sg.windowed_tire_stiffness(record, params)
+        ends = list(starts[1:]) + [record.n]
+        c1_model = params.c1 * c1f
+        x = [float(np.mean(tr["temperature"][a:b])) for a, b in zip(starts, ends, strict=True)]
+        model = [float(np.mean(c1_model[a:b])) for a, b in zip(starts, ends, strict=True)]
+        return {
+            "kind": "stiffness_per_window",
+            "x": x,
+            "y": [float(v) for v in est],
+            "y_model": model,
+            "y_reference": [float(params.c1)] * len(x),
+            "x_quantity": "tire temperature", "x_unit": "degC",
+            "y_quantity": "tire stiffness c1", "y_unit": "N/m",
+            "windows": len(x),
+            "span_k": float(max(x) - min(x)) if x else 0.0,
+            "measured_temperature": self.measured(record),
+            "heat_capacity_factor": h,
+        }
+
+    def signature(self, data, residual, prediction, params=None, theta=None):
+        h = 1.0 if (theta is None or self.measured(data)) else float(theta[1])
+        try:
+            temp = self._compute(data, h)["temperature"]
+        except ValueError:
+            return {}
+        e, output = sg.first_residual(residual)
+        window_s = 2.0
+        win = max(10, int(round(window_s / data.dt)))
+        nw = len(e) // win
+        x = [float(np.mean(temp[i * win : (i + 1) * win])) for i in range(nw)]
+        y = [float(np.sqrt(np.nanmean(e[i * win : (i + 1) * win] ** 2))) for i in range(nw)]
+        return {
+            "kind": "residual_vs_temperature", "x": x, "y": y,
+            "x_quantity": "tire temperature", "x_unit": "degC",
+            "y_quantity": f"RMS {output} residual per window", "y_unit": "m",
+            "window_s": window_s, "output": output, "measured_temperature": self.measured(data),
+        }
+
+
+class SpeedDampingEffect(Effect):
+    """``speed_damping``: k1 depends on speed with the shape of the seed's formula (1).
+
+    k1(V) = k1·(V/V_ref)^(a·e) / (mean over the fit data of the same factor), e = 0.114·ln f_ref −
+    1.196 (formula (1) at the reference frequency of the warm-up settings, 39 Hz: e = −0.778),
+    V_ref the settings' ``damping_reference_speed`` (15 m/s), V clipped to formula (1)'s 1..25 m/s.
+    Parameter: a (dimensionless exponent scale, 1 = formula (1)'s shape, 0 = no speed dependence).
+    The level k1 is refitted with the constants.
+    """
+
+    id = "speed_damping"
+    summary = "k1 depends on speed (formula (1))"
+    params = (Param("exponent_scale", "", -3.0, 3.0),)
+
+    def unavailable(self, data):
+        return None if data.speed is not None else "speed_damping skipped: the data have no vehicle/speed"
+
+    def prepare(self, data, params):
+        return {"fit": data}
+
+    def starts(self, ctx, data):
+        return [np.array([a]) for a in (0.0, -0.5, 0.5, 1.0, 2.0)]
+
+    def factor(self, data: Dataset, a: float) -> np.ndarray:
+        wp = warmup_settings(data)
+        v_ref = min(max(wp.damping_reference_speed, FORMULA_1_SPEED_RANGE[0]), FORMULA_1_SPEED_RANGE[1])
+        v = np.clip(np.asarray(data.speed, float), *FORMULA_1_SPEED_RANGE)
+        return (v / v_ref) ** (a * formula_1_speed_exponent(wp.damping_reference_frequency))
+
+    def terms(self, params, data, theta, ctx=None):
+        a = float(theta[0])
+        ref = ctx["fit"] if ctx is not None and "fit" in ctx else data
+        # Normalised by the mean factor over the fit data, so k1 keeps its meaning (mean level).
+        k1f = self.factor(data, a) / float(np.mean(self.factor(ref, a)))
+        min_len = max(1, int(round(MIN_SEGMENT_S / data.dt)))
+        starts = segments(np.ones(data.n), self.factor(data, 1.0), min_len)  # from the data only
+        return Terms(Coefficients(tuple(starts), None, k1f))
+
+    def signature(self, data, residual, prediction, params=None, theta=None):
+        e, output = sg.first_residual(residual)
+        x, y = sg.binned(np.asarray(data.speed, float), e, 10, "rms")
+        return {
+            "kind": "residual_vs_speed", "x": x, "y": y,
+            "x_quantity": "speed", "x_unit": "m/s",
+            "y_quantity": f"RMS {output} residual", "y_unit": "m", "output": output,
+        }

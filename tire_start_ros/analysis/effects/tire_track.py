@@ -1,0 +1,135 @@
+"""The tire over a record, for the effects that need it (``tire_warmup``, ``flat_spot``).
+
+Two schedules, both through the public API of :mod:`tire_start_ros.tire`, with the record's
+warm-up settings (:attr:`Dataset.warmup`, None: the defaults) and soak (:attr:`Dataset.soak_hours`):
+
+* **the node's** (:func:`node_trajectory`): :func:`tire_start_ros.tire.schedule.sampled_trajectory`,
+  the tire stepped at every sample and its c1, k1 handed over every ``coefficient_update_period``,
+  exactly as the real-time model does: on the record's own samples, the analysis then simulates
+  what the node computes (tests/test_one_code_path.py);
+* **the fit's** (:func:`warmup_trajectory`): the same :meth:`TireWarmup.step`, every 0.5 s with the
+  block's mean ambient and speed (the temperature step is exact for held inputs; only the speed
+  within a block is averaged), interpolated to the samples. A fit evaluates it for every trial
+  heat capacity, ~40 times cheaper than per sample at 200 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.tire.parameters import WarmupParams
+from tire_start_ros.tire.schedule import SampledTrajectory, sampled_trajectory
+from tire_start_ros.tire.warmup import TireWarmup
+
+WARMUP_STEP_S = 0.5
+AMBIENT_RANGE_C = (-60.0, 60.0)
+SPEED_RANGE_MPS = (0.0, 100.0)
+
+
+def warmup_settings(data: Dataset, heat_capacity_factor: float = 1.0) -> WarmupParams:
+    """The record's warm-up settings, the heat capacity scaled by ``heat_capacity_factor``."""
+    wp = data.warmup if data.warmup is not None else WarmupParams.from_values()
+    if heat_capacity_factor != 1.0:
+        wp = wp.replace(tire_heat_capacity=wp.tire_heat_capacity * float(heat_capacity_factor))
+    return wp
+
+
+def measured_tire(data: Dataset) -> bool:
+    return data.tire_temperature_c is not None and data.tire_pressure_pa is not None
+
+
+def _drive(data: Dataset) -> tuple[np.ndarray, np.ndarray]:
+    if data.ambient_c is None or data.speed is None:
+        raise ValueError("the warm-up model needs ambient temperature and speed")
+    return (np.clip(np.asarray(data.ambient_c, float), *AMBIENT_RANGE_C),
+            np.clip(np.asarray(data.speed, float), *SPEED_RANGE_MPS))
+
+
+def warmup_trajectory(data: Dataset, heat_capacity_factor: float = 1.0) -> dict[str, np.ndarray]:
+    """Tire temperature T, pressure p, c1 and k1 relative to the reference state (dc1, dk1: the
+    laws' c1/c1_ref − 1) and the rise above the start, per sample (the fit's schedule).
+
+    Measured TPMS (``tire_temperature_c`` and ``tire_pressure_pa``) when present; else the warm-up
+    model cold-soaked ``data.soak_hours`` at the first ambient reading (assumption: the record
+    starts with a parked, soaked car), driven by the recorded ambient and speed in 0.5 s steps.
+    """
+    if measured_tire(data):
+        wp = warmup_settings(data)
+        temperature = np.asarray(data.tire_temperature_c, float)
+        pressure = np.asarray(data.tire_pressure_pa, float)
+    else:
+        wp = warmup_settings(data, heat_capacity_factor)
+        amb, spd = _drive(data)
+        step = max(1, int(round(WARMUP_STEP_S / data.dt)))
+        warm = TireWarmup.cold_start(float(amb[0]), data.soak_hours, wp)
+        n = data.n
+        idx = np.arange(0, n, step)
+        tt = np.empty(len(idx) + 1)
+        pp = np.empty(len(idx) + 1)
+        st = warm.state
+        tt[0], pp[0] = st.temperature_c, st.pressure_pa
+        for j, a in enumerate(idx):
+            b = min(n, a + step)
+            st = warm.step(float(np.mean(amb[a:b])), float(np.mean(spd[a:b])), float((b - a) * data.dt))
+            tt[j + 1], pp[j + 1] = st.temperature_c, st.pressure_pa
+        grid = np.append(idx, n).astype(float)
+        k = np.arange(n, dtype=float)
+        temperature = np.interp(k, grid, tt)
+        pressure = np.interp(k, grid, pp)
+    warm = TireWarmup(wp)
+    c1, k1 = warm.coefficients_array(temperature, pressure, data.speed)
+    c_ref, k_ref = warm.reference_coefficients
+    return {
+        "temperature": temperature,
+        "pressure": pressure,
+        "dc1": c1 / c_ref - 1.0,
+        "dk1": k1 / k_ref - 1.0 if k_ref > 0.0 else np.zeros_like(k1),
+        "rise": np.maximum.accumulate(temperature - temperature[0]),
+    }
+
+
+def record_stamps_ns(data: Dataset) -> np.ndarray:
+    """The samples' stamps (ns) from the record's start, as the node's integer stamps."""
+    return np.round((np.asarray(data.t, float) - float(data.t[0])) * 1e9).astype(np.int64)
+
+
+def node_trajectory(data: Dataset, update_period_s: float = 0.0, heat_capacity_factor: float = 1.0
+                    ) -> SampledTrajectory:
+    """The node's tire on the record's samples (per sample; c1, k1 handed over every
+    ``update_period_s`` of stamp time, 0: every sample)."""
+    amb, spd = _drive(data)
+    wp = warmup_settings(data, heat_capacity_factor)
+    return sampled_trajectory(wp, data.soak_hours, update_period_s, record_stamps_ns(data), amb, spd)
+
+
+def rolling_radius(data: Dataset) -> float:
+    return TireWarmup(warmup_settings(data)).rolling_radius
+
+
+def flat_spot_profile(
+    data: Dataset, rise: np.ndarray, amplitude: float, recovery_rise: float, oversample: int = 8
+) -> np.ndarray:
+    """Road-height dip (m) per sample, averaged over ``oversample`` points inside each sample (the
+    fit's schedule: the dip's mean over a sample is the held input of a coarse grid).
+
+    (F1)/(F2) of tire/flat_spot.py: phase from the speed integral (0 at the first sample: the car
+    was parked on the flat spot), the settings' rolling radius and flat length.
+    """
+    if data.speed is None:
+        raise ValueError("the flat spot needs vehicle speed")
+    warm = TireWarmup(warmup_settings(data))
+    dphi = np.clip(np.asarray(data.speed, float), *SPEED_RANGE_MPS) * data.dt / warm.rolling_radius
+    phi0 = np.concatenate([[0.0], np.cumsum(dphi)[:-1]])
+    frac = (np.arange(oversample) + 0.5) / oversample
+    dip = warm.flat_spot_shape(phi0[:, None] + dphi[:, None] * frac[None, :]).mean(axis=1)
+    fade = np.clip(1.0 - rise / max(recovery_rise, 1e-9), 0.0, 1.0)
+    return -amplitude * fade * dip
+
+
+def wheel_revolution_hz(speed: np.ndarray, data: Dataset | None = None) -> np.ndarray:
+    """Wheel revolutions per second at these speeds (the record's tire size, else the default)."""
+    radius = TireWarmup(WarmupParams.from_values() if data is None else warmup_settings(data)).rolling_radius
+    return np.asarray(speed, float) / (2.0 * math.pi * radius)

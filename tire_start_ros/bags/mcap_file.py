@@ -1,0 +1,172 @@
+"""One ``.mcap`` file of a bag: its summary when that is sound, else recovered chunk by chunk.
+
+The reader (:mod:`tire_start_ros.bags.reader`) merges these; :mod:`tire_start_ros.bags.arrays` walks
+their chunks for the bulk read. A corrupt chunk is skipped with one warning in the reader's list.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Footer, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+
+
+class BagError(Exception):
+    """The path is not a readable bag (missing, empty, not MCAP, ...)."""
+
+
+
+_DECODE_ERRORS = (McapError, ValueError, EOFError, OSError, IndexError, KeyError, TypeError,
+                  MemoryError, struct.error, zstandard.ZstdError)
+
+
+def _kb(n: int) -> str:
+    return f"{n / 1000:.1f} kB" if n < 1_000_000 else f"{n / 1e6:.1f} MB"
+
+
+class McapFile:
+    """One .mcap file: indexed when its summary is sound, else recovered chunk by chunk."""
+
+    def __init__(self, path: Path, warnings: list[str]) -> None:
+        self.path = path
+        self._warnings = warnings  # the reader's list: a corrupt chunk found while reading adds to it
+        self._skipped: set[int] = set()  # offsets of corrupt chunks already reported
+        size = path.stat().st_size
+        if size == 0:
+            raise BagError(f"{path}: empty file (0 bytes), not an MCAP bag")
+        self.size = size
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.counts: dict[int, int] = {}
+        self.recovered: list[tuple[int, int, int, bytes]] | None = None  # (log, order, channel, data)
+        self.summary_message_count: int | None = None
+        self.sequential_chunks: list[Any] | None = None  # chunk indexes when they do not overlap
+        try:
+            with open(path, "rb") as fh:
+                summary = SeekingReader(fh).get_summary()
+            if summary is None or summary.statistics is None or (
+                    summary.statistics.message_count and not summary.chunk_indexes):
+                raise McapError("no summary")
+        except _DECODE_ERRORS:
+            self._recover(warnings)
+            return
+        self.schemas = dict(summary.schemas)
+        self.channels = dict(summary.channels)
+        self.counts = dict(summary.statistics.channel_message_counts)
+        self.summary_message_count = summary.statistics.message_count
+        chunks = sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset))
+        if all(a.message_end_time <= b.message_start_time for a, b in zip(chunks, chunks[1:], strict=False)):
+            self.sequential_chunks = chunks
+
+    def _recover(self, warnings: list[str]) -> None:
+        msgs: list[tuple[int, int, int, bytes]] = []
+        chunks = bad_chunks = 0
+        good_end = 0
+        reason = "an incomplete record"
+        with open(self.path, "rb") as fh:
+            reader = StreamReader(fh, emit_chunks=True, record_size_limit=self.size)
+            stream = reader._stream  # noqa: SLF001 - its byte count marks the last complete record
+            try:
+                for rec in reader.records:
+                    if isinstance(rec, Chunk):
+                        try:
+                            inner = breakup_chunk(rec, validate_crc=True)
+                        except _DECODE_ERRORS:
+                            bad_chunks += 1
+                            good_end = stream.count
+                            continue
+                        chunks += 1
+                        for r in inner:
+                            self._take(r, msgs)
+                    else:
+                        self._take(rec, msgs)
+                    good_end = stream.count
+                    if isinstance(rec, Footer):
+                        break
+            except _DECODE_ERRORS as exc:
+                if good_end == 0:
+                    raise BagError(f"{self.path}: not an MCAP file ({type(exc).__name__}: {exc})") from None
+                reason = "an incomplete chunk" if msgs or chunks else "an incomplete record"
+        msgs.sort(key=lambda m: (m[0], m[1]))
+        self.recovered = msgs
+        for _, _, cid, _ in msgs:
+            self.counts[cid] = self.counts.get(cid, 0) + 1
+        lost = self.size - good_end
+        text = f"{self.path.name}: no valid summary (truncated or unfinished); recovered {len(msgs)} " \
+               f"messages from {chunks} complete chunks"
+        if lost > 0:
+            text += f"; the last {_kb(lost)} ({reason}) were lost"
+        if bad_chunks:
+            text += f"; {bad_chunks} corrupt chunks were skipped"
+        warnings.append(text)
+
+    def _take(self, rec: Any, msgs: list[tuple[int, int, int, bytes]]) -> None:
+        if isinstance(rec, Schema):
+            self.schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            self.channels[rec.id] = rec
+        elif isinstance(rec, Message):
+            msgs.append((rec.log_time, len(msgs), rec.channel_id, rec.data))
+
+    def _iter_sequential(self, topics: set[str] | None) -> Iterator[tuple[Channel, int, bytes]]:
+        """Fast path: chunks that do not overlap in time are read one after the other."""
+        channels = self.channels
+        wanted = None if topics is None else {cid for cid, ch in channels.items() if ch.topic in topics}
+        with open(self.path, "rb") as fh:
+            for index in self.sequential_chunks or []:
+                if wanted is not None and not wanted.intersection(index.message_index_offsets):
+                    continue
+                try:
+                    fh.seek(index.chunk_start_offset + 9)
+                    chunk = Chunk.read(ReadDataStream(fh))
+                    records = breakup_chunk(chunk, validate_crc=True)
+                except _DECODE_ERRORS as exc:
+                    self.skip_chunk(index, f"{type(exc).__name__}: {exc}")
+                    continue
+                msgs = [r for r in records if isinstance(r, Message)
+                        and (wanted is None or r.channel_id in wanted)]
+                msgs.sort(key=lambda m: m.log_time)  # stable, O(n) when already in order
+                for m in msgs:
+                    yield channels[m.channel_id], m.log_time, m.data
+
+    def skip_chunk(self, index: Any, reason: str) -> None:
+        """A chunk that fails its CRC or does not decode: its messages are left out, the others are
+        read, and one warning per chunk says which log times were lost."""
+        if index.chunk_start_offset in self._skipped:
+            return
+        self._skipped.add(index.chunk_start_offset)
+        self._warnings.append(
+            f"{self.path.name}: corrupt chunk at byte {index.chunk_start_offset} ({reason}): skipped; "
+            f"messages logged {index.message_start_time / 1e9:.3f}–{index.message_end_time / 1e9:.3f} s "
+            "are lost, the rest of the file is read")
+
+    def iter_raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, int, bytes]]:
+        if self.recovered is not None:
+            for log_time, _, cid, data in self.recovered:
+                ch = self.channels.get(cid)
+                if ch is not None and (topics is None or ch.topic in topics):
+                    yield ch, log_time, data
+            return
+        if self.sequential_chunks is not None:
+            yield from self._iter_sequential(topics)
+            return
+        with open(self.path, "rb") as fh:
+            reader = SeekingReader(fh, validate_crcs=True, record_size_limit=self.size)
+            it = reader.iter_messages(topics=sorted(topics) if topics is not None else None,
+                                      log_time_order=True)
+            while True:
+                try:
+                    _, ch, msg = next(it)
+                except StopIteration:
+                    return
+                except _DECODE_ERRORS as exc:
+                    raise BagError(f"{self.path}: corrupt data ({type(exc).__name__}: {exc})") from None
+                yield ch, msg.log_time, msg.data

@@ -1,0 +1,165 @@
+"""What a record's simulation may add to the linear quarter car: terms (model/simulator.py runs them).
+
+The model core knows nothing of the tire model or of the analysis: a term holds numbers (arrays
+per sample, constants) or a force law of the state. Inputs are the channels of contract §1's
+u = [F, zr, Fa]: ``WHEEL`` (a force on the wheel, up +), ``ROAD`` (road height) and ``STRUT`` (the
+actuator channel: + on the body, − on the wheel, i.e. a force inside the strut).
+
+* :class:`Coefficients`: c1(t), k1(t) as factors on the constants, held piecewise constant over
+  segments (exact ZOH per segment, positions and velocities continuous across a change);
+* :class:`ExtraInput`: an additive input on a channel (linear);
+* :class:`StateForce`: a force law of the state, evaluated per (sub)step and held over it (the
+  exact ZOH step of the stepper, the force as an input); :class:`Contact`: the tire cannot pull;
+* :class:`OutputDelay`, :class:`OutputScale`: what the sensor does to the outputs.
+
+Terms add up (``a + b``), so several effects simulate in one pass.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tire_start_ros.model.params import QuarterCarParams
+
+WHEEL, ROAD, STRUT = 0, 1, 2
+CHANNELS = {"wheel": WHEEL, "road": ROAD, "strut": STRUT}
+
+# A force law bound to the constants and the step: (x1, v1, x2, v2, zr) -> force (N), plain floats.
+ForceLaw = Callable[[float, float, float, float, float], float]
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    """c1(t) = c1·c1_factor[n], k1(t) = k1·k1_factor[n] (None: 1), held over segments.
+
+    Segment j covers samples [starts[j], starts[j+1]) and holds the mean of c1(t) (at least
+    1 N/m) and of k1(t) (at least 0) over them. The starts must come from the data, not from
+    fitted parameters (else the simulation is a staircase in them and finite differences stall).
+    """
+
+    starts: tuple[int, ...]
+    c1_factor: np.ndarray | None = None
+    k1_factor: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        starts = tuple(sorted({int(s) for s in self.starts} | {0}))
+        object.__setattr__(self, "starts", starts)
+
+    def __add__(self, other: Coefficients) -> Coefficients:
+        """Both at once: the union of the segment starts, the product of the factors."""
+
+        def product(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
+            return b if a is None else a if b is None else a * b
+
+        return Coefficients(self.starts + other.starts, product(self.c1_factor, other.c1_factor),
+                            product(self.k1_factor, other.k1_factor))
+
+    def segments(self, params: QuarterCarParams, n: int) -> list[tuple[int, int, QuarterCarParams]]:
+        """(start, stop, constants) of every non-empty segment of an n-sample record."""
+        bounds = [s for s in self.starts if s < n] or [0]
+        out = []
+        for a, b in zip(bounds, [*bounds[1:], n], strict=True):
+            c1, k1 = params.c1, params.k1
+            if self.c1_factor is not None:
+                c1 = float(max(np.mean(params.c1 * self.c1_factor[a:b]), 1.0))
+            if self.k1_factor is not None:
+                k1 = float(max(np.mean(params.k1 * self.k1_factor[a:b]), 0.0))
+            out.append((a, b, params.with_tire(c1, k1)))
+        return out
+
+
+@dataclass(frozen=True)
+class ExtraInput:
+    """An input added to a channel, per sample (a road-height dip, a force): linear."""
+
+    channel: int
+    values: np.ndarray
+
+
+class StateForce(ABC):
+    """A force law of the physical state, evaluated at the start of every (sub)step and held over
+    it: the step itself stays the exact ZOH step of the linear model, the force an input of it.
+
+    ``channel``: ``WHEEL`` (on the wheel; ``through_tire`` marks a part of the tire force, which
+    vanishes while the wheel flies under :class:`Contact`) or ``STRUT`` (inside the strut).
+    ``midpoint``: for smooth laws, evaluate at the state half a step ahead (the exact half step
+    under the other forces and the law's own last value), so the held force is its mean over the
+    step to second order; off (the value at the step's start) for laws with a kink or a limit that
+    depends on the start (friction, which must not reverse the relative velocity within a step).
+    """
+
+    channel: int = STRUT
+    through_tire: bool = False
+    midpoint: bool = False
+
+    def substeps(self, params: QuarterCarParams, dt: float) -> int:
+        """Substeps per sample this law needs to be accurate (1: the sample step)."""
+        return 1
+
+    @abstractmethod
+    def law(self, params: QuarterCarParams, h: float) -> ForceLaw:
+        """The law as a plain-float function for steps of h seconds (the per-sample hot path)."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The tire cannot pull: while static_load + c1 (zr − x1) ≤ 0 the wheel flies (no tire spring
+    or damper; the dynamic tire force is then −static_load, displacements being from static
+    equilibrium). A step in which the sign changes is split at the crossing (linear interpolation,
+    rounded to 1/``fractions`` of the step) and finished in the other mode."""
+
+    static_load: float
+    fractions: int = 8
+
+
+@dataclass(frozen=True)
+class OutputDelay:
+    """The outputs are the exact state at t_n − delay (s): a sensor that lags."""
+
+    delay: float
+
+
+@dataclass(frozen=True)
+class OutputScale:
+    """Output ``output`` (0: x1, 1: x2) measured as gain·x + offset."""
+
+    output: int
+    gain: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class Terms:
+    """Everything a simulation adds to the linear model; ``a + b`` holds both."""
+
+    coefficients: Coefficients | None = None
+    inputs: tuple[ExtraInput, ...] = ()
+    forces: tuple[StateForce, ...] = field(default=())
+    contact: Contact | None = None
+    outputs: tuple[OutputDelay | OutputScale, ...] = ()
+
+    def __add__(self, other: Terms) -> Terms:
+        if self.contact is not None and other.contact is not None:
+            raise ValueError("two contact terms in one simulation")
+        if self.coefficients is None or other.coefficients is None:
+            coefficients = self.coefficients or other.coefficients
+        else:
+            coefficients = self.coefficients + other.coefficients
+        return Terms(coefficients, self.inputs + other.inputs, self.forces + other.forces,
+                     self.contact or other.contact, self.outputs + other.outputs)
+
+    @property
+    def delay(self) -> float:
+        return float(sum(max(t.delay, 0.0) for t in self.outputs if isinstance(t, OutputDelay)))
+
+    @property
+    def per_sample(self) -> bool:
+        """Whether the simulation needs the per-sample loop (a force of the state or a contact)."""
+        return bool(self.forces) or self.contact is not None
+
+
+NO_TERMS = Terms()
