@@ -31,7 +31,8 @@ from typing import Any
 
 BENCH_DIR = Path(__file__).resolve().parent
 # Fixed order. Later benchmarks (node, recording, replay, diagnose) are added here.
-MODULES: tuple[str, ...] = ("simulate", "accuracy", "warmup", "bags", "replay", "node", "diagnose")
+MODULES: tuple[str, ...] = ("simulate", "cli", "accuracy", "warmup", "bags", "replay", "node",
+                           "diagnose")
 
 
 def _cpu_model() -> str:
