@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from tire_start_ros.bags import BagReader, BagWriter
-from tire_start_ros.node.messages import make_message
+from tire_start_ros.node.messages import make_message, message_cdr
 
 T0 = 1_700_000_000_000_000_000
 
@@ -28,7 +28,7 @@ def _payloads() -> dict[str, Any]:
     wrench = make_message("wheel/force", 123.4, T0)
     return {"Float64 CDR bytes": serialize_message(make_message("vehicle/speed", 1.5, T0)),
             "WrenchStamped CDR bytes": serialize_message(wrench),
-            "WrenchStamped object (serialised in write)": wrench}
+            "WrenchStamped object (serialised per message, message_cdr)": wrench}
 
 
 def write_rate(tmp: Path, compression: str, payload: Any, n: int) -> tuple[float, int]:
@@ -37,11 +37,12 @@ def write_rate(tmp: Path, compression: str, payload: Any, n: int) -> tuple[float
     with BagWriter(path, compression=compression) as w:
         names = [w.add_topic(f"bench/t{k}", "geometry_msgs/msg/WrenchStamped") for k in range(10)]
         write = w.write
+        raw = isinstance(payload, bytes)  # else a message object, serialised per write (as a node would)
         t = time.perf_counter()
         for i in range(n // 10):
             log = T0 + i * 1_000_000
             for name in names:
-                write(name, payload, log)
+                write(name, payload if raw else message_cdr(payload), log)
         w.close()
         dt = time.perf_counter() - t
     size = sum(p.stat().st_size for p in path.iterdir())
