@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from tire_start_ros.bags.cdr import STAMPED_VALUE_SKIP
+
 _MESSAGE_OPCODE = 0x05
 _MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
 _U64 = struct.Struct("<Q")
@@ -116,11 +118,8 @@ def decode_batch(type_name: str, datas: list[bytes]) -> tuple[np.ndarray, np.nda
         if size != 12:
             return None
         return np.ascontiguousarray(a[:, 4:12]).view("<f8").ravel().copy(), None
-    if type_name == "geometry_msgs/msg/WrenchStamped":
-        skip = 16  # force.x, force.y
-    elif type_name in ("sensor_msgs/msg/Temperature", "sensor_msgs/msg/FluidPressure"):
-        skip = 0
-    else:
+    skip = STAMPED_VALUE_SKIP.get(type_name)
+    if skip is None:
         return None
     flen = np.ascontiguousarray(a[:, 12:16]).view("<u4").ravel()
     if not np.all(flen == flen[0]):

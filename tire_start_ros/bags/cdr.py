@@ -122,6 +122,11 @@ def fluid_pressure(stamp_ns: int, pascal: float, frame_id: str = "") -> bytes:
     return encode_value("sensor_msgs/msg/FluidPressure", pascal, stamp_ns, frame_id)
 
 
+# Bytes between the 8-aligned end of the header and the one float of each stamped contract type.
+STAMPED_VALUE_SKIP = {"geometry_msgs/msg/WrenchStamped": 16,  # force.x, force.y before force.z
+                      "sensor_msgs/msg/Temperature": 0, "sensor_msgs/msg/FluidPressure": 0}
+
+
 def decode_value(type_name: str, data: bytes) -> tuple[float, int | None] | None:
     """(value, header.stamp in ns or None) from the CDR of a one-float contract message.
 
@@ -133,11 +138,8 @@ def decode_value(type_name: str, data: bytes) -> tuple[float, int | None] | None
             return None
         if type_name == "std_msgs/msg/Float64":
             return _F64.unpack_from(data, 4)[0], None
-        if type_name == "geometry_msgs/msg/WrenchStamped":
-            skip = 16  # force.x, force.y
-        elif type_name in ("sensor_msgs/msg/Temperature", "sensor_msgs/msg/FluidPressure"):
-            skip = 0
-        else:
+        skip = STAMPED_VALUE_SKIP.get(type_name)
+        if skip is None:
             return None
         sec, nsec, n = _STAMP.unpack_from(data, 4)
         pos = 16 + n
