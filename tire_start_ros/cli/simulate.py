@@ -6,6 +6,9 @@ numpy, byte for byte, in about a tenth of that; :func:`read_input_csv` parses a 
 input CSV with ``np.loadtxt`` and keeps the row-by-row reader for everything else, so every
 message about a bad cell is the one it always was. numpy and the model are imported in
 :func:`run`, so ``tire-start simulate --help`` does not pay for them.
+
+(Just over 400 lines: the fast CSV reader and writer sit beside the careful reader whose messages
+they must match; a shared CSV module is the next step if another command writes CSVs.)
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ autocorrelation and input–residual cross-correlation with their 99 % bounds, t
 signature, every candidate's signature, the candidate table, the recalibrated constants and the
 notes of loading and fitting. The page walks the typed :class:`Diagnosis`; the plots and every word
 on them are in :mod:`.plots`.
+
+(Just over 400 lines: one page's sections, each a short function in reading order; split further
+they would only pass the same diagnosis between more files.)
 """
 
 from __future__ import annotations
