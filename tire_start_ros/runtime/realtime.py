@@ -120,9 +120,8 @@ class RealtimeSuspension:
         self.use_warmup = bool(settings.warmup)
         self.update_period_ns = int(round(float(settings.coefficient_update_period) * 1e9))
         self.max_gap_ns = int(round(float(settings.max_input_gap) * 1e9))
-        g_parked = warm_params.tire_heat_loss_parked
-        tau_parked = warm_params.tire_heat_capacity / g_parked if g_parked > 0.0 else math.inf
-        self.max_jump_ns = int(min(tau_parked, MAX_DT_S) * 1e9)  # longer: the car stood (stamp_jump)
+        # a longer forward jump: the car stood (stamp_jump)
+        self.max_jump_ns = int(min(warm_params.parked_time_constant, MAX_DT_S) * 1e9)
         if reset or not hasattr(self, "stepper"):
             self.reset()
             return

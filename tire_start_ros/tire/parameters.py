@@ -7,6 +7,7 @@ for the calibration and its sources); assumptions are marked in the descriptions
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 
@@ -159,6 +160,12 @@ class WarmupParams:
             self.normal_tire_damping, self.normal_tire_temperature, self.normal_tire_pressure,
             self.adverse_tire_damping, self.adverse_tire_temperature, self.adverse_tire_pressure,
         )  # fmt: skip
+
+    @property
+    def parked_time_constant(self) -> float:
+        """τ_parked = C / G_parked (s): how fast a standing tire cools to the air (≈ 1 h calibrated)."""
+        g = self.tire_heat_loss_parked
+        return self.tire_heat_capacity / g if g > 0.0 else math.inf
 
     def scaled_to(self, tire_stiffness: float, tire_damping: float) -> WarmupParams:
         """The laws scaled so they pass through (tire_stiffness, tire_damping) at the reference state.

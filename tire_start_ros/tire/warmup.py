@@ -150,15 +150,13 @@ class TireWarmup:
             raise ParameterError(f"soak_hours must be finite and >= 0, got {soak_hours!r}")
         warm = cls(p, temperature_c=p.set_temperature)
         warm.step(ambient_c, 0.0, soak_s)
-        tau_parked = p.tire_heat_capacity / p.tire_heat_loss_parked
-        warm.reset(warm.temperature_c, 1.0 - math.exp(-soak_s / tau_parked))
+        warm.reset(warm.temperature_c, 1.0 - math.exp(-soak_s / p.parked_time_constant))
         return warm
 
     @property
     def parked_time_constant(self) -> float:
         """τ_parked = C / G_parked (s): how fast a standing tire cools to the air (≈ 1 h calibrated)."""
-        g = self.params.tire_heat_loss_parked
-        return self.params.tire_heat_capacity / g if g > 0.0 else math.inf
+        return self.params.parked_time_constant
 
     def park(self, ambient_c: float, duration_s: float) -> TireState:
         """The tire after standing ``duration_s`` in ``ambient_c`` air: cooled (exact exponential
