@@ -18,7 +18,7 @@ SOURCES := $(shell find tire_start_ros msg_config launch -name '*.py' -o -name '
 $(DEPS_STAMP): pyproject.toml
 	test -x $(PY) || $(PY_SYS) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet '.[ros,dev]'
+	$(PY) -m pip install --quiet '.[ros,dev,fleet]'
 	touch $(DEPS_STAMP)
 
 $(STAMP): $(DEPS_STAMP) $(SOURCES) $(wildcard scripts/*) setup.cfg setup.py package.xml resource/tire_start_ros
@@ -26,12 +26,15 @@ $(STAMP): $(DEPS_STAMP) $(SOURCES) $(wildcard scripts/*) setup.cfg setup.py pack
 	rm -rf build
 	touch $(STAMP)
 
-# The main job: the node's model over the bundled cold-start drive (-30 degC), then the paper.
+# The main job: the node's model over the bundled cold-start drive (-30 degC), then the paper, then
+# the analysis of the bundled measured bag (its verdict in words and the path of its HTML report).
 demo: $(STAMP)
 	rm -rf demo_out
 	$(VENV)/bin/tire-start replay bags/cold_start_drive --params normal \
 	    --out demo_out/cold_start_outputs --plot demo_out/cold_start.png
 	$(VENV)/bin/tire-start reproduce --out demo_out/reproduce
+	$(VENV)/bin/tire-start diagnose bags/measured_demo --params normal --report demo_out/diagnose \
+	    --predictions demo_out/diagnose/predictions.csv
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check tire_start_ros tests bench

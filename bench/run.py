@@ -32,7 +32,7 @@ from typing import Any
 BENCH_DIR = Path(__file__).resolve().parent
 # Fixed order. Later benchmarks (node, recording, replay, diagnose) are added here.
 MODULES: tuple[str, ...] = ("simulate", "cli", "accuracy", "warmup", "bags", "replay", "node",
-                           "diagnose")
+                           "diagnose", "fleet")
 
 
 def _cpu_model() -> str:

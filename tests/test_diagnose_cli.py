@@ -13,6 +13,7 @@ import pytest
 
 from tire_start_ros.analysis.dataset import Dataset
 from tire_start_ros.analysis.diagnosis import result as R
+from tire_start_ros.analysis.effects import ALL_CAUSES, EFFECT_IDS
 from tire_start_ros.analysis.report import write_report
 from tire_start_ros.bags import cdr
 from tire_start_ros.bags.topics import topic_type
@@ -94,6 +95,8 @@ def fake_diagnosis(cause="tire_warmup", n=3000, dt=0.01):
         "none": R.NoCause("nothing beats the nominal model", -1.0, cands[0].effect, -200.0),
         "parameter_mismatch": R.MismatchCause(["tire_stiffness"], {"tire_stiffness": moved}, -50.0,
                                               cands[0].effect, -5.0),
+        "unexplained": R.UnexplainedCause("the residual still correlates with the inputs", {"excess": {}},
+                                          cands[0].effect, -5.0),
     }.get(cause) or R.EffectCause(cause, "summary", {"scale": 1.0}, {"scale": 0.05}, {"scale": ""}, -200.0,
                                   cands[1].effect, -150.0)
     return R.Diagnosis(
@@ -131,7 +134,7 @@ def _referenced_images(index: Path) -> list[str]:
     return re.findall(r"<img src='([^']+)'", index.read_text(encoding="utf-8"))
 
 
-@pytest.mark.parametrize("cause", ["tire_warmup", "none", "parameter_mismatch"])
+@pytest.mark.parametrize("cause", ["tire_warmup", "none", "parameter_mismatch", "unexplained"])
 def test_report_from_a_hand_made_diagnosis(tmp_path, cause):
     diag = fake_diagnosis(cause)
     fit = Dataset(np.arange(10.0), *(np.zeros(10),) * 5, source="fit.bag", notes=["fit note: resampled"])
@@ -213,10 +216,22 @@ def test_predictions_writer_recomputes(tmp_path):
 
 
 def check_document(doc):
-    for key in ("baseline", "cause", "detail", "candidates", "extended", "validation"):
+    """Contract §5's fields, and the verdict consistent with the causes."""
+    for key in ("baseline", "cause", "detail", "candidates", "extended", "validation", "causes",
+                "reference", "unexplained"):
         assert key in doc, key
-    assert doc["cause"] in EFFECTS
-    for key in ("fit_percent", "whiteness_p", "cross_correlation_max"):
+    assert doc["cause"] in ALL_CAUSES
+    assert isinstance(doc["causes"], list) and set(doc["causes"]) <= set(EFFECT_IDS)
+    if doc["causes"]:
+        assert doc["cause"] == doc["causes"][0]
+        assert doc["extended"]["effect"] == "+".join(doc["causes"])
+    else:
+        assert doc["cause"] in ("none", "parameter_mismatch", "unexplained")
+    assert set(doc["reference"]["fit_percent"]) == set(doc["baseline"]["fit_percent"])
+    assert doc["reference"]["model"]
+    for key in ("residual_whiteness_p", "cross_correlation_max", "verdict"):
+        assert key in doc["unexplained"], key
+    for key in ("fit_percent", "whiteness_p", "cross_correlation_max", "cross_correlation_bounds"):
         assert key in doc["baseline"], key
     assert "fit_percent" in doc["extended"]
     assert "fit_percent" in doc["recalibrated"]
@@ -246,7 +261,7 @@ def test_diagnose_end_to_end(tmp_path, capsys):
     assert rc == 0, err
     doc = json.loads(out)  # the one JSON document, nothing else on stdout
     check_document(doc)
-    assert len(doc["candidates"]) == 7
+    assert len(doc["candidates"]) == len(EFFECT_IDS)  # the data have every signal: every effect tried
     for c in doc["candidates"]:  # every signature labelled by the report's table, from its numbers
         sig = c["signature"]
         assert sig["kind"] and sig["xlabel"] and sig["note"], c
@@ -272,8 +287,16 @@ def test_diagnose_end_to_end(tmp_path, capsys):
         assert (tmp_path / "rep" / name).is_file()
     assert doc["data"]["report"] == str(index)
     # the human-readable form
-    rc, out, err = run_cli(["diagnose", bag, "--params", "normal"], capsys)
+    rc, out, err = run_cli(["diagnose", bag, "--params", "normal", "--report", tmp_path / "rep2"], capsys)
     assert rc == 0 and "cause: " in out and "seed model (nominal constants): fit" in out
+    # the verdict in words, the same in the terminal and the report, and the report's path last
+    last = out.strip().splitlines()
+    assert last[-2].startswith("verdict: Cause: tire_warmup")
+    assert last[-1] == f"report: {tmp_path / 'rep2' / 'index.html'}"
+    page = (tmp_path / "rep2" / "index.html").read_text(encoding="utf-8")
+    import html as html_mod
+
+    assert html_mod.escape(last[-2].removeprefix("verdict: ")) in page
 
 
 def test_diagnose_with_validate_bag(tmp_path, capsys):
@@ -323,7 +346,11 @@ def test_rig_run1_validated_on_run3(tmp_path, capsys):
     for k in ("x1", "x2"):
         base = doc["baseline"]["fit_percent"][k]
         assert doc["recalibrated"]["fit_percent"][k] >= base - 0.5
-        assert doc["extended"]["fit_percent"][k] >= base - 0.5
+        assert doc["extended"]["fit_percent"][k] >= doc["recalibrated"]["fit_percent"][k] - 0.5
+        # issue 13: at least as good as a black-box linear model of the same inputs and outputs
+        assert doc["extended"]["fit_percent"][k] >= doc["reference"]["fit_percent"][k] - 1.0
+    assert doc["extended"]["at_bound"] == []  # the plausibility prior keeps every constant inside
+    assert doc["unexplained"]["verdict"]  # and it says how much is left
 
 
 def test_help_lists_the_options(capsys):

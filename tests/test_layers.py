@@ -24,11 +24,12 @@ RANKS: dict[str, int] = {
     "config": 2,
     "runtime": 3,
     "analysis": 4, "paper": 4,
-    "testing": 5, "node": 5,
+    "testing": 5, "node": 5, "fleet": 5,
     "cli": 6,
 }
 # Packages that run without ROS 2 (a plain pip install): no rclpy, no message package.
-ROS_FREE = frozenset({"core", "model", "tire", "bags", "config", "runtime", "analysis", "paper", "testing"})
+ROS_FREE = frozenset({"core", "model", "tire", "bags", "config", "runtime", "analysis", "paper", "testing",
+                      "fleet"})
 
 
 def is_ros(module: str) -> bool:

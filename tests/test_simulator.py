@@ -146,17 +146,17 @@ def test_damper_friction_and_flat_spot_together_in_one_pass(record):
     both = combined([friction, flat])
     assert both.id == "damper_friction+flat_spot"
     assert [q.name for q in both.parameters(d)] == [
-        "damper_friction.friction_force", "flat_spot.amplitude", "flat_spot.recovery_rise"]
+        "damper_friction.friction_force", "damper_friction.smoothing_velocity", "flat_spot.amplitude",
+        "flat_spot.recovery_rise", "flat_spot.width_factor", "flat_spot.fade_exponent", "flat_spot.phase"]
     ctx = both.prepare(d, p)
-    ctx["parts"][0]["v0"] = v0
     assert both.bounds(ctx, d) == friction.bounds(ctx["parts"][0], d) + flat.bounds(ctx["parts"][1], d)
     starts = both.starts(ctx, d)  # each effect's grid with the other at its first start
     assert len(starts) == len(friction.starts(ctx["parts"][0], d)) + len(flat.starts(ctx["parts"][1], d)) - 1
-    assert all(len(th) == 3 for th in starts)
-    theta = np.array([ff, 1e-3, 10.0])
+    assert all(len(th) == 7 for th in starts)
+    theta = np.array([ff, v0, 1e-3, 10.0, 1.0, 1.0, 0.0])
     y = both.simulate(p, d, theta, ctx)
 
-    dip = flat.road(d, theta[1:], ctx["parts"][1])
+    dip = flat.road(d, theta[2:], ctx["parts"][1])
     u = d.inputs.copy()
     u[:, 1] += dip
     mu = p.m1 * p.m2 / (p.m1 + p.m2)
@@ -174,8 +174,8 @@ def test_damper_friction_and_flat_spot_together_in_one_pass(record):
     agreement = min(stats.fit_percent(truth[:, i] - lin[:, i], y[:, i] - lin[:, i]) for i in range(2))
     print(f"combined friction + flat spot against RK4: {agreement:.2f} % of their contribution")
     assert agreement > 85.0  # the friction is held per sample (as alone: test_diagnose_method)
-    alone_friction = friction.simulate(p, d, theta[:1], ctx["parts"][0])
-    alone_flat = flat.simulate(p, d, theta[1:], ctx["parts"][1])
+    alone_friction = friction.simulate(p, d, theta[:2], ctx["parts"][0])
+    alone_flat = flat.simulate(p, d, theta[2:], ctx["parts"][1])
     for alone in (alone_friction, alone_flat):
         assert _rel(y, alone) > 1e-3
     # and the combination is not the sum of the two alone (friction sees the dip's motion)
@@ -190,3 +190,20 @@ def test_every_effect_at_neutral_adds_nothing_the_node_does_not(record):
         eff = get_effect(eid)
         y = eff.simulate(NORMAL, record, eff.neutral(record), eff.prepare(record, NORMAL))
         assert _rel(y, lin) < 1e-10, eid
+
+
+def test_an_overdamped_model_with_a_coefficient_change_simulates():
+    """All four modes real (a trial the fit may visit) and a state carried across a c1 change: the
+    modal recursion's start-state term is real too (it raised a casting error before)."""
+    from tire_start_ros.model.params import QuarterCarParams
+    from tire_start_ros.model.simulator import simulate_record
+    from tire_start_ros.model.terms import Coefficients, Terms
+
+    p = QuarterCarParams(1.0, 2.0, 2500.0, 900.0, 2000.0, 3000.0)  # heavily overdamped
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    u = np.column_stack([rng.normal(0, 10, 400), np.zeros(400), rng.normal(0, 10, 400)])
+    factor = np.r_[np.ones(200), 1.1 * np.ones(200)]
+    y = simulate_record(p, 0.002, u, Terms(Coefficients((0, 200), factor, None)))
+    assert y.dtype == float and np.all(np.isfinite(y)) and np.any(y[200:] != 0.0)

@@ -9,6 +9,12 @@
   residual does not make every small improvement look significant.
 * ``criterion``: BIC on held-out data with a Gaussian likelihood per output,
   Σ_o n_eff,o·ln(RSS_o/N_o) + k·ln(Σ n_eff,o). Lower is better.
+* ``ccf_bound``: the bound of |r_ue(k)| that allows for the colour of both series and for testing
+  many lags at once. Under independence, Var r_ue(k) ≈ (1/N) Σ_j ρ_u(j) ρ_e(j) (Bartlett 1935; Box,
+  Jenkins & Reinsel, *Time Series Analysis*, §11.1.3), summed here with a Bartlett taper; the
+  quantile is Bonferroni's over all lags, inputs and outputs tested. The white-noise bound 2.576/√N
+  is far too tight for a coloured residual against a low-passed input: coloured sensor noise alone
+  then "correlates" with every input (Ljung–Box cannot tell the two apart either: p = 0 for both).
 """
 
 from __future__ import annotations
@@ -38,6 +44,24 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
 def correlation_bound(n: int) -> float:
     """99 % bound of a sample correlation of white data of length n."""
     return BOUND_99 / math.sqrt(max(n, 1))
+
+
+def ccf_bound(u: np.ndarray, e: np.ndarray, tests: int, alpha: float = 0.01, window: int | None = None
+              ) -> float:
+    """|r_ue| bound at family-wise level ``alpha`` over ``tests`` lags, for coloured u and e.
+
+    sqrt((1/N) Σ_{|j|<L} (1 − |j|/L) ρ_u(j) ρ_e(j)) times the normal quantile 1 − alpha/(2·tests);
+    L = ``window`` (default: N/10, at most 1000 lags). Never below the white bound at that quantile.
+    """
+    n = len(e)
+    if n < 4:
+        return float("nan")
+    lag = int(min(window or max(n // 10, 1), n - 1, 1000))
+    ru, re_ = acf(u, lag), acf(e, lag)
+    taper = 1.0 - np.arange(lag + 1) / (lag + 1)
+    var = (1.0 + 2.0 * float(np.sum((taper * ru * re_)[1:]))) / n
+    z = float(sps.norm.isf(alpha / (2.0 * max(int(tests), 1))))
+    return z * math.sqrt(max(var, 1.0 / n))
 
 
 def acf(e: np.ndarray, maxlag: int) -> np.ndarray:

@@ -207,22 +207,27 @@ def _print_text(d: Diagnosis, data: dict[str, Any]) -> None:
             "  residual whiteness (Ljung-Box p): "
             + ", ".join(f"{k} {v:.3g}" if math.isfinite(v) else f"{k} –" for k, v in b.whiteness_p.items())
         )
-    bound = b.cross_correlation_bound
+    bounds = b.cross_correlation_bounds
     for k, corr in b.cross_correlation_max.items():
         print(
             f"  max |input-residual correlation| {k}: "
-            + ", ".join(f"{i} {v:.2f}" for i, v in corr.items() if math.isfinite(v))
-            + (f" (99 % bound {bound:.3f})" if math.isfinite(bound) else "")
+            + ", ".join(f"{i} {v:.2f} (bound {bounds.get(k, {}).get(i, math.nan):.3f})"
+                        for i, v in corr.items() if math.isfinite(v))
         )
     print(f"six constants refit: fit {_fmt_fit(rec.fit_percent)}")
     for name, m in rec.moved.items():
         if m.change_percent is not None:
             print(f"  {name}: {m.nominal:.4g} -> {m.fitted:.4g} ({m.change_percent:+.1f} %)")
-    print(f"cause: {d.cause}")
+    print(f"cause: {d.cause}" + (f" (causes: {', '.join(d.causes)})" if len(d.causes) > 1 else ""))
     detail = json_safe(d.detail.to_json())
     if detail:
         print("  detail: " + json.dumps(_rounded(detail), allow_nan=False)[:600])
     print(f"extended model: fit {_fmt_fit(ext.fit_percent)}")
+    if d.reference is not None:
+        print(f"black-box reference ({d.reference.model}): fit {_fmt_fit(d.reference.fit_percent)}"
+              + (f" [{d.reference.note}]" if d.reference.note else ""))
+    if d.remaining is not None:
+        print(f"left over: {d.remaining.verdict}")
     if d.candidates:
         print("candidates (best first; delta criterion < 0 beats the recalibrated model):")
         for c in d.candidates:
@@ -234,7 +239,11 @@ def _print_text(d: Diagnosis, data: dict[str, Any]) -> None:
             )
     for n in d.notes:
         print(f"note: {n}")
+    from tire_start_ros.analysis.report.verdict import verdict
+
+    print()
+    print("verdict: " + verdict(d))
     if data.get("predictions"):
         print(f"wrote {data['predictions']}")
     if data.get("report"):
-        print(f"wrote {data['report']}")
+        print(f"report: {data['report']}")

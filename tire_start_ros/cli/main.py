@@ -25,7 +25,7 @@ __all__ = ["UserError", "main", "print_json"]
 
 # Subcommand modules, in the order `--help` lists them.
 SUBCOMMANDS = ("simulate", "reproduce", "warmup", "record", "play", "replay", "import_csv", "info", "monitor",
-               "diagnose", "synth")
+               "diagnose", "synth", "fleet")
 
 
 def subcommands_for(argv: Sequence[str]) -> tuple[str, ...]:

@@ -13,8 +13,8 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from tire_start_ros.analysis.effects import ALL_CAUSES
 from tire_start_ros.cli.common import UserError, print_json
+from tire_start_ros.testing.synth import GENERATOR_EFFECTS
 
 
 def register(subparsers: Any) -> None:
@@ -26,7 +26,8 @@ def register(subparsers: Any) -> None:
         "tire_start_ros/testing/synth.py), plus 1 %% white sensor noise on x1 and x2.",
     )
     parser.add_argument(
-        "--effect", default="none", choices=ALL_CAUSES, help="the hidden effect (default none)"
+        "--effect", default="none", choices=GENERATOR_EFFECTS,
+        help="the hidden effect (default none); the last ones are outside the diagnosis's library"
     )
     parser.add_argument("--strength", type=float, default=1.0, help="dimensionless strength, 1 = moderate")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")

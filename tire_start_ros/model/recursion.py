@@ -97,7 +97,10 @@ def modal_recursion(
         q[:, i] = lfilter([0.0, 1.0], [1.0, -mu[i]], g[:, i])
     if s0 is not None and np.any(s0):
         q0 = Vinv @ s0
-        q += np.exp(np.arange(n)[:, None] * np.log(mu.astype(complex))[None, :]) * q0[None, :]
+        decay = np.exp(np.arange(n)[:, None] * np.log(mu.astype(complex))[None, :])
+        if not np.iscomplexobj(q):  # all modes real (an overdamped trial): mu^n is real too
+            decay = decay.real
+        q += decay * q0[None, :]
     if n == 0:
         s_end = np.zeros(V.shape[0]) if s0 is None else np.asarray(s0, float).copy()
         return np.zeros((0, C.shape[0])), s_end

@@ -13,7 +13,9 @@ rest, inputs held per sample (contract §1's causality). It picks the evaluation
 
 Both use the one discretisation and the one step of the node's stepper, and the forces of
 :mod:`~tire_start_ros.model.state_space`. The delay is exact for held inputs:
-x(t_n − τ) = Φ(dt − f) z_{n−m−1} + Γ(dt − f) u_{n−m−1} with τ = m·dt + f.
+x(t_n − τ) = Φ(dt − f) z_{n−m−1} + Γ(dt − f) u_{n−m−1} with τ = m·dt + f; a negative delay (the
+outputs lead) x(t_n + |τ|) = Φ(f) z_{n+m} + Γ(f) u_{n+m} with |τ| = m·dt + f, the last samples
+whose future lies beyond the record held at the last state the record defines.
 """
 
 from __future__ import annotations
@@ -98,7 +100,9 @@ def _delayed(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, Quarte
     """[x1, x2] at t_j − delay from the states z_j and held inputs u_j on a grid of step h.
 
     ``groups``: (mask of samples, constants of their step), so each sample's fractional step uses
-    the matrices of its own segment (and mode)."""
+    the matrices of its own segment (and mode). A negative delay: :func:`_advanced`."""
+    if delay < 0.0:
+        return _advanced(z, u, groups, h, -delay)
     n = len(z)
     m = int(math.floor(delay / h))
     f = delay - m * h
@@ -113,6 +117,40 @@ def _delayed(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, Quarte
         take = np.flatnonzero(mask[np.clip(src, 0, None)] & (src >= 0))
         zz = z[src[take]] @ Phi.T + u[src[take]] @ Gamma.T
         out[take] = zz[:, [0, 2]]
+    return out
+
+
+def _advanced(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, QuarterCarParams]],
+              h: float, lead: float) -> np.ndarray:
+    """[x1, x2] at t_j + lead (lead > 0: the outputs lead the inputs), exact for held inputs:
+    Φ(f) z_{j+m} + Γ(f) u_{j+m} with lead = m·h + f. The record ends at t_{N−1} + h under the last
+    input; samples whose t_j + lead lies beyond the last state it defines (t_{N−1} + f) are held at
+    it (no extrapolation: the inputs beyond the record are unknown)."""
+    n = len(z)
+    m = int(math.floor(lead / h))
+    f = lead - m * h
+    out = np.zeros((n, 2))
+    if n == 0:
+        return out
+    if f <= 1e-12 * h:  # a whole number of steps
+        if m < n:
+            out[: n - m] = z[m:][:, [0, 2]]
+            out[n - m :] = z[-1, [0, 2]]
+        else:
+            out[:] = z[-1, [0, 2]]
+        return out
+    src = np.arange(n) + m
+    valid = src <= n - 1
+    for mask, q in groups:
+        Phi, Gamma = discretize(q, f)
+        take = np.flatnonzero(valid & mask[np.clip(src, 0, n - 1)])
+        zz = z[src[take]] @ Phi.T + u[src[take]] @ Gamma.T
+        out[take] = zz[:, [0, 2]]
+    last = n - 1 - m
+    if last < 0:
+        out[:] = z[-1, [0, 2]]
+    else:
+        out[last + 1 :] = out[last]
     return out
 
 
@@ -137,7 +175,7 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Seg
     h = dt / sub
     n = len(u)
     delay = terms.delay
-    keep = delay > 0.0
+    keep = delay != 0.0
     # Laws held at their value at the step's start, by channel; smooth ones at the mid-step state.
     wheel = tuple(f.law(params, h) for f in terms.forces if f.channel == WHEEL and not f.midpoint
                   and not f.through_tire)
@@ -285,7 +323,7 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
     delay = terms.delay
     if terms.per_sample:
         y = _loop(params, dt, u, segments, terms)
-    elif delay > 0.0:
+    elif delay != 0.0:
         z = _linear(segments, dt, u, EYE4)
         y = _delayed(z, u, _segment_groups(segments, n), dt, delay)
     else:

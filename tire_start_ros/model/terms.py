@@ -118,7 +118,8 @@ class Contact:
 
 @dataclass(frozen=True)
 class OutputDelay:
-    """The outputs are the exact state at t_n − delay (s): a sensor that lags."""
+    """The outputs are the exact state at t_n − delay (s): a sensor that lags (delay > 0), or
+    inputs that lag the outputs (delay < 0: the outputs lead, contract §5)."""
 
     delay: float
 
@@ -154,12 +155,29 @@ class Terms:
 
     @property
     def delay(self) -> float:
-        return float(sum(max(t.delay, 0.0) for t in self.outputs if isinstance(t, OutputDelay)))
+        """The total signed delay (s) of the outputs (several delays add)."""
+        return float(sum(t.delay for t in self.outputs if isinstance(t, OutputDelay)))
 
     @property
     def per_sample(self) -> bool:
         """Whether the simulation needs the per-sample loop (a force of the state or a contact)."""
         return bool(self.forces) or self.contact is not None
+
+    def window(self, a: int, b: int) -> Terms:
+        """The terms of samples [a, b) of the record, for a simulation of that window alone (the
+        per-sample arrays sliced, the coefficient segments cut at a; a segment's constants are then
+        the mean over its part inside the window)."""
+        coefficients = None
+        if self.coefficients is not None:
+            c = self.coefficients
+
+            def cut(f: np.ndarray | None) -> np.ndarray | None:
+                return None if f is None else f[a:b]
+
+            coefficients = Coefficients(tuple(s - a for s in c.starts if a < s < b), cut(c.c1_factor),
+                                        cut(c.k1_factor))
+        inputs = tuple(ExtraInput(e.channel, e.values[a:b]) for e in self.inputs)
+        return Terms(coefficients, inputs, self.forces, self.contact, self.outputs)
 
 
 NO_TERMS = Terms()

@@ -4,9 +4,19 @@
   value) plus one offset per measured output (nuisance, bounded by ±``OFFSET_BOUND`` output standard
   deviations), by ``scipy.optimize.least_squares`` with the outputs scaled by their standard
   deviation. The nominal constants with offsets only are its reference.
-* **Candidates.** Every effect fitted jointly with the six constants and the offsets, warm-started
-  from the recalibration and the best few points (``GRID_STARTS``) of a small grid of the effect's
-  own parameters; the lowest simulation error on the fit data is kept.
+* **Plausibility prior.** A constant far from its nominal value is possible but not believable
+  without strong evidence: each log factor has a Gaussian prior of 1σ ``PRIOR_LOG_SD`` (an
+  assumption, see there). It enters the least squares as extra rows weighted so that the cost is
+  the negative log posterior up to a factor (the data's noise variance and effective sample size
+  from an unpenalised recalibration), and the criterion as Σ(ln factor/σ)², so an explanation that
+  keeps the masses physical wins over one that needs a wheel of 0.1 kg.
+* **Candidates.** Every effect fitted jointly with the six constants and the offsets. Its starts
+  (a scan of the effect's own parameters) are scored twice, with the constants at the
+  recalibration and at the nominal values (an effect the recalibration has partly absorbed, e.g. a
+  delay mimicked by heavier masses, starts better from the nominal ones), and the best few
+  (``GRID_STARTS``) are refined jointly; the lowest penalised simulation error is kept.
+* **Additions.** :func:`fit_addition` fits one more effect on top of a fitted model (forward
+  selection), warm-started from both fits.
 * **Uncertainty** of every fitted parameter from the Jacobian, (JᵀJ)⁻¹σ², inflated by N/N_eff for
   the residual's autocorrelation.
 """
@@ -24,8 +34,10 @@ from scipy.optimize import least_squares
 from tire_start_ros.analysis import stats
 from tire_start_ros.analysis.dataset import Dataset
 from tire_start_ros.analysis.diagnosis.prepare import highest_mode_hz
-from tire_start_ros.analysis.effects import Effect, linear_outputs
+from tire_start_ros.analysis.effects import Combination, Effect, combined, linear_outputs
 from tire_start_ros.model.params import MODEL_PARAMETER_NAMES, QuarterCarParams
+from tire_start_ros.model.simulator import simulate_record
+from tire_start_ros.model.terms import NO_TERMS
 
 # log bounds of the recalibration: (lower factor, upper factor) of the nominal value
 FACTOR_BOUNDS = {
@@ -37,14 +49,25 @@ FACTOR_BOUNDS = {
     "suspension_damping": (0.01, 100.0),
 }
 OFFSET_BOUND = 5.0  # output standard deviations
+TAIL_S = 0.1  # simulated beyond each fit window: the largest lead of the outputs (sensor_delay)
+# The plausibility prior (assumption): 1σ of ln(fitted/nominal). Masses and springs of a car or a rig
+# are known to a few tens of percent (a body's payload, a tire's pressure: 1σ of a factor 1.5); the
+# dampers least (cold oil, wear; the tire's damping is barely identifiable: a factor 2.5).
+PRIOR_LOG_SD = {
+    "wheel_mass": math.log(1.5),
+    "body_mass": math.log(1.5),
+    "tire_stiffness": math.log(1.5),
+    "suspension_stiffness": math.log(1.5),
+    "tire_damping": math.log(2.5),
+    "suspension_damping": math.log(2.5),
+}
 N_CONSTANTS = len(MODEL_PARAMETER_NAMES)
 # Joint fits run from this many of the best grid points (local minima, e.g. warm-up scale against
 # heat capacity); one for the other effects.
-GRID_STARTS = {"tire_warmup": 3, "flat_spot": 2}
+GRID_STARTS = {"tire_warmup": 3, "flat_spot": 3}
 # Function evaluations of the joint fit: effects simulated by a per-sample loop get fewer.
 MAX_NFEV_JOINT = 80
 MAX_NFEV_LOOP = 10
-LOOP_EFFECTS = ("tire_liftoff", "damper_friction")
 FAILED_RESIDUAL = 1e3  # the residual of a simulation that fails or diverges
 
 
@@ -64,9 +87,17 @@ class Model:
 class Problem:
     """Parameter transforms and the simulation-error residual on the fit data."""
 
-    def __init__(self, nominal: QuarterCarParams, fit: Dataset, outputs: list[str]):
+    def __init__(self, nominal: QuarterCarParams, fit: Dataset, outputs: list[str],
+                 windows: list[tuple[int, int, int]] | None = None):
         self.nominal = nominal
         self.fit = fit
+        # (simulated from, counted from, to): where the fit error is counted (prepare.fit_windows)
+        self.windows = windows or [(0, 0, fit.n)]
+        self.n_rows = sum(b - a for _, a, b in self.windows)  # residual samples per output
+        self.tail = int(math.ceil(TAIL_S / fit.dt))
+        self.u = fit.inputs  # (N, 3), built once: Dataset.inputs stacks the columns on every call
+        self.rows = None if len(self.windows) == 1 else np.concatenate(
+            [np.arange(a0, min(fit.n, b + self.tail)) for a0, _, b in self.windows])
         self.outputs = outputs
         self.cols = [0 if o == "x1" else 1 for o in outputs]
         self.ref = np.array(
@@ -79,8 +110,15 @@ class Problem:
         )
         self.lb = np.log([FACTOR_BOUNDS[n][0] for n in MODEL_PARAMETER_NAMES])
         self.ub = np.log([FACTOR_BOUNDS[n][1] for n in MODEL_PARAMETER_NAMES])
-        self.y = {o: np.asarray(getattr(fit, o), float) for o in outputs}
+        self.y = {o: np.concatenate([np.asarray(getattr(fit, o), float)[a:b] for _, a, b in self.windows])
+                  for o in outputs}
         self.scale = {o: float(np.std(self.y[o])) or 1.0 for o in outputs}
+        self.prior_sd = np.array([PRIOR_LOG_SD[n] for n in MODEL_PARAMETER_NAMES])
+        self.prior_weight = 0.0  # set by :func:`recalibrate` (0: no prior rows)
+
+    def prior_penalty(self, x: np.ndarray) -> float:
+        """Σ (ln factor / σ)² of the six constants: −2 ln of the prior, up to a constant."""
+        return float(np.sum((np.asarray(x[:N_CONSTANTS]) / self.prior_sd) ** 2))
 
     @property
     def n_out(self) -> int:
@@ -114,28 +152,56 @@ class Problem:
         return np.concatenate([self.lb, -off]), np.concatenate([self.ub, off])
 
     def predict(self, m: Model, data: Dataset, x: np.ndarray | None = None) -> np.ndarray:
-        """(N, 2) outputs [x1, x2] of model m (at x) simulated over ``data``, offsets added."""
+        """(N, 2) outputs [x1, x2] of model m (at x) simulated over ``data``, offsets added.
+
+        The effect's parameters are those of the fit data (``parameters(self.fit)``), whatever
+        ``data`` is: an input absent from the fit part has no parameter in the other data either."""
         x = m.x if x is None else x
         p = self.params(x)
         if m.effect is None:
             y = linear_outputs(p, data.dt, data.inputs)
         else:
-            theta = self.effect_theta(m.effect, data, x[self.first_effect_index :])
+            theta = self.effect_theta(m.effect, self.fit, x[self.first_effect_index :])
             y = m.effect.simulate(p, data, theta, m.ctx)
-        y = np.array(y, float)
+        return self._offset(np.array(y, float), x)
+
+    def _offset(self, y: np.ndarray, x: np.ndarray) -> np.ndarray:
         for j, o in enumerate(self.outputs):
             y[:, self.cols[j]] += x[6 + j] * self.scale[o]
         return y
 
+    def predict_fit(self, m: Model, x: np.ndarray) -> np.ndarray:
+        """(n_rows, 2) outputs of m at x on the fit windows, each window simulated alone from rest
+        after its burn-in (and a tail after it, for a sensor that leads); offsets added."""
+        if len(self.windows) == 1 and self.windows[0] == (0, 0, self.fit.n):
+            return self.predict(m, self.fit, x)
+        p = self.params(x)
+        data, n = self.fit, self.fit.n
+        if m.effect is None:
+            terms = NO_TERMS
+        else:
+            theta = self.effect_theta(m.effect, data, x[self.first_effect_index :])
+            terms = m.effect.terms(p, data, theta, m.ctx)
+        parts = []
+        for a0, a, b in self.windows:
+            b1 = min(n, b + self.tail)
+            y = simulate_record(p, data.dt, self.u[a0:b1], terms.window(a0, b1))
+            parts.append(y[a - a0 : b - a0])
+        return self._offset(np.concatenate(parts), x)
+
     def residual(self, m: Model, x: np.ndarray) -> np.ndarray:
+        """Scaled simulation errors of every output, then the prior's rows (when weighted)."""
+        prior = self.prior_weight * np.asarray(x[:N_CONSTANTS]) / self.prior_sd if self.prior_weight else ()
         try:
-            y = self.predict(m, self.fit, x)
+            y = self.predict_fit(m, x)
         except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
-            return np.full(len(self.outputs) * self.fit.n, FAILED_RESIDUAL)
+            return np.concatenate([np.full(len(self.outputs) * self.n_rows, FAILED_RESIDUAL), prior])
         r = np.concatenate(
             [(self.y[o] - y[:, self.cols[j]]) / self.scale[o] for j, o in enumerate(self.outputs)]
         )
-        return r if np.all(np.isfinite(r)) else np.full_like(r, FAILED_RESIDUAL)
+        if not np.all(np.isfinite(r)):
+            r = np.full_like(r, FAILED_RESIDUAL)
+        return np.concatenate([r, prior]) if self.prior_weight else r
 
     def cost(self, m: Model, x: np.ndarray | None = None) -> float:
         return float(np.sum(self.residual(m, m.x if x is None else x) ** 2))
@@ -168,7 +234,7 @@ def _covariance(prob: Problem, res: Any, free: np.ndarray, n_all: int) -> np.nda
     dof = max(len(res.fun) - len(res.x), 1)
     s2 = 2.0 * res.cost / dof
     neff = sum(
-        stats.effective_samples(res.fun[j * prob.fit.n : (j + 1) * prob.fit.n])
+        stats.effective_samples(res.fun[j * prob.n_rows : (j + 1) * prob.n_rows])
         for j in range(len(prob.outputs))
     )
     try:
@@ -192,7 +258,11 @@ def nominal_model(prob: Problem) -> Model:
 
 
 def recalibrate(prob: Problem) -> tuple[Model, Model]:
-    """(nominal constants + offsets, recalibrated constants + offsets)."""
+    """(nominal constants + offsets, recalibrated constants + offsets); sets the prior's weight.
+
+    An unpenalised recalibration first gives the noise variance s² of the scaled residual and its
+    effective sample size; the prior's rows get the weight √(s²·N/N_eff), then the recalibration is
+    refined with them (the cost is then s²·N/N_eff times the negative log posterior)."""
     no = prob.n_out
     offs = np.arange(N_CONSTANTS, N_CONSTANTS + no)
     nom_off = solve(
@@ -205,7 +275,20 @@ def recalibrate(prob: Problem) -> tuple[Model, Model]:
     )
     recal = Model("recalibrated", None, nom_off.x.copy(), prob.first_effect_index)
     lo, hi = prob.constant_bounds()
-    return nom_off, solve(prob, recal, np.arange(prob.first_effect_index), lo, hi, 200)
+    free = np.arange(prob.first_effect_index)
+    prob.prior_weight = 0.0
+    recal = solve(prob, recal, free, lo, hi, 200)
+    prob.prior_weight = prior_weight(prob, recal)
+    return nom_off, solve(prob, recal, free, lo, hi, 100)
+
+
+def prior_weight(prob: Problem, m: Model) -> float:
+    """√(s²·N/N_eff) of the data rows of m's residual (see :func:`recalibrate`)."""
+    r = prob.residual(m, m.x)[: prob.n_out * prob.n_rows]
+    n = prob.n_rows
+    neff = sum(stats.effective_samples(r[j * n : (j + 1) * n]) for j in range(prob.n_out))
+    s2 = float(np.mean(r**2))
+    return math.sqrt(max(s2, 1e-300) * len(r) / max(neff, 1.0))
 
 
 def quick_mode_hz(nominal: QuarterCarParams, data: Dataset, outputs: list[str]) -> float:
@@ -226,38 +309,83 @@ def at_bound(prob: Problem, m: Model) -> list[str]:
     ]
 
 
-def fit_candidate(prob: Problem, eff: Effect, recal: Model) -> Model:
-    """The effect fitted jointly with the constants and offsets, from the recalibration."""
+def fit_candidate(prob: Problem, eff: Effect, recal: Model, nominal: Model | None = None) -> Model:
+    """The effect fitted jointly with the constants and offsets, from the recalibration and (when
+    given) from the nominal constants with offsets (module docstring)."""
     fit_data = prob.fit
-    p_rec = prob.params(recal.x)
-    ctx = eff.prepare(fit_data, p_rec)
+    ctx = eff.prepare(fit_data, prob.params(recal.x))
+    if prob.rows is not None:  # the samples the windows simulate: effects may evaluate only those
+        for part in ctx["parts"] if isinstance(eff, Combination) else [ctx]:
+            part["rows"] = prob.rows
     ps = eff.parameters(fit_data)
     elo, ehi = prob.effect_bounds(eff, ctx, fit_data)
     m = Model(eff.id, eff, np.concatenate([recal.x, np.zeros(len(ps))]), recal.k + len(ps), ctx)
     first = prob.first_effect_index
-    # Grid start of the effect's own parameters, constants held at the recalibration; the joint fit
-    # then runs from the best few grid points and keeps the lowest simulation error on the fit data.
+    # The starts of the effect's own parameters scored with the constants held (at each base); the
+    # joint fit then runs from the best few and keeps the lowest cost on the fit data.
+    bases = [recal.x[:first]] + ([nominal.x[:first]] if nominal is not None else [])
+    thetas = [np.clip(prob.effect_internal(eff, fit_data, th), elo, ehi) for th in eff.starts(ctx, fit_data)]
     scored = []
-    for th in eff.starts(ctx, fit_data):
-        xe = np.clip(prob.effect_internal(eff, fit_data, th), elo, ehi)
-        x = m.x.copy()
-        x[first:] = xe
-        scored.append((prob.cost(m, x), len(scored), xe))
-    scored.sort(key=lambda c: (c[0], c[1]))
-    free = np.arange(len(m.x))
+    for b, base in enumerate(bases):
+        for xe in thetas:
+            x = np.concatenate([base, xe])
+            scored.append((prob.cost(m, x), b, len(scored), x))
+    scored.sort(key=lambda c: (c[0], c[2]))
+    picks = scored[: GRID_STARTS.get(eff.id, 1)]
+    for b in range(1, len(bases)):  # the best start of the other base too, when it beats the first's
+        best_b = next((c for c in scored if c[1] == b), None)
+        best_0 = next((c for c in scored if c[1] == 0), None)
+        if best_b is not None and best_b not in picks and best_0 is not None and best_b[0] < best_0[0]:
+            picks.append(best_b)
     clo, chi = prob.constant_bounds()
     lo, hi = np.concatenate([clo, elo]), np.concatenate([chi, ehi])
-    max_nfev = MAX_NFEV_LOOP if eff.id in LOOP_EFFECTS else MAX_NFEV_JOINT
-    best, best_cost = None, math.inf
-    for _, _, xe in scored[: GRID_STARTS.get(eff.id, 1)]:
-        trial = Model(m.name, eff, m.x.copy(), m.k, ctx)
-        trial.x[first:] = xe
-        trial = solve(prob, trial, free, lo, hi, max_nfev)
+    return _best_of(prob, m, [c[3] for c in picks], lo, hi, _max_nfev(eff))
+
+
+def _max_nfev(eff: Effect) -> int:
+    """Effects simulated by the per-sample loop get fewer evaluations (each costs ~10x more)."""
+    return MAX_NFEV_LOOP if getattr(eff, "per_sample", False) else MAX_NFEV_JOINT
+
+
+def _best_of(prob: Problem, m: Model, starts: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,
+             max_nfev: int) -> Model:
+    """m refined jointly (all entries free) from each start; the lowest cost wins."""
+    best, best_cost, seconds = None, math.inf, 0.0
+    for x0 in starts:
+        trial = Model(m.name, m.effect, np.array(x0, float), m.k, m.ctx)
+        trial = solve(prob, trial, np.arange(len(x0)), lo, hi, max_nfev)
+        seconds += trial.fit_seconds
         cost = prob.cost(trial)
         if cost < best_cost:
             best, best_cost = trial, cost
-        best.fit_seconds = max(best.fit_seconds, trial.fit_seconds) if best is not trial else best.fit_seconds
+    if best is None:
+        raise ValueError(f"{m.name}: no start to fit from")
+    best.fit_seconds = seconds
     return best
+
+
+def fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> Model:
+    """``current``'s effects plus ``eff``, jointly refit (forward selection).
+
+    Starts: current's constants, offsets and effect parameters with ``eff``'s from its own fit
+    (``single``), and the same with ``single``'s constants."""
+    first = prob.first_effect_index
+    effects = list(current.effect.effects) if isinstance(current.effect, Combination) else [current.effect]
+    parts = current.ctx["parts"] if isinstance(current.effect, Combination) else [current.ctx]
+    combo = combined([*effects, eff])
+    ctx = {"parts": [*parts, single.ctx]}
+    x_cur, x_one = current.x[first:], single.x[first:]
+    m = Model(combo.id, combo, np.concatenate([current.x[:first], x_cur, x_one]),
+              current.k + len(x_one), ctx)
+    los, his = [], []
+    for e, c in zip([*effects, eff], ctx["parts"], strict=True):
+        lo_e, hi_e = prob.effect_bounds(e, c, prob.fit)
+        los.append(lo_e)
+        his.append(hi_e)
+    clo, chi = prob.constant_bounds()
+    lo, hi = np.concatenate([clo, *los]), np.concatenate([chi, *his])
+    starts = [m.x.copy(), np.concatenate([single.x[:first], x_cur, x_one])]
+    return _best_of(prob, m, starts, lo, hi, _max_nfev(combo))
 
 
 def effect_estimates(prob: Problem, m: Model) -> tuple[np.ndarray, dict[str, float]]:

@@ -5,8 +5,12 @@ else the last ``HOLDOUT_FRACTION`` of ``fit`` (the model is then simulated over 
 the validation part starts from the right state). Both are decimated to ≥ ``MODE_OVERSAMPLING`` ×
 the highest mode frequency of the nominal model and of a first recalibration (inputs
 block-averaged, which is the ZOH input of the coarser grid; outputs taken at block starts; at 8 × the
-decimation error alone was "significant" on long records), and the fit uses at most the first
-``FIT_MAX_SAMPLES`` decimated samples. The notes say so.
+decimation error alone was "significant" on long records). The fit's error is counted on at most
+``FIT_MAX_SAMPLES`` decimated samples: on a longer fit part, ``FIT_WINDOWS`` windows spread over it
+(its start, middle and end), each simulated alone from rest after a burn-in long enough for the
+transient to decay (``burn_in_samples``; the effects' trajectories, such as the tire's temperature,
+still come from the whole record). An effect that develops over minutes (a tire warming up) is then
+seen over the whole fit part, at the cost of the first window only. The notes say so.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.state_space import state_matrices
 
 FIT_MAX_SAMPLES = 30000
+FIT_WINDOWS = 3
+BURN_IN_DECAYS = 5.0  # burn-in: this many time constants of the slowest mode (e^-5 < 1 % left)
 MODE_OVERSAMPLING = 20.0
 HOLDOUT_FRACTION = 0.3
 INPUT_NAMES = ("force", "road_height", "actuator_force")
@@ -36,12 +42,14 @@ class DiagnoseError(ValueError):
 class Prepared:
     """The data the fit and the choice work on, and what preparing them did."""
 
-    fit: Dataset  # decimated, at most FIT_MAX_SAMPLES
+    fit: Dataset  # decimated fit part
     record: Dataset  # decimated record the validation part is simulated over (from its start)
     validation_slice: slice  # the validation samples of ``record``
     outputs: list[str]  # the measured outputs compared ("x1", "x2")
     validation: str  # which data the fit % is measured on, for the reader
     notes: list[str] = field(default_factory=list)
+    # (simulated from, counted from, to) samples of ``fit``: the windows the fit's error is counted on
+    windows: list[tuple[int, int, int]] = field(default_factory=list)
 
     @property
     def validation_part(self) -> Dataset:
@@ -195,15 +203,35 @@ def prepare(
         record = decimate(validate, q)
         val_slice = slice(0, record.n)
         validation = f"validation data ({validate.source or 'second data set'}), not used for fitting"
-    if fit_data.n > FIT_MAX_SAMPLES:
+    windows = fit_windows(fit_data.n, burn_in_samples(params, fit_data.dt))
+    if len(windows) > 1:
+        w = windows[0][2] - windows[0][1]
         notes.append(
-            f"fit on the first {FIT_MAX_SAMPLES} of {fit_data.n} samples "
-            f"({FIT_MAX_SAMPLES * fit_data.dt:.0f} s) to bound the fitting time"
+            f"fit error counted on {len(windows)} windows of {w} samples ({w * fit_data.dt:.0f} s) at the "
+            f"start, middle and end of the {fit_data.n} fit samples ({fit_data.n * fit_data.dt:.0f} s), to "
+            f"bound the fitting time; each simulated from rest after a burn-in of "
+            f"{(windows[1][1] - windows[1][0]) * fit_data.dt:.1f} s"
         )
-        fit_data = fit_data.slice(0, FIT_MAX_SAMPLES)
     if fit_data.n < MIN_SAMPLES or record.n - val_slice.start < MIN_SAMPLES // 2:
         raise DiagnoseError(
             f"too short to fit and validate: {fit_data.n} fit and "
             f"{record.n - val_slice.start} validation samples after decimation"
         )
-    return Prepared(fit_data, record, val_slice, outputs, validation, notes)
+    return Prepared(fit_data, record, val_slice, outputs, validation, notes, windows)
+
+
+def burn_in_samples(p: QuarterCarParams, dt: float) -> int:
+    """BURN_IN_DECAYS time constants of the slowest mode of ``p`` (1 to 20 s), in samples."""
+    A, _, _ = state_matrices(p)
+    sigma = float(np.min(-np.linalg.eigvals(A).real))
+    seconds = min(max(BURN_IN_DECAYS / sigma if sigma > 0 else 20.0, 1.0), 20.0)
+    return int(math.ceil(seconds / dt))
+
+
+def fit_windows(n: int, burn_in: int) -> list[tuple[int, int, int]]:
+    """(simulated from, counted from, to) of the fit windows of an n-sample fit part."""
+    if n <= FIT_MAX_SAMPLES:
+        return [(0, 0, n)]
+    w = FIT_MAX_SAMPLES // FIT_WINDOWS
+    starts = [round(k * (n - w) / (FIT_WINDOWS - 1)) for k in range(FIT_WINDOWS)]
+    return [(max(a - burn_in, 0), a, a + w) for a in starts]

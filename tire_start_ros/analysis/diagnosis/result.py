@@ -50,8 +50,14 @@ class Baseline:
     fit_percent: PerOutput
     whiteness_p: PerOutput  # Ljung–Box p of the residual (20 lags)
     ljung_box_q: PerOutput
-    cross_correlation_max: dict[str, PerOutput]  # output -> input -> max |r| over lags >= 0
-    cross_correlation_bound: float  # 99 % bound of |r| for a white residual
+    cross_correlation_max: dict[str, PerOutput]  # output -> input -> max |r| over all lags tested
+    cross_correlation_bound: float  # 99 % bound of |r| at one lag for a white residual
+    # output -> input -> the colour-aware bound over all lags tested (stats.ccf_bound)
+    cross_correlation_bounds: dict[str, PerOutput] = field(default_factory=dict)
+
+    @property
+    def structure(self) -> Structure:
+        return Structure(self.whiteness_p, self.cross_correlation_max, self.cross_correlation_bounds)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -60,6 +66,40 @@ class Baseline:
             "ljung_box_q": self.ljung_box_q,
             "cross_correlation_max": self.cross_correlation_max,
             "cross_correlation_bound": self.cross_correlation_bound,
+            "cross_correlation_bounds": self.cross_correlation_bounds,
+            "structure_left": self.structure.left,
+        }
+
+
+@dataclass
+class Structure:
+    """What a model's validation residual still shows: whiteness and the input–residual correlation
+    against its colour-aware bound. ``left``: some input explains part of the residual (the test
+    that tells model error from coloured noise; whiteness alone cannot)."""
+
+    whiteness_p: PerOutput
+    cross_correlation_max: dict[str, PerOutput]
+    cross_correlation_bounds: dict[str, PerOutput]
+
+    @property
+    def excess(self) -> dict[str, PerOutput]:
+        """|r| max over its bound, per output and input (> 1: outside)."""
+        return {
+            o: {i: v / self.cross_correlation_bounds[o][i] for i, v in d.items()
+                if self.cross_correlation_bounds.get(o, {}).get(i)}
+            for o, d in self.cross_correlation_max.items()
+        }
+
+    @property
+    def left(self) -> bool:
+        return any(r > 1.0 for d in self.excess.values() for r in d.values())
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "residual_whiteness_p": self.whiteness_p,
+            "cross_correlation_max": self.cross_correlation_max,
+            "cross_correlation_bounds": self.cross_correlation_bounds,
+            "structure_left": self.left,
         }
 
 
@@ -175,6 +215,9 @@ class Candidate:
     fit_seconds: float
     signature: Signature
     significant: bool = False
+    departure_z: float = float("nan")  # the effect's size over its 1σ (Effect.departure_z)
+    describe: dict[str, Any] = field(default_factory=dict)  # the effect's own summary (detail)
+    determined: bool = False  # departure_z above choose.DETERMINED_Z: distinguishable from neutral
 
     def to_json(self, label: Callable[[Signature], dict[str, Any]] | None = None) -> dict[str, Any]:
         return {
@@ -191,6 +234,9 @@ class Candidate:
             "fit_seconds": self.fit_seconds,
             "signature": (label or Signature.to_json)(self.signature),
             "significant": self.significant,
+            "departure_z": self.departure_z,
+            "determined": self.determined,
+            "describe": self.describe,
         }
 
 
@@ -206,6 +252,9 @@ class EffectCause:
     delta_criterion: float
     runner_up: str | None
     runner_up_delta_criterion: float | None
+    describe: dict[str, Any] = field(default_factory=dict)
+    departure_z: float = float("nan")
+    causes: list[Kept] = field(default_factory=list)  # every kept effect, fitted together
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -217,7 +266,28 @@ class EffectCause:
             "delta_criterion": self.delta_criterion,
             "runner_up": self.runner_up,
             "runner_up_delta_criterion": self.runner_up_delta_criterion,
+            **self.describe,
+            "departure_z": self.departure_z,
+            "causes": [k.to_json() for k in self.causes],
         }
+
+
+@dataclass
+class Kept:
+    """One effect of the extended model, its parameters from the joint fit of all kept effects."""
+
+    effect: str
+    params: dict[str, float]
+    uncertainty: dict[str, float]
+    units: dict[str, str]
+    describe: dict[str, Any]
+    departure_z: float
+    delta_criterion: float  # what adding it lowered the criterion by (the first: against the recalibration)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"effect": self.effect, "params": self.params, "uncertainty": self.uncertainty,
+                "units": self.units, **self.describe, "departure_z": self.departure_z,
+                "delta_criterion": self.delta_criterion}
 
 
 @dataclass
@@ -258,19 +328,68 @@ class NoCause:
         }
 
 
-Detail = EffectCause | MismatchCause | NoCause
+@dataclass
+class UnexplainedCause:
+    """``detail`` of ``unexplained``: structure is left and no candidate, alone or together, removes it."""
+
+    reason: str
+    evidence: dict[str, Any]
+    best_effect: str | None
+    best_effect_delta_criterion: float | None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"reason": self.reason, **self.evidence, "best_effect": self.best_effect,
+                "best_effect_delta_criterion": self.best_effect_delta_criterion}
+
+
+Detail = EffectCause | MismatchCause | NoCause | UnexplainedCause
+
+
+@dataclass
+class Reference:
+    """The black-box linear model (contract §5 ``reference``), fitted on the fit data and scored on
+    the validation data like every other model."""
+
+    fit_percent: PerOutput
+    model: str  # what it is (order, method)
+    order: int
+    seconds: float
+    note: str | None = None  # why it is missing, when it could not be identified
+
+    def to_json(self) -> dict[str, Any]:
+        out = {"fit_percent": self.fit_percent, "model": self.model, "order": self.order,
+               "seconds": self.seconds}
+        return {**out, "note": self.note} if self.note else out
+
+
+@dataclass
+class Remaining:
+    """How much the extended model leaves (contract §5 ``unexplained``): its residual's structure,
+    its distance to the black-box reference, and the verdict in words."""
+
+    structure: Structure
+    below_reference: PerOutput  # reference fit % minus extended fit % (> 0: the reference does better)
+    verdict: str
+
+    def to_json(self) -> dict[str, Any]:
+        return {**self.structure.to_json(), "below_reference_percent": self.below_reference,
+                "verdict": self.verdict}
 
 
 @dataclass
 class Extended:
-    """The final model (the named effect's, else the recalibrated one) on the validation data."""
+    """The final model (the kept effects together, else the recalibrated one) on the validation data."""
 
-    effect: str
+    effect: str  # the kept effects joined by "+", or the cause when none is kept
     fit_percent: PerOutput
     whiteness_p: PerOutput
+    constants: QuarterCarParams | None = None
+    at_bound: list[str] = field(default_factory=list)  # constants that stopped at their refit bound
 
     def to_json(self) -> dict[str, Any]:
-        return {"effect": self.effect, "fit_percent": self.fit_percent, "whiteness_p": self.whiteness_p}
+        out = {"effect": self.effect, "fit_percent": self.fit_percent, "whiteness_p": self.whiteness_p,
+               "at_bound": self.at_bound}
+        return {**out, "constants": self.constants.as_dict()} if self.constants is not None else out
 
 
 @dataclass
@@ -281,8 +400,9 @@ class ResidualAnalysis:
     ccf_lags: np.ndarray  # -maxlag..maxlag
     acf: dict[str, np.ndarray]  # the seed model's residual, by output
     ccf: dict[str, dict[str, np.ndarray]]  # output -> input -> r_ue at ccf_lags
-    bound: float
+    bound: float  # white residual, one lag (shaded)
     acf_extended: dict[str, np.ndarray] = field(default_factory=dict)
+    ccf_bounds: dict[str, PerOutput] = field(default_factory=dict)  # colour-aware, all lags (Structure)
 
 
 @dataclass
@@ -313,7 +433,7 @@ class Diagnosis:
 
     baseline: Baseline
     recalibrated: Recalibration
-    cause: str  # "none", "parameter_mismatch" or an effect id
+    cause: str  # "none", "parameter_mismatch", "unexplained" or an effect id (the first of causes)
     detail: Detail
     candidates: list[Candidate]  # significant first, then by delta criterion
     extended: Extended
@@ -321,6 +441,9 @@ class Diagnosis:
     predictions: Predictions
     residual_analysis: ResidualAnalysis
     notes: list[str] = field(default_factory=list)  # loader notes (prefixed) then the method's
+    causes: list[str] = field(default_factory=list)  # every kept effect, best first (contract §5)
+    reference: Reference | None = None
+    remaining: Remaining | None = None
 
     def candidate(self, effect: str) -> Candidate | None:
         return next((c for c in self.candidates if c.effect == effect), None)
@@ -344,6 +467,9 @@ class Diagnosis:
                 "candidates": [c.to_json(label) for c in self.candidates],
                 "extended": self.extended.to_json(),
                 "validation": self.validation,
+                "causes": self.causes,
+                "reference": self.reference.to_json() if self.reference else None,
+                "unexplained": self.remaining.to_json() if self.remaining else None,
                 "recalibrated": self.recalibrated.to_json(),
                 "notes": self.notes,
                 # The loader's notes are in `notes` (prefixed "fit data: " / "validation data: ");

@@ -1,4 +1,4 @@
-"""``diagnose()``: the steps of the diagnosis in order (prepare, fit, score, choose)."""
+"""``diagnose()``: the steps of the diagnosis in order (prepare, reference, fit, score, select, choose)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from tire_start_ros.analysis.dataset import Dataset
-from tire_start_ros.analysis.diagnosis import choose, fit, prepare, score
+from tire_start_ros.analysis.diagnosis import blackbox, choose, fit, prepare, score, select
 from tire_start_ros.analysis.diagnosis.result import Candidate, Diagnosis, Extended
-from tire_start_ros.analysis.effects import EFFECTS
+from tire_start_ros.analysis.effects import EFFECTS, Effect
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.tire.parameters import WarmupParams
 
@@ -91,12 +91,15 @@ def _diagnose(
     report("checking data", 0.0)
     prep = prepare.prepare(data, params, validate, lambda d, outs: fit.quick_mode_hz(params, d, outs))
     notes = prep.notes
-    prob = fit.Problem(params, prep.fit, prep.outputs)
+    prob = fit.Problem(params, prep.fit, prep.outputs, prep.windows)
     val = score.Validation(prob, prep)
 
-    report("baseline", 0.05)
+    report("baseline", 0.03)
     y_nom, e_nom = val.simulate(fit.nominal_model(prob))
     baseline, residual_analysis = val.baseline(y_nom, e_nom)
+
+    report("black-box reference", 0.05)
+    ref = blackbox.reference(prep, val)
 
     report("recalibrating the six constants", 0.1)
     nom_off, recal_model = fit.recalibrate(prob)
@@ -105,7 +108,7 @@ def _diagnose(
         notes.append(score.at_bound_note(recal.at_bound))
 
     candidates: list[Candidate] = []
-    outputs_of: dict[str, np.ndarray] = {}
+    fitted: dict[str, tuple[Effect, fit.Model, np.ndarray]] = {}
     usable = []
     for eff in EFFECTS:
         why = eff.unavailable(prep.fit) or eff.unavailable(prep.record)
@@ -115,23 +118,34 @@ def _diagnose(
             usable.append(eff)
     rec_power = val.power(e_rec)
     for k, eff in enumerate(usable):
-        report(f"fitting {eff.id}", 0.15 + 0.8 * k / max(len(usable), 1))
+        report(f"fitting {eff.id}", 0.15 + 0.6 * k / max(len(usable), 1))
         try:
-            m = fit.fit_candidate(prob, eff, recal_model)
+            m = fit.fit_candidate(prob, eff, recal_model, nom_off)
             y_c, e_c = val.simulate(m)
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
             notes.append(f"{eff.id} skipped: {exc}")
             continue
-        outputs_of[eff.id] = y_c
+        fitted[eff.id] = (eff, m, y_c)
         candidates.append(score.candidate(eff, val, m, y_c, e_c, recal, rec_power))
 
-    report("choosing", 0.97)
+    report("choosing", 0.75)
     choose.rank(candidates)
-    cause, detail = choose.choose(candidates, recal)
-    y_ext = outputs_of.get(cause, y_rec)
-    e_ext = val.residuals(y_ext)
+    kept, model, y_ext = select.forward(prob, val, candidates, fitted, recal, notes,
+                                        lambda f: report("testing effects together", 0.75 + 0.2 * f))
+    e_ext = val.residuals(y_ext if model is not None else y_rec)
+    cause, detail = choose.choose(candidates, kept, recal, baseline.structure, val.structure(e_rec),
+                                  baseline.fit_percent)
+    if model is None:
+        y_ext = y_rec
     residual_analysis.acf_extended = val.acf(e_ext)
-    extended = Extended(effect=cause, fit_percent=val.fit_percent(y_ext), whiteness_p=val.whiteness_p(e_ext))
+    extended = Extended(
+        effect="+".join(k.effect for k in kept) or cause,
+        fit_percent=val.fit_percent(y_ext),
+        whiteness_p=val.whiteness_p(e_ext),
+        constants=prob.params(model.x) if model is not None else recal.params,
+        at_bound=fit.at_bound(prob, model) if model is not None else recal.at_bound,
+    )
+    remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     report("done", 1.0)
     return Diagnosis(
@@ -145,4 +159,7 @@ def _diagnose(
         predictions=val.predictions(y_nom, y_ext),
         residual_analysis=residual_analysis,
         notes=notes,
+        causes=[k.effect for k in kept],
+        reference=ref,
+        remaining=remaining,
     )

@@ -1,10 +1,12 @@
 """Step 3 of the diagnosis: every fitted model scored on the validation data.
 
 Pure simulation over the validation record (from its start), fit % per output (contract §5),
-Ljung–Box whiteness and input–residual cross-correlation with the 99 % bound (the seed's model),
-BIC with effective sample sizes (:func:`tire_start_ros.analysis.stats.criterion`; the effective
+Ljung–Box whiteness and input–residual cross-correlation, the latter against a bound that allows
+for the colour of input and residual and for the number of lags tested (:func:`stats.ccf_bound`):
+:meth:`Validation.structure` says whether a model leaves structure the inputs explain. BIC with
+effective sample sizes plus the constants' prior penalty (:func:`stats.criterion`; the effective
 sizes are the recalibrated model's, so every candidate is scored on the same scale), the residual
-power, and each candidate's signature.
+power, each candidate's signature and how far its size stands from neutral.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from tire_start_ros.analysis import stats
+from tire_start_ros.analysis.dataset import Dataset
 from tire_start_ros.analysis.diagnosis.fit import (
     FACTOR_BOUNDS,
     Model,
@@ -29,12 +32,14 @@ from tire_start_ros.analysis.diagnosis.result import (
     Recalibration,
     ResidualAnalysis,
     Signature,
+    Structure,
 )
 from tire_start_ros.analysis.effects import Effect
 from tire_start_ros.model.params import MODEL_PARAMETER_NAMES, QuarterCarParams
 
 MAX_LAG = 40  # samples of the (decimated) validation grid
 LJUNG_BOX_LAGS = 20
+CCF_ALPHA = 0.01  # family-wise level of the input–residual correlation test over all lags
 
 Residuals = dict[str, np.ndarray]
 
@@ -81,22 +86,39 @@ class Validation:
     def set_effective_samples(self, e: Residuals) -> None:
         self.n_eff = {o: stats.effective_samples(e[o]) for o in self.outputs}
 
-    def criterion(self, e: Residuals, k: int) -> float:
-        return stats.criterion(e, k, self.n_eff)
+    def criterion(self, e: Residuals, k: int, x: np.ndarray | None = None) -> float:
+        """BIC with effective sizes, plus the prior penalty of the constants at x (when given)."""
+        penalty = self.prob.prior_penalty(x) if x is not None and self.prob.prior_weight else 0.0
+        return stats.criterion(e, k, self.n_eff) + penalty
+
+    def structure(self, e: Residuals) -> Structure:
+        """Whiteness and the input–residual correlation against its colour-aware bound."""
+        ml = self.maxlag
+        tests = max((2 * ml + 1) * len(self.inputs) * len(self.outputs), 1)
+        cmax, bounds = {}, {}
+        for o in self.outputs:
+            cmax[o], bounds[o] = {}, {}
+            for nm, u in self.inputs.items():
+                cmax[o][nm] = float(np.max(np.abs(stats.ccf(u, e[o], ml))))
+                bounds[o][nm] = stats.ccf_bound(u, e[o], tests, CCF_ALPHA)
+        return Structure(
+            whiteness_p=self.whiteness_p(e),
+            cross_correlation_max=cmax,
+            cross_correlation_bounds=bounds,
+        )
 
     def baseline(self, y: np.ndarray, e: Residuals) -> tuple[Baseline, ResidualAnalysis]:
         """The seed model's scores and its residual correlations."""
         ml = self.maxlag
         lb = {o: stats.ljung_box(e[o], LJUNG_BOX_LAGS) for o in self.outputs}
+        st = self.structure(e)
         baseline = Baseline(
             fit_percent=self.fit_percent(y),
             whiteness_p={o: lb[o][1] for o in self.outputs},
             ljung_box_q={o: lb[o][0] for o in self.outputs},
-            cross_correlation_max={
-                o: {nm: float(np.max(np.abs(stats.ccf(u, e[o], ml)[ml:]))) for nm, u in self.inputs.items()}
-                for o in self.outputs
-            },
+            cross_correlation_max=st.cross_correlation_max,
             cross_correlation_bound=self.bound,
+            cross_correlation_bounds=st.cross_correlation_bounds,
         )
         analysis = ResidualAnalysis(
             lags=np.arange(0, ml + 1),
@@ -104,6 +126,7 @@ class Validation:
             acf={o: stats.acf(e[o], ml) for o in self.outputs},
             ccf={o: {nm: stats.ccf(u, e[o], ml) for nm, u in self.inputs.items()} for o in self.outputs},
             bound=self.bound,
+            ccf_bounds=st.cross_correlation_bounds,
         )
         return baseline, analysis
 
@@ -130,8 +153,8 @@ def recalibration(
     y_rec, e_rec = val.simulate(recal)
     _, e_noff = val.simulate(nominal_offsets)
     val.set_effective_samples(e_rec)
-    crit_rec = val.criterion(e_rec, recal.k)
-    crit_noff = val.criterion(e_noff, nominal_offsets.k)
+    crit_rec = val.criterion(e_rec, recal.k, recal.x)
+    crit_noff = val.criterion(e_noff, nominal_offsets.k, nominal_offsets.x)
     p_rec = prob.params(recal.x)
     moved = {}
     for i, name in enumerate(MODEL_PARAMETER_NAMES):
@@ -197,7 +220,7 @@ def candidate(
     """A fitted candidate (``y``, ``e``: its validation outputs and residuals, from
     :meth:`Validation.simulate`) scored, with its signature."""
     prob = val.prob
-    crit = val.criterion(e, m.k)
+    crit = val.criterion(e, m.k, m.x)
     ps = eff.parameters(prob.fit)
     theta, unc = effect_estimates(prob, m)
     constants = prob.params(m.x)
@@ -214,4 +237,32 @@ def candidate(
         fit_percent=val.fit_percent(y),
         fit_seconds=m.fit_seconds,
         signature=signature(eff, val, constants, theta, y, e),
+        departure_z=departure_z(eff, prob.fit, theta, unc),
+        describe=describe(eff, prob.fit, theta),
     )
+
+
+def departure_z(eff: Effect, data: Dataset, theta: np.ndarray, unc: dict[str, float]) -> float:
+    """How many σ the effect's size stands from its neutral value (NaN: not determined).
+
+    Uses the effect's own ``departure_z`` (effects/base.py); for an effect without one, the largest
+    |θ − θ_neutral|/σ over its parameters."""
+    own = getattr(eff, "departure_z", None)
+    try:
+        if own is not None:
+            return float(own(data, theta, unc))
+        ps = eff.parameters(data)
+        neutral = eff.neutral(data)
+        zs = [abs(t - n) / unc[q.name] for q, t, n in zip(ps, theta, neutral, strict=True)
+              if unc.get(q.name) and np.isfinite(unc[q.name]) and unc[q.name] > 0 and np.isfinite(n)]
+        return float(max(zs)) if zs else float("nan")
+    except (ValueError, KeyError, ZeroDivisionError):
+        return float("nan")
+
+
+def describe(eff: Effect, data: Dataset, theta: np.ndarray) -> dict:
+    own = getattr(eff, "describe", None)
+    try:
+        return dict(own(data, theta)) if own is not None else {}
+    except (ValueError, KeyError, IndexError):
+        return {}

@@ -7,7 +7,10 @@ parameters, simulated by the model core's one simulator (:mod:`tire_start_ros.mo
 * :mod:`.coefficients`: ``tire_warmup``, ``speed_damping`` (c1(t), k1(t) over segments);
 * :mod:`.nonlinear`: ``progressive_stiffness``, ``tire_liftoff``, ``damper_friction`` (forces of
   the state, per sample);
-* :mod:`.signals`: ``flat_spot`` (an extra road input), ``sensor_delay`` (an output delay);
+* :mod:`.signals`: ``flat_spot`` (an extra road input), ``sensor_delay`` (an output delay, either
+  sign);
+* :mod:`.strut`: ``damper_asymmetry``, ``bump_stop`` (strut forces of the state, per sample);
+* :mod:`.calibration`: ``input_gain``, ``sensor_gain`` (the measurement chain, linear);
 * :mod:`.tire_track`: the tire's trajectory over a record (the node's schedule and the fit's);
 * :mod:`.signatures`: the helpers of the evidence; :mod:`.registry`: ``EFFECTS``, ``get_effect``.
 
@@ -17,6 +20,7 @@ need a signal the data lack (speed, ambient temperature or TPMS) report why in
 """
 
 from tire_start_ros.analysis.effects.base import Combination, Effect, Param, combined
+from tire_start_ros.analysis.effects.calibration import InputGainEffect, SensorGainEffect
 from tire_start_ros.analysis.effects.coefficients import (
     SPEED_EXPONENT,
     SpeedDampingEffect,
@@ -36,6 +40,12 @@ from tire_start_ros.analysis.effects.nonlinear import (
 )
 from tire_start_ros.analysis.effects.registry import ALL_CAUSES, EFFECT_IDS, EFFECTS, get_effect
 from tire_start_ros.analysis.effects.signals import FlatSpotEffect, SensorDelayEffect
+from tire_start_ros.analysis.effects.strut import (
+    AsymmetricDamping,
+    BumpStop,
+    BumpStopEffect,
+    DamperAsymmetryEffect,
+)
 from tire_start_ros.analysis.effects.tire_track import (
     flat_spot_profile,
     node_trajectory,
@@ -45,8 +55,10 @@ from tire_start_ros.analysis.effects.tire_track import (
 from tire_start_ros.model.simulator import linear_outputs, linear_states, physical_states
 
 __all__ = [
-    "ALL_CAUSES", "EFFECTS", "EFFECT_IDS", "G", "SPEED_EXPONENT", "Combination", "DamperFrictionEffect",
-    "Effect", "FlatSpotEffect", "Param", "ProgressiveStiffnessEffect", "SensorDelayEffect",
+    "ALL_CAUSES", "EFFECTS", "EFFECT_IDS", "G", "SPEED_EXPONENT", "AsymmetricDamping", "BumpStop",
+    "BumpStopEffect", "Combination", "DamperAsymmetryEffect", "DamperFrictionEffect",
+    "Effect", "FlatSpotEffect", "InputGainEffect", "Param", "ProgressiveStiffnessEffect",
+    "SensorDelayEffect", "SensorGainEffect",
     "SpeedDampingEffect", "TireLiftoffEffect", "TireWarmupEffect", "combined", "flat_spot_profile",
     "friction_outputs", "get_effect", "liftoff_outputs", "linear_outputs", "linear_states",
     "node_trajectory", "physical_states", "segments", "strut_force", "tire_force",

@@ -13,8 +13,9 @@ several effects' terms in one pass, their parameter vectors concatenated.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -27,13 +28,16 @@ from tire_start_ros.model.terms import NO_TERMS, Terms
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter of an effect: name, unit, default bounds; ``log``: fitted in log space."""
+    """One parameter of an effect: name, unit, default bounds; ``log``: fitted in log space;
+    ``magnitude``: its departure from the effect's null (:meth:`Effect.null`) is the effect's size
+    (:meth:`Effect.departure_z` reads these)."""
 
     name: str
     unit: str
     lower: float
     upper: float
     log: bool = False
+    magnitude: bool = False
 
 
 class Effect:
@@ -43,6 +47,9 @@ class Effect:
     id = "none"
     summary = ""
     params: tuple[Param, ...] = ()
+    # Whether the effect's terms need the simulator's per-sample loop (a force of the state or a
+    # contact): a fit evaluates such an effect ~10x slower than one on the linear fast path.
+    per_sample = False
 
     def unavailable(self, data: Dataset) -> str | None:
         """Why the effect cannot be tested on this data (None: it can)."""
@@ -68,6 +75,35 @@ class Effect:
         node's warm-up for ``tire_warmup`` and ``flat_spot`` (see there), nothing for the others."""
         return np.array([max(q.lower, 0.0) if q.lower <= 0.0 <= q.upper else q.lower
                          for q in self.parameters(data)])
+
+    def null(self, data: Dataset) -> np.ndarray:
+        """The parameters at which the effect is absent (the linear model). The same as
+        :meth:`neutral` except where the node's model has the effect itself (``tire_warmup``,
+        ``flat_spot``: neutral is the node's warm-up, null no warm-up)."""
+        return self.neutral(data)
+
+    def departure_z(self, data: Dataset, theta: np.ndarray, uncertainty: dict[str, float]) -> float:
+        """How many σ the effect stands from its null: the max over its magnitude parameters of
+        |θ − θ_null| / σ (σ the 1σ uncertainty in the parameters' units, by parameter name, as
+        ``fit.effect_estimates`` returns them). 0 when no magnitude parameter has a finite σ > 0
+        (an undetermined size is no evidence). The diagnosis names an effect only above 2."""
+        ps = self.parameters(data)
+        null = self.null(data)
+        theta = np.asarray(theta, dtype=float)
+        best = 0.0
+        for j, q in enumerate(ps):
+            if not q.magnitude:
+                continue
+            sigma = float(uncertainty.get(q.name, math.nan))
+            if not (math.isfinite(sigma) and sigma > 0.0 and math.isfinite(float(theta[j]))):
+                continue
+            best = max(best, abs(float(theta[j]) - float(null[j])) / sigma)
+        return best
+
+    def describe(self, data: Dataset, theta: np.ndarray) -> dict[str, Any]:
+        """A small dict of the effect at ``theta`` for the diagnosis's ``detail`` (e.g.
+        {"delay_ms": 24.1}); default: empty."""
+        return {}
 
     def terms(
         self, params: QuarterCarParams, data: Dataset, theta: np.ndarray, ctx: dict[str, Any] | None = None
@@ -116,8 +152,8 @@ class Combination(Effect):
             raise ValueError(f"an effect appears twice in {' + '.join(ids)}")
         self.id = "+".join(ids)
         self.summary = "; ".join(e.summary for e in self.effects)
-        self.params = tuple(Param(f"{e.id}.{q.name}", q.unit, q.lower, q.upper, q.log)
-                            for e in self.effects for q in e.params)
+        self.params = tuple(replace(q, name=f"{e.id}.{q.name}") for e in self.effects for q in e.params)
+        self.per_sample = any(e.per_sample for e in self.effects)
 
     def _split(self, data: Dataset, theta: np.ndarray) -> list[np.ndarray]:
         theta = np.asarray(theta, dtype=float)
@@ -138,8 +174,7 @@ class Combination(Effect):
         return next((why for e in self.effects if (why := e.unavailable(data))), None)
 
     def parameters(self, data: Dataset) -> tuple[Param, ...]:
-        return tuple(Param(f"{e.id}.{q.name}", q.unit, q.lower, q.upper, q.log)
-                     for e in self.effects for q in e.parameters(data))
+        return tuple(replace(q, name=f"{e.id}.{q.name}") for e in self.effects for q in e.parameters(data))
 
     def prepare(self, data: Dataset, params: QuarterCarParams) -> dict[str, Any]:
         return {"parts": [e.prepare(data, params) for e in self.effects]}
@@ -159,6 +194,23 @@ class Combination(Effect):
 
     def neutral(self, data: Dataset) -> np.ndarray:
         return np.concatenate([e.neutral(data) for e in self.effects])
+
+    def null(self, data: Dataset) -> np.ndarray:
+        return np.concatenate([e.null(data) for e in self.effects])
+
+    def departure_z(self, data: Dataset, theta: np.ndarray, uncertainty: dict[str, float]) -> float:
+        """The largest of the parts' (their uncertainties by the unprefixed names)."""
+        best = 0.0
+        for e, th in zip(self.effects, self._split(data, theta), strict=True):
+            prefix = f"{e.id}."
+            sub = {k[len(prefix):]: v for k, v in uncertainty.items() if k.startswith(prefix)}
+            best = max(best, e.departure_z(data, th, sub))
+        return best
+
+    def describe(self, data: Dataset, theta: np.ndarray) -> dict[str, Any]:
+        """Every part's description by effect id."""
+        thetas = self._split(data, theta)
+        return {e.id: e.describe(data, th) for e, th in zip(self.effects, thetas, strict=True)}
 
     def terms(self, params, data, theta, ctx=None):
         total = NO_TERMS

@@ -71,6 +71,13 @@ class TireWarmupEffect(Effect):
     that the *shape* of the first-order warm-up holds). Parameters: s (dimensionless, 1 = the laws
     of tire/ exactly), h (dimensionless, log-scaled, only without TPMS).
 
+    Ranges: s ∈ [−1, 3]: the laws of tire/ up to three times as strong (their coefficients come
+    from few measurements: assumption), or a tire whose stiffness follows the opposite trend of
+    the laws (pressure rise winning over rubber softening) as strong as the laws; beyond that
+    the factor c1(t)/c1 would leave the range tire/'s laws describe, and a scale of 8 with a
+    1σ of 1000 (what the old bound allowed) says only that the warm-up is not in the record.
+    h ∈ [0.005, 20]: a warm-up time constant from seconds (a test record) to hours.
+
     ``TireWarmupEffect(node_update_period=P)``: the node's schedule instead (the tire stepped at
     every sample, c1, k1 handed over every P s of stamp time and held, the model's tire even with
     TPMS), and no mean removed: c1, k1 are then the values at ``tire_reference_state``, as the
@@ -79,7 +86,8 @@ class TireWarmupEffect(Effect):
 
     id = "tire_warmup"
     summary = "c1 and k1 follow the tire temperature/pressure"
-    params = (Param("scale", "", -3.0, 8.0), Param("heat_capacity_factor", "", 0.005, 20.0, log=True))
+    params = (Param("scale", "", -1.0, 3.0, magnitude=True),
+              Param("heat_capacity_factor", "", 0.005, 20.0, log=True))
 
     def __init__(self, node_update_period: float | None = None) -> None:
         self.node_update_period = node_update_period
@@ -100,6 +108,18 @@ class TireWarmupEffect(Effect):
 
     def neutral(self, data: Dataset) -> np.ndarray:
         return np.ones(len(self.parameters(data)))
+
+    def null(self, data: Dataset) -> np.ndarray:
+        """s = 0: constant c1, k1 (the heat capacity then does nothing)."""
+        out = self.neutral(data)
+        out[0] = 0.0
+        return out
+
+    def describe(self, data: Dataset, theta: np.ndarray) -> dict[str, Any]:
+        out = {"scale": round(float(theta[0]), 4)}
+        if len(theta) > 1:
+            out["heat_capacity_factor"] = round(float(theta[1]), 5)
+        return out
 
     def prepare(self, data: Dataset, params: QuarterCarParams) -> dict[str, Any]:
         return {"cache": {}, "fit": data}
@@ -212,11 +232,19 @@ class SpeedDampingEffect(Effect):
     V_ref the settings' ``damping_reference_speed`` (15 m/s), V clipped to formula (1)'s 1..25 m/s.
     Parameter: a (dimensionless exponent scale, 1 = formula (1)'s shape, 0 = no speed dependence).
     The level k1 is refitted with the constants.
+
+    Range a ∈ [−3, 3]: over formula (1)'s 1..25 m/s the factor spans (25)^(0.778 a), a factor of
+    12 at a = 1 and ~2000 at a = 3, beyond any tire damping measured (formula (1)'s own data span
+    about a decade; assumption); negative a (damping rising with speed) as far, for a rig or a
+    tire outside formula (1)'s population.
     """
 
     id = "speed_damping"
     summary = "k1 depends on speed (formula (1))"
-    params = (Param("exponent_scale", "", -3.0, 3.0),)
+    params = (Param("exponent_scale", "", -3.0, 3.0, magnitude=True),)
+
+    def describe(self, data, theta):
+        return {"exponent_scale": round(float(theta[0]), 4)}
 
     def unavailable(self, data):
         return None if data.speed is not None else "speed_damping skipped: the data have no vehicle/speed"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from tire_start_ros.analysis.effects.base import Effect
+from tire_start_ros.analysis.effects.calibration import InputGainEffect, SensorGainEffect
 from tire_start_ros.analysis.effects.coefficients import SpeedDampingEffect, TireWarmupEffect
 from tire_start_ros.analysis.effects.nonlinear import (
     DamperFrictionEffect,
@@ -10,6 +11,7 @@ from tire_start_ros.analysis.effects.nonlinear import (
     TireLiftoffEffect,
 )
 from tire_start_ros.analysis.effects.signals import FlatSpotEffect, SensorDelayEffect
+from tire_start_ros.analysis.effects.strut import BumpStopEffect, DamperAsymmetryEffect
 
 EFFECTS: tuple[Effect, ...] = (
     TireWarmupEffect(),
@@ -19,9 +21,15 @@ EFFECTS: tuple[Effect, ...] = (
     FlatSpotEffect(),
     SensorDelayEffect(),
     DamperFrictionEffect(),
+    DamperAsymmetryEffect(),
+    BumpStopEffect(),
+    InputGainEffect(),
+    SensorGainEffect(),
 )
 EFFECT_IDS: tuple[str, ...] = tuple(e.id for e in EFFECTS)
-ALL_CAUSES: tuple[str, ...] = ("none", "parameter_mismatch", *EFFECT_IDS)
+# `unexplained` after the effects: the diagnosis's choose step names it when structure remains
+# that no candidate, alone or together, explains (contract §5).
+ALL_CAUSES: tuple[str, ...] = ("none", "parameter_mismatch", *EFFECT_IDS, "unexplained")
 
 
 def get_effect(effect_id: str) -> Effect:

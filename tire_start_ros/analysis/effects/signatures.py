@@ -35,6 +35,17 @@ def first_residual(residual: np.ndarray) -> tuple[np.ndarray, str]:
     return (r[:, 0], "x1") if np.isfinite(r[:, 0]).any() else (r[:, 1], "x2")
 
 
+def residual_against(kind: str, x: np.ndarray, residual: np.ndarray, x_quantity: str, x_unit: str,
+                     bins: int = 14) -> dict:
+    """The body's (else the wheel's) mean residual binned against x: the strut effects' evidence."""
+    e = np.asarray(residual, float)
+    col = 1 if np.isfinite(e[:, 1]).any() else 0
+    xs, ys = binned(x, e[:, col], bins, "mean")
+    output = "x2" if col == 1 else "x1"
+    return {"kind": kind, "x": xs, "y": ys, "x_quantity": x_quantity, "x_unit": x_unit,
+            "y_quantity": f"mean {output} residual", "y_unit": "m", "output": output}
+
+
 def windowed_tire_stiffness(
     record: Dataset, params: QuarterCarParams, windows: int = 12
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -110,22 +110,53 @@ def rolling_radius(data: Dataset) -> float:
 
 
 def flat_spot_profile(
-    data: Dataset, rise: np.ndarray, amplitude: float, recovery_rise: float, oversample: int = 8
+    data: Dataset, rise: np.ndarray, amplitude: float, recovery_rise: float, oversample: int = 8,
+    width_factor: float = 1.0, fade_exponent: float = 1.0, phase: float = 0.0,
+    rows: np.ndarray | None = None,
 ) -> np.ndarray:
     """Road-height dip (m) per sample, averaged over ``oversample`` points inside each sample (the
     fit's schedule: the dip's mean over a sample is the held input of a coarse grid).
 
-    (F1)/(F2) of tire/flat_spot.py: phase from the speed integral (0 at the first sample: the car
-    was parked on the flat spot), the settings' rolling radius and flat length.
+    (F1)/(F2) of tire/flat_spot.py: phase from the speed integral (``phase`` rad at the first
+    sample; 0: the car was parked on the flat spot), the settings' rolling radius and flat length
+    (times ``width_factor``: the dip's angular width), the fade max(0, 1 − ΔT/ΔT_rec) raised to
+    ``fade_exponent`` (1: tire/'s linear recovery). The defaults are tire/'s law exactly.
+    ``rows``: only these samples are evaluated (the others 0), e.g. the windows a fit counts; the
+    phase still integrates the whole record.
     """
     if data.speed is None:
         raise ValueError("the flat spot needs vehicle speed")
     warm = TireWarmup(warmup_settings(data))
     dphi = np.clip(np.asarray(data.speed, float), *SPEED_RANGE_MPS) * data.dt / warm.rolling_radius
     phi0 = np.concatenate([[0.0], np.cumsum(dphi)[:-1]])
+    if phase != 0.0:
+        phi0 = phi0 + float(phase)
+    rise = np.asarray(rise, float)
+    if rows is not None:
+        out = np.zeros(data.n)
+        out[rows] = _dip(warm, data, phi0[rows], dphi[rows], rise[rows], amplitude, recovery_rise,
+                         oversample, width_factor, fade_exponent)
+        return out
+    return _dip(warm, data, phi0, dphi, rise, amplitude, recovery_rise, oversample, width_factor,
+                fade_exponent)
+
+
+def _dip(warm: TireWarmup, data: Dataset, phi0: np.ndarray, dphi: np.ndarray, rise: np.ndarray,
+         amplitude: float, recovery_rise: float, oversample: int, width_factor: float,
+         fade_exponent: float) -> np.ndarray:
+    """(F1)·(F2) at the given phases (see :func:`flat_spot_profile`)."""
     frac = (np.arange(oversample) + 0.5) / oversample
-    dip = warm.flat_spot_shape(phi0[:, None] + dphi[:, None] * frac[None, :]).mean(axis=1)
+    phi = phi0[:, None] + dphi[:, None] * frac[None, :]
+    if width_factor == 1.0:
+        dip = warm.flat_spot_shape(phi).mean(axis=1)
+    else:  # (F1) with the half width scaled: a raised cosine over |ψ| < ψ_w
+        half = warmup_settings(data).flat_spot_length / (2.0 * warm.rolling_radius) * float(width_factor)
+        half = min(max(half, 1e-6), math.pi)
+        psi = np.remainder(phi + math.pi, 2.0 * math.pi) - math.pi
+        dip = np.where(np.abs(psi) < half, 0.5 * (1.0 + np.cos(psi * (math.pi / half))), 0.0).mean(axis=1)
     fade = np.clip(1.0 - rise / max(recovery_rise, 1e-9), 0.0, 1.0)
+    if fade_exponent != 1.0:
+        fade = fade ** float(fade_exponent)
     return -amplitude * fade * dip
 
 

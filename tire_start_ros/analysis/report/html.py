@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from tire_start_ros.analysis.dataset import Dataset
-from tire_start_ros.analysis.diagnosis.choose import NONE, PARAMETER_MISMATCH
+from tire_start_ros.analysis.diagnosis.choose import NONE, PARAMETER_MISMATCH, UNEXPLAINED
 from tire_start_ros.analysis.diagnosis.result import OUTPUTS, Candidate, Diagnosis, PerOutput
 from tire_start_ros.analysis.report.plots import OUTPUT_TEXT, effect_text, signature_text, write_plots
+from tire_start_ros.analysis.report.verdict import kept_words, verdict
 from tire_start_ros.model.params import MODEL_PARAMETER_NAMES
 
 _CSS = """
@@ -79,7 +80,7 @@ def _fit_phrase(fp: PerOutput) -> str:
 
 
 def _named_effect(cause: str) -> bool:
-    return cause not in (NONE, PARAMETER_MISMATCH)
+    return cause not in (NONE, PARAMETER_MISMATCH, UNEXPLAINED)
 
 
 # -- the page ---------------------------------------------------------------------------------
@@ -87,7 +88,7 @@ def _summary(diag: Diagnosis, validate_source: str) -> str:
     b, rec = diag.baseline, diag.recalibrated
     bfp, rfp, efp = b.fit_percent, rec.fit_percent, diag.extended.fit_percent
     wp = b.whiteness_p
-    bound = b.cross_correlation_bound
+    bounds = b.cross_correlation_bounds
 
     white_bad = [k for k, p in wp.items() if p is not None and p < 0.01]
     corr_bad = [
@@ -97,7 +98,7 @@ def _summary(diag: Diagnosis, validate_source: str) -> str:
                 (v, k, i)
                 for k, d in b.cross_correlation_max.items()
                 for i, v in d.items()
-                if v is not None and bound is not None and v > bound
+                if v is not None and bounds.get(k, {}).get(i) is not None and v > bounds[k][i]
             ),
             reverse=True,
         )
@@ -118,7 +119,8 @@ def _summary(diag: Diagnosis, validate_source: str) -> str:
         q1 += " Its residuals pass the whiteness test (Ljung–Box p ≥ 0.01)."
     if corr_bad:
         q1 += (
-            f" They correlate with the inputs beyond the 99 % bound (±{_num(bound, 2)}): "
+            " They correlate with the inputs beyond the bound that allows for their colour and for "
+            "the number of lags tested (99 %): "
             + "; ".join(corr_bad[:4])
             + (" …" if len(corr_bad) > 4 else "")
             + ", so the model misses part of how the system responds to them."
@@ -144,6 +146,12 @@ def _summary(diag: Diagnosis, validate_source: str) -> str:
             "the cause is "
             "<span class='cause'>none</span> — the constant-coefficient model explains the data up to noise."
         )
+    elif cause == UNEXPLAINED:
+        q2 += (
+            f"None of the {n_c} candidate effects, alone or together, removes the structure left: the "
+            "answer is <span class='cause'>unexplained</span> — " + _esc(getattr(diag.detail, "reason", ""))
+            + "."
+        )
     elif cause == PARAMETER_MISMATCH:
         q2 += (
             f"No candidate effect beats the recalibrated model significantly ({n_c} tested), but the refit "
@@ -164,13 +172,22 @@ def _summary(diag: Diagnosis, validate_source: str) -> str:
                 else ""
             )
         )
-        if win and win.params:
-            q2 += " Fitted: " + ", ".join(_param_text(win, k, v) for k, v in win.params.items()) + "."
+        kept = getattr(diag.detail, "causes", [])
+        if kept:
+            q2 += " Fitted (all kept effects together): " + "; ".join(_esc(kept_words(k)) for k in kept) + "."
+        if len(kept) > 1:
+            q2 += (f" {len(kept)} effects act together (forward selection: each passed the test on top of "
+                   "the others).")
     q3 = (
         f"On the validation data, which the fit never saw ({_esc(diag.validation or validate_source)}): "
         f"seed model <b>{_fit_phrase(bfp)}</b> → recalibrated <b>{_fit_phrase(rfp)}</b> → "
         f"{'extended with ' + _esc(cause) if _named_effect(cause) else 'final model'} "
-        f"<b>{_fit_phrase(efp)}</b>."
+        f"<b>{_fit_phrase(efp)}</b>"
+        + (f"; black-box linear reference <b>{_fit_phrase(diag.reference.fit_percent)}</b>"
+           if diag.reference is not None and diag.reference.fit_percent else "")
+        + ". " + (_esc(diag.remaining.verdict[0].upper() + diag.remaining.verdict[1:]) + "."
+                  if diag.remaining else "")
+        + f"<p><b>In short:</b> {_esc(verdict(diag))}</p>"
     )
     return "".join(
         f"<div class='answer'><b class='q'>{q}</b>{a}</div>"
@@ -187,10 +204,12 @@ def _fit_table(diag: Diagnosis) -> str:
         ("seed model, nominal constants", diag.baseline.fit_percent),
         ("six constants refit", diag.recalibrated.fit_percent),
         (
-            "extended model" + (f" ({diag.cause})" if _named_effect(diag.cause) else ""),
+            "extended model" + (f" ({diag.extended.effect})" if _named_effect(diag.cause) else ""),
             diag.extended.fit_percent,
         ),
     ]
+    if diag.reference is not None and diag.reference.fit_percent:
+        rows.append((f"black-box linear reference ({diag.reference.model})", diag.reference.fit_percent))
     keys = [k for k in OUTPUTS if any(k in r for _, r in rows)]
     head = "".join(f"<th>{OUTPUT_TEXT[k]}</th>" for k in keys)
     body = "".join(
@@ -203,6 +222,7 @@ def _fit_table(diag: Diagnosis) -> str:
 def _stats_table(diag: Diagnosis) -> str:
     b = diag.baseline
     wp, ccm, bound = b.whiteness_p, b.cross_correlation_max, b.cross_correlation_bound
+    bounds = b.cross_correlation_bounds
     keys = [k for k in OUTPUTS if k in wp or k in ccm]
     ins = sorted({i for k in keys for i in ccm.get(k, {})})
     head = "<th class='l'>residual of</th><th>Ljung–Box p (white if ≥ 0.01)</th>" + "".join(
@@ -215,7 +235,7 @@ def _stats_table(diag: Diagnosis) -> str:
             v = ccm.get(k, {}).get(i)
             flag = (
                 " style='color:#b00;font-weight:600'"
-                if (v is not None and bound is not None and v > bound)
+                if (v is not None and bounds.get(k, {}).get(i) is not None and v > bounds[k][i])
                 else ""
             )
             cells += f"<td{flag}>{_num(v, 3)}</td>"
@@ -224,8 +244,11 @@ def _stats_table(diag: Diagnosis) -> str:
         body += f"<tr><td class='l'>{OUTPUT_TEXT.get(k, k)}</td><td{pflag}>{_num(p, 3)}</td>{cells}</tr>"
     return (
         f"<table><tr>{head}</tr>{body}</table><p class='muted'>Seed model with the nominal constants, on the "
-        f"validation data. 99 % bound on |r| for white residuals: ±{_num(bound, 3)}; values in red exceed "
-        "their bound.</p>"
+        f"validation data. Max |r| over all lags tested; values in red exceed the bound that allows for the "
+        "colour of input and residual and for the number of lags tested (99 % family-wise; "
+        + ", ".join(f"{OUTPUT_TEXT.get(k, k)}/{_esc(i)} {_num(v, 3)}"
+                    for k, d in bounds.items() for i, v in d.items())
+        + f"; a white residual at one lag: ±{_num(bound, 3)}).</p>"
     )
 
 
@@ -241,7 +264,7 @@ def _candidate_table(diag: Diagnosis) -> str:
     body = ""
     for r, c in enumerate(cands, 1):
         params = "<br>".join(_param_text(c, k, v) for k, v in c.params.items()) or "–"
-        cls = " class='win'" if c.effect == diag.cause else ""
+        cls = " class='win'" if c.effect in diag.causes else ""
         body += (
             f"<tr{cls}><td>{r}</td><td class='l'>{_esc(c.effect)}</td><td class='l'>{params}</td>"
             f"<td>{_num(c.criterion, 6)}</td><td>{_num(c.delta_criterion, 4)}</td>"

@@ -31,6 +31,7 @@ LINE_TEXT = {"y_fit": "fit", "y_model": "model", "y_reference": "reference"}  # 
 CAUSE_TEXT = {
     "none": "the constant-coefficient model explains the data up to measurement noise",
     "parameter_mismatch": "one or more of the six constants is off; the model's form is right",
+    "unexplained": "structure is left in the residuals that no candidate, alone or together, explains",
 }
 
 
@@ -68,6 +69,9 @@ def ccf_title(o: str, input_name: str) -> str:
 
 def lag_label(unit: str) -> str:
     return f"lag ({unit})"
+
+
+CCF_BOUND_TEXT = "bound for coloured series, all lags (99 %)"
 
 
 def bound_label(bound: float) -> str:
@@ -113,7 +117,8 @@ def _span(s: Signature) -> float:
 
 
 # kind -> (title, xlabel, ylabel (or a function of the signature), note from the signature)
-SIGNATURE_LABELS: dict[str, tuple[str, str, str | Callable[[Signature], str], Callable[[Signature], str]]] = {
+Label = str | Callable[[Signature], str]
+SIGNATURE_LABELS: dict[str, tuple[str, Label, Label, Callable[[Signature], str]]] = {
     "stiffness_per_window": (
         "Tire stiffness c1 per window against tire temperature", "tire temperature (°C)", "c1 (N/m)",
         lambda s: f"c1 estimated in {int(s.facts.get('windows', len(s.x)))} windows of the whole record "
@@ -154,7 +159,28 @@ SIGNATURE_LABELS: dict[str, tuple[str, str, str | Callable[[Signature], str], Ca
     "residual_vs_strut_velocity": (
         "Residual against strut velocity", "strut relative velocity v1 − v2 (m/s)",
         lambda s: f"mean {_residual_of(s)} residual (m)",
-        lambda s: "A step of the residual where the strut velocity changes sign points at dry friction",
+        lambda s: "A residual whose slope differs between the two signs of the strut velocity points at "
+        "rebound and compression damping that differ" if s.effect == "damper_asymmetry" else
+        "A step of the residual where the strut velocity changes sign points at dry friction",
+    ),
+    "residual_vs_strut_travel": (
+        "Residual against strut travel", "predicted strut travel x1 − x2 (mm)",
+        lambda s: f"mean {_residual_of(s)} residual (m)",
+        lambda s: "A residual that bends away beyond some travel (on one side or both) points at a stop "
+        "that stiffens the suspension there",
+    ),
+    "residual_vs_input": (
+        "Residual against a measured input",
+        lambda s: f"{s.facts.get('input', 'input')} ({s.facts.get('x_unit', '')})",
+        lambda s: f"mean {_residual_of(s)} residual (m)",
+        lambda s: "A residual proportional to an input points at that input entering with another gain "
+        f"(or sign) than assumed: {s.facts.get('input', 'the input')}",
+    ),
+    "residual_vs_prediction": (
+        "Residual against the predicted output", lambda s: f"predicted {_residual_of(s)} (m)",
+        lambda s: f"mean {_residual_of(s)} residual (m)",
+        lambda s: "A residual proportional to the prediction points at a sensor whose scale differs from "
+        "the assumed one",
     ),
 }
 COMBINATION = "combination"  # several effects simulated together: labelled as its first part
@@ -174,7 +200,8 @@ def signature_text(s: Signature) -> SignatureText:
     if kind not in SIGNATURE_LABELS:
         return SignatureText(f"{s.effect}: signature", "", "", "")
     title, xlabel, ylabel, note = SIGNATURE_LABELS[kind]
-    return SignatureText(prefix + title, xlabel, ylabel(s) if callable(ylabel) else ylabel, note(s))
+    return SignatureText(prefix + title, xlabel(s) if callable(xlabel) else xlabel,
+                         ylabel(s) if callable(ylabel) else ylabel, note(s))
 
 
 def labelled_signature(s: Signature) -> dict[str, Any]:
@@ -326,6 +353,12 @@ def _ccf_plot(plt: Any, ra: Any, lag_scale: float, lag_unit: str) -> Any:
             la = (la[: len(a)] if len(la) >= len(a) else np.arange(len(a)) - len(a) // 2) * lag_scale
             ax.vlines(la, 0, a, color=CCF_COLOR, lw=1.0)
             ax.axhspan(-ra.bound, ra.bound, color="#999", alpha=0.25)
+            cb = ra.ccf_bounds.get(k, {}).get(i)
+            if cb is not None and np.isfinite(cb):
+                ax.axhline(cb, color="#333", lw=0.9, ls="--", label=CCF_BOUND_TEXT)
+                ax.axhline(-cb, color="#333", lw=0.9, ls="--")
+                if r == 0 and c == 0:
+                    ax.legend(fontsize=7)
             ax.axhline(0, color="#666", lw=0.6)
             ax.set_title(ccf_title(k, i), fontsize=9)
             ax.set_xlabel(lag_label(lag_unit), fontsize=8)

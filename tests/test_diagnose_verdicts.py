@@ -1,0 +1,201 @@
+"""Honest verdicts (issue 13): the colour-aware correlation test, the plausibility prior, the choice
+between ``none``, ``parameter_mismatch``, ``unexplained`` and named effects, and what is left.
+
+The end-to-end cases build their out-of-library data by hand from the generator's clean record
+(coloured sensor noise added; the road height dropped from the data), so they do not depend on the
+generator knowing those cases.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from tire_start_ros.analysis import stats
+from tire_start_ros.analysis.diagnosis import choose, diagnose, fit
+from tire_start_ros.analysis.diagnosis import result as R
+from tire_start_ros.config.params_file import load_model_params
+from tire_start_ros.model.params import MODEL_PARAMETER_NAMES
+from tire_start_ros.testing import synth
+
+NORMAL = load_model_params("normal")
+
+
+def _lowpassed(rng: np.random.Generator, n: int) -> np.ndarray:
+    return signal.lfilter(*signal.butter(2, 0.05), rng.standard_normal(n))
+
+
+def _ar1(rng: np.random.Generator, n: int, pole: float = 0.95) -> np.ndarray:
+    return signal.lfilter([1.0], [1.0, -pole], rng.standard_normal(n))
+
+
+# --- the correlation test ------------------------------------------------------------------------
+def test_colour_aware_bound_holds_its_level_where_the_white_bound_fails():
+    """Coloured noise against a low-passed input: the white 99 % bound 'finds' structure almost
+    always, the colour-aware family-wise bound at most rarely."""
+    rng = np.random.default_rng(0)
+    n, ml = 4000, 40
+    tests = (2 * ml + 1) * 2
+    coloured = white = 0
+    for _ in range(100):
+        u, e = _lowpassed(rng, n), _ar1(rng, n)
+        r = float(np.max(np.abs(stats.ccf(u, e, ml))))
+        coloured += r > stats.ccf_bound(u, e, tests)
+        white += r > stats.correlation_bound(n)
+    assert coloured <= 3
+    assert white >= 50
+
+
+def test_colour_aware_bound_still_sees_an_input_in_the_residual():
+    rng = np.random.default_rng(1)
+    n, ml = 4000, 40
+    u = _lowpassed(rng, n)
+    e = 0.3 * np.roll(u, 5) / np.std(u) + _ar1(rng, n) / 3.0
+    r = float(np.max(np.abs(stats.ccf(u, e, ml))))
+    assert r > 1.5 * stats.ccf_bound(u, e, (2 * ml + 1) * 2)
+
+
+def test_white_series_bound_is_the_bonferroni_normal_quantile():
+    rng = np.random.default_rng(2)
+    n = 20000
+    b = stats.ccf_bound(rng.standard_normal(n), rng.standard_normal(n), tests=100, alpha=0.01)
+    from scipy.stats import norm
+
+    assert b == pytest.approx(norm.isf(0.01 / 200) / math.sqrt(n), rel=0.1)
+
+
+# --- the choice, on hand-made numbers --------------------------------------------------------------
+def _structure(excess: float) -> R.Structure:
+    return R.Structure({"x1": 0.5}, {"x1": {"force": 0.1 * excess}}, {"x1": {"force": 0.1}})
+
+
+def _recal(delta: float, ratio: float, fit_pct: float = 99.0) -> R.Recalibration:
+    moved = {n: R.MovedConstant(1.0, 1.0, 0.0, 1.0, 0.0) for n in MODEL_PARAMETER_NAMES}
+    moved["body_mass"] = R.MovedConstant(400.0, 480.0, 20.0, 1.0, 18.0)
+    return R.Recalibration(NORMAL, {"x1": fit_pct}, moved, {"x1": 0.0}, -1000.0, delta, ratio)
+
+
+def _candidate(effect: str, delta: float, z: float) -> R.Candidate:
+    c = R.Candidate(effect, "", {"p": 1.0}, {"p": ""}, {"p": 1.0 / max(z, 1e-9)}, NORMAL, -1000.0 + delta,
+                    delta, 0.5, {"x1": 99.0}, 0.1, R.Signature.failed(effect, "test"), departure_z=z)
+    return c
+
+
+@pytest.mark.parametrize(
+    ("recal_delta", "baseline_excess", "recal_excess", "baseline_fit", "recal_fit", "want"),
+    [
+        (0.0, 0.5, 0.5, 99.0, 99.0, "none"),  # nothing helps, nothing left
+        (-500.0, 3.0, 0.5, 90.0, 99.0, "parameter_mismatch"),  # the refit removes the structure
+        (-500.0, 3.0, 2.0, 90.0, 95.0, "unexplained"),  # the refit helps but structure is left
+        (0.0, 3.0, 3.0, 90.0, 90.0, "unexplained"),  # nothing helps, structure left
+        (0.0, 0.5, 0.5, 10.0, 10.0, "unexplained"),  # no input correlation, but far too large for noise
+    ],
+)
+def test_verdict_without_a_kept_effect(recal_delta, baseline_excess, recal_excess, baseline_fit, recal_fit,
+                                       want):
+    cands = [_candidate("sensor_delay", 5.0, 0.3)]
+    choose.rank(cands)
+    cause, detail = choose.choose(cands, [], _recal(recal_delta, 0.5 if recal_delta else 1.0, recal_fit),
+                                  _structure(baseline_excess), _structure(recal_excess), {"x1": baseline_fit})
+    assert cause == want
+    if want == "unexplained":
+        assert isinstance(detail, R.UnexplainedCause) and detail.reason
+        assert ("too large to be noise" in detail.reason) == (baseline_fit < choose.NOISE_FIT_FLOOR)
+
+
+def test_an_effect_whose_size_is_not_determined_is_never_eligible():
+    """Significant by the criterion, but its parameter is within 2 σ of neutral (the issue's
+    ``tire_warmup`` scale of 8.0 ± 1238): ranked behind, not significant-and-determined."""
+    vague = _candidate("tire_warmup", -300.0, 8.0 / 1238.0)
+    clear = _candidate("sensor_delay", -50.0, 40.0)
+    cands = [vague, clear]
+    choose.rank(cands)
+    assert vague.significant and not vague.determined
+    assert cands[0] is clear
+
+
+def test_remaining_says_structure_is_left_against_the_reference():
+    ref = R.Reference({"x1": 92.0}, "state-space, order 4", 4, 0.1)
+    left = choose.remaining(_structure(0.5), {"x1": 85.0}, ref)
+    assert left.verdict.startswith("structure remains") and left.below_reference["x1"] == pytest.approx(7.0)
+    clean = choose.remaining(_structure(0.5), {"x1": 91.5}, ref)
+    assert clean.verdict.startswith("no structure left")
+
+
+# --- the prior -------------------------------------------------------------------------------------
+def test_prior_penalty_is_zero_at_nominal_and_weighted_by_the_recalibration():
+    syn = synth.generate("none", 0.0, 4, 20.0, 100.0, NORMAL)
+    prob = fit.Problem(NORMAL, syn.data, ["x1", "x2"])
+    assert prob.prior_penalty(np.zeros(8)) == 0.0
+    assert prob.prior_penalty(np.r_[math.log(1.5), np.zeros(7)]) == pytest.approx(1.0)
+    _, recal = fit.recalibrate(prob)
+    assert prob.prior_weight > 0.0
+    # the prior's rows are part of the residual the least squares sees
+    assert len(prob.residual(recal, recal.x)) == 2 * syn.data.n + 6
+
+
+# --- end to end, out of the library ----------------------------------------------------------------
+@pytest.fixture(scope="module")
+def clean_record():
+    return synth.generate("none", 0.0, 5, 40.0, 200.0, NORMAL).data
+
+
+def test_coloured_sensor_noise_alone_is_none(clean_record):
+    """Ljung–Box rejects whiteness (p = 0), but the residual does not correlate with the inputs."""
+    rng = np.random.default_rng(7)
+    d = clean_record
+
+    def noisy(x):
+        e = _ar1(rng, len(x), 0.97)
+        return x + 0.05 * np.std(x) * e / np.std(e)
+
+    diag = diagnose(replace(d, x1=noisy(d.x1), x2=noisy(d.x2)), NORMAL)
+    assert min(diag.baseline.whiteness_p.values()) < 1e-6
+    assert diag.cause == "none", diag.detail.to_json()
+    assert diag.causes == []
+    assert not diag.remaining.structure.left
+
+
+def test_an_unmeasured_road_is_unexplained_not_none(clean_record):
+    """The car rolls over a road the data do not hold: the residual is as large as the signal."""
+    d = clean_record
+    diag = diagnose(replace(d, road_height=np.zeros(d.n)), NORMAL)
+    assert diag.cause == "unexplained", (diag.cause, diag.detail.to_json())
+    assert "too large to be noise" in diag.detail.reason
+    assert diag.remaining.verdict.startswith("structure remains")
+    doc = diag.to_json()
+    assert doc["unexplained"]["verdict"] == diag.remaining.verdict and doc["causes"] == []
+
+
+# --- edges and pairs, blind, through diagnose() ------------------------------------------------------
+EDGES = ["sensor_delay_-30ms", "input_gain_actuator_sign", "damper_asymmetry_ratio_3"]
+
+
+@pytest.mark.parametrize("case", EDGES)
+def test_an_effect_at_the_edge_of_its_range_is_named_and_fitted_like_the_truth(case):
+    """The generator's edge cases (synth.EDGE_CASES: physical values, not strengths), 40 s records:
+    the right cause, and the extended model within 1 point of the true model's fit."""
+    effect, values = synth.EDGE_CASES[case]
+    syn = synth.generate(effect, 1.0, 11, 40.0, 200.0, NORMAL, effect_params=values)
+    diag = diagnose(syn.data, NORMAL)
+    assert diag.cause == effect, (case, diag.cause, diag.detail.to_json())
+    for o in ("x1", "x2"):
+        # the true model's fit on the validation part: only the white sensor noise is left
+        y = diag.predictions.of(o, "measured")
+        true_fit = 100.0 * (1.0 - syn.truth["noise_sd"][o] * math.sqrt(len(y)) / np.linalg.norm(y - y.mean()))
+        assert diag.extended.fit_percent[o] >= true_fit - 1.0, (case, o, diag.extended.fit_percent, true_fit)
+
+
+def test_two_hidden_effects_are_both_named():
+    """A sensor delay and dry friction at once (synth: effects=[...]): forward selection keeps both."""
+    syn = synth.generate(effects=[("sensor_delay", 1.0), ("damper_friction", 1.5)], seed=12, duration=40.0,
+                         rate=200.0, params=NORMAL)
+    diag = diagnose(syn.data, NORMAL)
+    assert set(diag.causes) == {"sensor_delay", "damper_friction"}, (diag.causes, diag.cause)
+    assert diag.cause == diag.causes[0] and diag.extended.effect == "+".join(diag.causes)
+    assert [k.effect for k in diag.detail.causes] == diag.causes
+    assert all(k.departure_z > choose.DETERMINED_Z for k in diag.detail.causes)

@@ -1,0 +1,90 @@
+"""Step 4a of the diagnosis: forward selection of several causes at once.
+
+The best candidate that is significant and determined against the recalibration is kept. Every
+other candidate that alone was significant is then fitted *on top of* the kept ones (all jointly,
+:func:`fit.fit_addition`) and scored against the model with the kept ones only; the best that is
+significant and whose own size is determined joins them. This repeats until none passes or
+``choose.MAX_CAUSES`` are kept. Effects that alone did not beat the recalibration are not tried on
+top (they would rarely pass, and each trial costs a joint fit).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from tire_start_ros.analysis.diagnosis import choose, fit, score
+from tire_start_ros.analysis.diagnosis.result import Candidate, Kept, Recalibration
+from tire_start_ros.analysis.effects import Combination, Effect
+
+
+def forward(
+    prob: fit.Problem,
+    val: score.Validation,
+    candidates: list[Candidate],
+    fitted: dict[str, tuple[Effect, fit.Model, np.ndarray]],
+    recal: Recalibration,
+    notes: list[str],
+    progress: Callable[[float], None],
+) -> tuple[list[Kept], fit.Model | None, np.ndarray | None]:
+    """(the kept effects, the model with all of them, its validation outputs); ([], None, None)
+    when no candidate passes. ``candidates`` must be ranked (:func:`choose.rank`)."""
+    eligible = [c for c in candidates if c.significant and c.determined and c.effect in fitted]
+    if not eligible:
+        return [], None, None
+    first = eligible[0]
+    _, model, y = fitted[first.effect]
+    crit, power = first.criterion, val.power(val.residuals(y))
+    deltas = {first.effect: first.delta_criterion}
+    pool = [c.effect for c in candidates if c.significant and c.effect != first.effect and c.effect in fitted]
+    while pool and len(deltas) < choose.MAX_CAUSES:
+        best = None
+        for k, eff_id in enumerate(pool):
+            progress(k / len(pool))
+            eff, single, _ = fitted[eff_id]
+            try:
+                m = fit.fit_addition(prob, model, single, eff)
+                y_m, e_m = val.simulate(m)
+            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+                notes.append(f"{eff_id} on top of {model.name} skipped: {exc}")
+                continue
+            c_m = val.criterion(e_m, m.k, m.x)
+            delta, ratio = c_m - crit, val.power(e_m) / max(power, 1e-300)
+            z = _parts(prob, m)[-1].departure_z
+            passes = choose.significant(delta, ratio) and choose.determined(z)
+            if passes and (best is None or delta < best[0]):
+                best = (delta, eff_id, m, y_m, c_m, val.power(e_m))
+        if best is None:
+            break
+        delta, eff_id, model, y, crit, power = best
+        deltas[eff_id] = delta
+        pool.remove(eff_id)
+    progress(1.0)
+    kept = _parts(prob, model)
+    for k in kept:
+        k.delta_criterion = deltas[k.effect]
+    return kept, model, y
+
+
+def _parts(prob: fit.Problem, m: fit.Model) -> list[Kept]:
+    """Each effect of m with its parameters and 1σ from m's (joint) fit."""
+    theta, unc = fit.effect_estimates(prob, m)
+    effects = m.effect.effects if isinstance(m.effect, Combination) else (m.effect,)
+    out, j = [], 0
+    for e in effects:
+        ps = e.parameters(prob.fit)
+        th = np.asarray(theta[j : j + len(ps)], float)
+        prefix = f"{e.id}." if len(effects) > 1 else ""
+        u = {q.name: unc.get(prefix + q.name, float("nan")) for q in ps}
+        out.append(Kept(
+            effect=e.id,
+            params={q.name: float(v) for q, v in zip(ps, th, strict=True)},
+            uncertainty=u,
+            units={q.name: q.unit for q in ps},
+            describe=score.describe(e, prob.fit, th),
+            departure_z=score.departure_z(e, prob.fit, th, u),
+            delta_criterion=float("nan"),
+        ))
+        j += len(ps)
+    return out

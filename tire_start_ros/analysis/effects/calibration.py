@@ -1,0 +1,166 @@
+"""Effects of the measurement chain: ``input_gain`` (an input's gain and sign), ``sensor_gain``
+(an output's scale). Both are linear terms, so they run on the simulator's fast path.
+
+A sign convention or a calibration error is not physics of the car, but without these
+candidates the diagnosis explains it with constants far from physical (issue 13: the rig's
+actuator force entered with the opposite sign, and a recalibration moved three constants by −67 %
+to mimic an 8 % sensor gain).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tire_start_ros.analysis.dataset import Dataset
+from tire_start_ros.analysis.effects import signatures as sg
+from tire_start_ros.analysis.effects.base import Effect, Param
+from tire_start_ros.model.terms import ROAD, STRUT, WHEEL, ExtraInput, OutputScale, Terms
+
+INPUTS = (("force", WHEEL), ("road_height", ROAD), ("actuator_force", STRUT))
+OUTPUTS = (("x1", 0), ("x2", 1))
+# Gains from −3 to 3: a sign convention (−1), calibration errors of tens of %, a lever ratio or a
+# wrong gain setting of 2–3 (assumption). A unit error of 1000 (mm for m) is out of range on
+# purpose: the data's scale is then wrong as a whole, which a gain of one channel cannot explain.
+GAIN_BOUNDS = (-3.0, 3.0)
+
+
+def _present_inputs(data: Dataset) -> list[tuple[str, int]]:
+    u = data.inputs
+    return [(name, ch) for name, ch in INPUTS if np.any(u[:, ch] != 0.0)]
+
+
+def _present_outputs(data: Dataset) -> list[tuple[str, int]]:
+    outs = data.outputs
+    return [(name, col) for name, col in OUTPUTS if name in outs]
+
+
+def _gain(name: str) -> Param:
+    return Param(f"{name}_gain", "", *GAIN_BOUNDS, magnitude=True)
+
+
+def _gain_starts(n: int) -> list[np.ndarray]:
+    """All at 1, then each gain in turn at −1 (a sign error), 0.7 and 1.4, the others at 1."""
+    out = [np.ones(n)]
+    for j in range(n):
+        for g in (-1.0, 0.7, 1.4):
+            th = np.ones(n)
+            th[j] = g
+            out.append(th)
+    return out
+
+
+def _largest(names: list[str], theta: np.ndarray) -> int:
+    return int(np.argmax(np.abs(np.asarray(theta, float) - 1.0))) if names else 0
+
+
+class InputGainEffect(Effect):
+    """``input_gain``: a measured input enters with another gain or sign than assumed.
+
+    u_j → g_j·u_j for every input present in the data (all-zero inputs have no parameter), as an
+    extra input (g_j − 1)·u_j on its channel. Parameters g_j (dimensionless, −3 .. 3, 1: as
+    assumed, −1: the sign convention reversed). Where the wheel force is the only input, its gain
+    trades with the masses and stiffnesses (all of them scaled by 1/g give the same outputs): the
+    constants' plausibility decides then; a road height or two inputs make it identifiable.
+    """
+
+    id = "input_gain"
+    summary = "a measured input enters with another gain or sign than assumed"
+
+    def unavailable(self, data):
+        return None if _present_inputs(data) else "input_gain skipped: no input is present"
+
+    def parameters(self, data):
+        return tuple(_gain(name) for name, _ in _present_inputs(data))
+
+    def neutral(self, data):
+        return np.ones(len(self.parameters(data)))
+
+    def prepare(self, data, params):
+        return {"inputs": _present_inputs(data)}
+
+    def starts(self, ctx, data):
+        return _gain_starts(len(ctx["inputs"]) if ctx else len(self.parameters(data)))
+
+    def terms(self, params, data, theta, ctx=None):
+        present = ctx["inputs"] if ctx is not None and "inputs" in ctx else _present_inputs(data)
+        u = data.inputs
+        extra = tuple(ExtraInput(ch, (float(g) - 1.0) * u[:, ch])
+                      for (_, ch), g in zip(present, theta, strict=True) if float(g) != 1.0)
+        return Terms(inputs=extra)
+
+    def describe(self, data, theta):
+        names = [name for name, _ in _present_inputs(data)]
+        if len(names) != len(theta):
+            return {"gains": [round(float(g), 4) for g in theta]}
+        j = _largest(names, theta)
+        return {"input": names[j], "gain": round(float(theta[j]), 4),
+                "gains": {n: round(float(g), 4) for n, g in zip(names, theta, strict=True)}}
+
+    def signature(self, data, residual, prediction, params=None, theta=None):
+        e, output = sg.first_residual(residual)
+        present = _present_inputs(data)
+        if not present:
+            return {}
+        fitted = theta is not None and len(theta) == len(present)
+        j = _largest([n for n, _ in present], theta) if fitted else 0
+        name, ch = present[j]
+        x, y = sg.binned(data.inputs[:, ch], e, 12, "mean")
+        return {
+            "kind": "residual_vs_input", "x": x, "y": y,
+            "x_quantity": name, "x_unit": "m" if name == "road_height" else "N",
+            "y_quantity": f"mean {output} residual", "y_unit": "m", "output": output, "input": name,
+        }
+
+
+class SensorGainEffect(Effect):
+    """``sensor_gain``: a measured output is scaled against the truth, y = g·x (+ offset).
+
+    One gain per measured output (dimensionless, −3 .. 3: a calibration error of a few %, a lever
+    ratio, a sensor mounted the other way round at −1). The offsets are not parameters of this
+    effect: the diagnosis fits one offset per measured output as a nuisance parameter for every
+    model, so here it fits the gains only. Where every output is scaled alike and the wheel force
+    is the only input, the gains trade with the constants (as ``input_gain``'s).
+    """
+
+    id = "sensor_gain"
+    summary = "a measured output is scaled (and offset) against the truth"
+
+    def unavailable(self, data):
+        return None if _present_outputs(data) else "sensor_gain skipped: no output is measured"
+
+    def parameters(self, data):
+        return tuple(_gain(name) for name, _ in _present_outputs(data))
+
+    def neutral(self, data):
+        return np.ones(len(self.parameters(data)))
+
+    def prepare(self, data, params):
+        return {"outputs": _present_outputs(data)}
+
+    def starts(self, ctx, data):
+        n = len(ctx["outputs"]) if ctx else len(self.parameters(data))
+        out = _gain_starts(n)
+        return out + [np.full(n, g) for g in (0.9, 1.1)] if n > 1 else out
+
+    def terms(self, params, data, theta, ctx=None):
+        present = ctx["outputs"] if ctx is not None and "outputs" in ctx else _present_outputs(data)
+        scales = tuple(OutputScale(col, float(g)) for (_, col), g in zip(present, theta, strict=True))
+        return Terms(outputs=scales)
+
+    def describe(self, data, theta):
+        names = [name for name, _ in _present_outputs(data)]
+        if len(names) != len(theta):
+            return {"gains": [round(float(g), 4) for g in theta]}
+        j = _largest(names, theta)
+        return {"output": names[j], "gain": round(float(theta[j]), 4),
+                "gains": {n: round(float(g), 4) for n, g in zip(names, theta, strict=True)}}
+
+    def signature(self, data, residual, prediction, params=None, theta=None):
+        e, output = sg.first_residual(residual)
+        col = 0 if output == "x1" else 1
+        x, y = sg.binned(np.asarray(prediction, float)[:, col], e, 12, "mean")
+        return {
+            "kind": "residual_vs_prediction", "x": x, "y": y,
+            "x_quantity": f"predicted {output}", "x_unit": "m",
+            "y_quantity": f"mean {output} residual", "y_unit": "m", "output": output,
+        }

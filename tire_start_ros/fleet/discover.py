@@ -1,0 +1,153 @@
+"""Which bags a fleet run covers, and what identifies each: its content hash.
+
+BAGS arguments (``tire-start fleet diagnose BAGS...``) are rosbag2 directories (a ``metadata.yaml``
+or ``.mcap`` files inside), bare ``.mcap`` files, folders searched recursively for those, or glob
+patterns (``'runs/**/*.mcap'``, expanded here so a quoted pattern works the same as the shell's).
+The content hash is the sha256 of the bag's files (name and bytes, in name order), so a bag that is
+moved or renamed is still the same bag, and a changed byte is a new one.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from tire_start_ros.bags.topics import TOPIC_TYPES
+
+READ_BLOCK = 1 << 20
+
+
+@dataclass(frozen=True)
+class BagPath:
+    """One bag found: its path (a directory or an ``.mcap`` file) and its size in bytes."""
+
+    path: Path
+    size_bytes: int
+    mtime_ns: int
+
+
+def is_bag_dir(path: Path) -> bool:
+    """A rosbag2 directory: ``metadata.yaml`` inside, or (a recorder killed before writing it) only
+    ``NAME_<n>.mcap`` files named after the directory. Other loose ``.mcap`` files are bags each."""
+    if not path.is_dir():
+        return False
+    if (path / "metadata.yaml").is_file():
+        return True
+    mcaps = [p.name for p in path.glob("*.mcap")]
+    return bool(mcaps) and all(n.startswith(path.name + "_") for n in mcaps)
+
+
+def bag_files(path: Path) -> list[Path]:
+    """The files that make up a bag (a directory's regular files, or the one file), in name order."""
+    if path.is_dir():
+        return sorted(p for p in path.iterdir() if p.is_file())
+    return [path]
+
+
+def _search(folder: Path) -> Iterable[Path]:
+    """Bags under ``folder``: a bag directory is taken whole (its .mcap files are not bags of their
+    own); elsewhere every ``.mcap`` file is a bag."""
+    for root, dirs, files in os.walk(folder):
+        here = Path(root)
+        if is_bag_dir(here):
+            dirs.clear()
+            yield here
+            continue
+        dirs.sort()
+        for name in sorted(files):
+            if name.endswith(".mcap"):
+                yield here / name
+
+
+def find_bags(args: Sequence[str | os.PathLike[str]]) -> tuple[list[BagPath], list[str]]:
+    """The bags the arguments name, each once (sorted by path), and one message per argument that
+    names nothing (a missing path, a glob without matches, a file that is not ``.mcap``)."""
+    found: dict[Path, None] = {}
+    problems: list[str] = []
+    for arg in args:
+        text = os.fspath(arg)
+        if glob.has_magic(text):
+            matches = [Path(m) for m in sorted(glob.glob(text, recursive=True))]
+            if not matches:
+                problems.append(f"{text}: no file matches this pattern")
+        else:
+            matches = [Path(text)]
+        for p in matches:
+            if is_bag_dir(p):
+                found[p.resolve()] = None
+            elif p.is_dir():
+                inside = list(_search(p))
+                if not inside and not glob.has_magic(text):
+                    problems.append(f"{p}: a folder with no bag in it")
+                found.update((b.resolve(), None) for b in inside)
+            elif p.is_file():
+                if p.suffix == ".mcap":
+                    found[p.resolve()] = None
+                elif not glob.has_magic(text):
+                    problems.append(f"{p}: neither a bag directory nor an .mcap file")
+            elif not glob.has_magic(text):
+                problems.append(f"{p}: no such file or directory")
+    bags = []
+    for p in sorted(found):
+        files = bag_files(p)
+        stats = [f.stat() for f in files]
+        bags.append(BagPath(p, sum(s.st_size for s in stats), max((s.st_mtime_ns for s in stats), default=0)))
+    return bags, problems
+
+
+def content_hash(path: Path) -> str:
+    """sha256 over the bag's files: for each, its name relative to the bag and its bytes."""
+    h = hashlib.sha256()
+    for f in bag_files(path):
+        h.update(f.name.encode() + b"\0")
+        with open(f, "rb") as fh:
+            while block := fh.read(READ_BLOCK):
+                h.update(block)
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+# The contract's topic names (§2), longest first, to find the namespace a bag's topics live under.
+_KNOWN = sorted(TOPIC_TYPES, key=len, reverse=True)
+CORNERS = ("front_left", "front_right", "rear_left", "rear_right")
+
+
+def topic_namespace(topics: Iterable[str]) -> str | None:
+    """``/front_left/measured/x1`` → ``front_left``: the prefix before the contract's topic names.
+
+    The prefix of the measured or input topics (most common one); None when they are at the root."""
+    counts: dict[str, int] = {}
+    for t in topics:
+        name = t.strip("/")
+        for key in _KNOWN:
+            if name == key:
+                counts[""] = counts.get("", 0) + 1
+                break
+            if name.endswith("/" + key):
+                ns = name[: -len(key) - 1]
+                counts[ns] = counts.get(ns, 0) + 1
+                break
+    if not counts:
+        return None
+    best = max(sorted(counts), key=lambda k: counts[k])
+    return best or None
+
+
+def vehicle_of(metadata: dict | None, namespace: str | None) -> str | None:
+    """The vehicle a bag comes from: rosbag2 ``custom_data`` (``vehicle``, ``vehicle_id`` or ``car``,
+    as ``ros2 bag record --custom-data vehicle=...`` writes it), else the first part of the
+    namespace unless that is a wheel corner (``front_left``...: a corner, not a car)."""
+    custom = (metadata or {}).get("custom_data") or {}
+    if isinstance(custom, dict):
+        for key in ("vehicle", "vehicle_id", "car"):
+            if custom.get(key) not in (None, ""):
+                return str(custom[key])
+    if namespace:
+        first = namespace.split("/")[0]
+        if first not in CORNERS:
+            return first
+    return None

@@ -1,0 +1,178 @@
+"""The Dask side of a fleet run: a cluster, the bags submitted, results as they finish.
+
+By default an embedded ``LocalCluster`` with worker *processes* (``--workers N``, one thread each:
+the diagnosis is pure Python and numpy on small matrices, so threads would share one GIL), so it
+works on one machine with nothing to start; ``--address tcp://HOST:8786`` runs the same job on an
+existing Dask cluster (dask-jobqueue, dask-kubernetes, Coiled ...). Each bag is one task holding
+only its path and the parameter values; the worker reads the bag from the path itself (on a real
+cluster: a shared file system or object store mount). A task is retried once when it raises
+(``retries=1``); a worker that dies loses only the task it held, which the scheduler gives to
+another worker (the local cluster allows one such death per bag: ``allowed-failures`` 1; a second
+one is a ``KilledWorker`` error row).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
+from typing import Any
+
+# A worker takes one bag at a time (no bags queued on it: a dying worker takes no other bag with it),
+# and a bag whose worker died is given to another worker once.
+#
+# Two of Dask's defaults cost a CPU-bound diagnosis 20-25 % of its wall time on a worker (measured:
+# one 10 s 200 Hz bag, the same ``diagnose_bag`` in a plain loop and on a 1-worker cluster; README,
+# "Throughput"), so the local cluster turns them off:
+# - the nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``; setting it also switches off
+#   glibc's dynamic mmap threshold, so every numpy array above 128 kB is a fresh mmap and munmap:
+#   360 000 minor page faults and 0.5 s of system time per bag, 8 % (60 faults in the plain loop).
+#   None unsets it (Dask sets it so freed memory goes back to the OS quickly for its memory
+#   monitor; a worker here holds one bag, and the peak is the same either way).
+# - the worker's statistical profiler samples the running thread's stack every 10 ms; the samples
+#   take the GIL from the fit each time: 1.2 s of 8.4 s per bag the fit waited. The dashboard's
+#   "Profile" page stays empty; everything else on the dashboard works.
+LOCAL_CONFIG = {
+    "distributed.scheduler.allowed-failures": 1,
+    "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+}
+
+
+def local_cluster(workers: int, **kwargs: Any) -> Any:
+    """The embedded cluster: ``workers`` processes with one thread each, dashboard on a free port."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(LOCAL_CONFIG):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=kwargs.pop("dashboard_address", ":0"), **kwargs)
+
+
+def dashboard_note(cluster: Any) -> str:
+    """The dashboard link, or why there is none (the dashboard needs bokeh)."""
+    try:
+        import bokeh  # noqa: F401
+    except ImportError:
+        return "Dask dashboard: not served (pip install 'bokeh>=3.1' for it)"
+    return f"Dask dashboard: {cluster.dashboard_link}"
+
+
+@dataclass
+class Task:
+    """One bag's job: a label for messages, the function and its arguments."""
+
+    label: str
+    fn: Callable[..., dict[str, Any]]
+    args: tuple[Any, ...]
+
+
+@dataclass
+class Outcome:
+    """A finished task: its index in the submitted list, the job's dict or the exception."""
+
+    index: int
+    result: dict[str, Any] | None
+    exception: BaseException | None
+
+
+class Engine(AbstractContextManager):
+    """A client on a local or remote cluster; :meth:`run` yields outcomes as tasks finish."""
+
+    def __init__(self, workers: int | None = None, address: str | None = None,
+                 log: Callable[[str], None] | None = None) -> None:
+        self.workers = workers
+        self.address = address
+        self.log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+        self.cluster: Any = None
+        self.client: Any = None
+
+    def __enter__(self) -> Engine:
+        from distributed import Client
+
+        if self.address:
+            self.client = Client(self.address)
+            n = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+            self.log(f"Dask cluster at {self.address}: {n} worker(s); dashboard {self.client.dashboard_link}")
+        else:
+            n = self.workers or 2
+            self.cluster = local_cluster(n)
+            self.client = Client(self.cluster)
+            self.log(f"Dask local cluster: {n} worker process(es), 1 thread each; "
+                     + dashboard_note(self.cluster))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def run(self, tasks: Sequence[Task]) -> Iterator[Outcome]:
+        """Submit every task (retried once when it raises) and yield each as it finishes."""
+        from distributed import as_completed
+
+        token = uuid.uuid4().hex[:8]
+        futures = {}
+        for i, t in enumerate(tasks):
+            f = self.client.submit(t.fn, *t.args, key=f"fleet-{t.label}-{i}-{token}", retries=1, pure=False)
+            futures[f.key] = (i, f)
+        for future in as_completed([f for _, f in futures.values()]):
+            i = futures.pop(future.key)[0]
+            if future.status == "finished":
+                yield Outcome(i, future.result(), None)
+            elif future.status == "error":
+                yield Outcome(i, None, future.exception())
+            else:  # cancelled: the cluster went away under it
+                yield Outcome(i, None, RuntimeError(f"task {future.status} (the cluster lost it)"))
+            future.release()
+
+
+class ProgressLine:
+    """Bags done, failed, skipped, rate and time left on stderr: a rich bar on a terminal, else a
+    plain line at most once a second (and at the end), for logs and CI."""
+
+    def __init__(self, command: str, total: int, skipped: int) -> None:
+        self.command, self.total, self.skipped = command, total, skipped
+        self.done = self.failed = 0
+        self.t0 = time.monotonic()
+        self._last = 0.0
+        self.bar: Any = None
+        if sys.stderr.isatty() and total:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn(f"fleet {command}"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[info]}"), TimeRemainingColumn(),
+                                console=Console(stderr=True))
+            self.bar.start()
+            self.task = self.bar.add_task(command, total=total, info=self._info())
+
+    def _info(self) -> str:
+        elapsed = max(time.monotonic() - self.t0, 1e-9)
+        rate = self.done / elapsed
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        eta = f"{left:.0f} s" if left == left else "?"
+        return (f"{self.failed} failed, {self.skipped} skipped, {rate * 60:.1f} bags/min, "
+                f"ETA {eta}")
+
+    def update(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += int(failed)
+        if self.bar is not None:
+            self.bar.update(self.task, completed=self.done, info=self._info())
+            return
+        now = time.monotonic()
+        if now - self._last >= 1.0 or self.done == self.total:
+            self._last = now
+            print(f"fleet {self.command}: {self.done}/{self.total} done, {self._info()}",
+                  file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None
