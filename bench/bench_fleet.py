@@ -97,6 +97,26 @@ def run_serial(bags: list[Path]) -> dict[str, Any]:
     return _timed(lambda: run_worker("bench.bench_fleet", payload, timeout=7200.0, env_extra=ONE_THREAD))
 
 
+def run_two_loops(bags: list[Path]) -> dict[str, Any]:
+    """The bound for 2 workers without any engine: two serial loops side by side, each a fresh
+    process with every other bag (a static split, so the one with more work finishes last)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    halves = [{"bags": [str(b) for b in bags[k::2]], "params": PARAMS} for k in (0, 1)]
+
+    def go() -> dict[str, Any]:
+        with ThreadPoolExecutor(2) as pool:
+            outs = list(pool.map(lambda h: run_worker("bench.bench_fleet", h, timeout=7200.0,
+                                                      env_extra=ONE_THREAD), halves))
+        bad = [o["error"] for o in outs if "error" in o]
+        if bad:
+            return {"error": "; ".join(bad)}
+        return {"causes": {**outs[0]["causes"], **outs[1]["causes"]},
+                "inside": outs[0]["inside"] + outs[1]["inside"]}
+
+    return _timed(go)
+
+
 def run_fleet(folder: Path, workers: int, out: Path) -> dict[str, Any]:
     """``tire-start fleet diagnose FOLDER --workers N`` in a fresh process; its causes from the store."""
     env = dict(os.environ)
@@ -143,6 +163,7 @@ def run(quick: bool = False, n_bags: int | None = None, bag_seconds: float | Non
         for w in (1, 2):
             name = f"fleet diagnose, {w} worker{'s' if w > 1 else ''}"
             runs[name] = run_fleet(tmp / "bags", w, tmp / f"out_{w}")
+        runs["two serial loops side by side (no engine)"] = run_two_loops(bags)
         errors = [f"{k}: {r['out']['error']}" for k, r in runs.items() if "error" in r["out"]]
         serial = runs["serial loop"]
         base_rate = _rate(n, serial["wall"])
@@ -170,7 +191,14 @@ def run(quick: bool = False, n_bags: int | None = None, bag_seconds: float | Non
                  "does not depend on the load: 2 × serial CPU / fleet CPU bounds what 2 workers reach on "
                  "an idle 2-core machine.",
                  "One run each, in this order; the machine is shared by several engineers, so the load "
-                 "average is given beside each figure."]
+                 "average is given beside each figure.",
+                 "The last row is no engine at all: two plain processes with half the bags each, what 2 "
+                 "workers could reach on this machine at the same load; 2 workers are compared with it "
+                 "to separate the engine's cost from the machine's."]
+        two = runs["two serial loops side by side (no engine)"]
+        if two["wall"] > 0 and not errors:
+            vs_two = two["wall"] / runs["fleet diagnose, 2 workers"]["wall"]
+            notes.append(f"2 workers reach {vs_two:.2f}× the bags per minute of the two plain loops.")
         notes += errors
         return {
             "title": "Fleet: serial loop vs Dask distributed",

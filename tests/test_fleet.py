@@ -2,12 +2,13 @@
 
 One fleet of 20 bags (16 generated records: several vehicles and namespaces, a hidden effect each
 or clean; one corrupt, one empty, one without measured topics, one too short), generated once for
-the module, short (5 s at 100 Hz: the diagnosis costs about 3 s of CPU a bag whatever its length,
-the optimiser's iterations dominate) so the module stays cheap. The fleet is diagnosed once on a
-2-worker local cluster of worker processes, during which one worker is SIGKILLed while it fits a
-bag; and once on 1 worker through a subprocess of the real entry point, SIGKILLed half-way and then
-resumed. The two stores must hold identical rows. The replay part records outputs with the replay
-code path and changes a parameter; it runs on the same 2-worker cluster (``--address``).
+the module, short (5 s at 100 Hz, about 3 s of CPU a bag; 8 s cost 4 s: the optimiser's fixed
+iterations dominate, and 4 s missed two causes of 16) so the module stays cheap. The fleet is
+diagnosed once on a 2-worker local cluster of worker processes, during which one worker is
+SIGKILLed while it fits a bag; and once on 1 worker through a subprocess of the real entry point,
+SIGKILLed half-way and then resumed. The two stores must hold identical rows. The replay part
+records outputs with the replay code path and changes a parameter; it runs on the same 2-worker
+cluster (``--address``).
 """
 
 from __future__ import annotations
@@ -243,6 +244,27 @@ def test_a_killed_worker_loses_only_its_bag_which_is_retried(fleet, two_workers)
     assert len(started) == N_BAGS and all(n >= 1 for n in started.values()), started
     assert len(_by_path(two_workers["out"])) == N_RECORDS
     assert not [e for e in _table(two_workers["out"], "errors") if e["transient"]]
+
+
+def _worker_settings() -> dict[str, Any]:
+    import dask
+
+    return {"MALLOC_TRIM_THRESHOLD_": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+            "profile": dask.config.get("distributed.worker.profile.enabled")}
+
+
+def test_local_cluster_workers_run_without_dasks_costly_defaults(cluster, two_workers):
+    """The two settings that cost a fit 27 % on a worker (README, Throughput) are off in the
+    worker processes themselves, the one the nanny restarted after the kill included; BLAS stays
+    on one thread as in the serial loop."""
+    from distributed import Client
+
+    with Client(cluster) as client:
+        seen = client.run(_worker_settings)
+        assert two_workers["victim_pid"] not in client.run(os.getpid).values()
+    assert seen and all(v == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1", "profile": False}
+                        for v in seen.values()), seen
 
 
 def test_fleet_summary_counts_them(fleet, two_workers, capsys):

@@ -13,6 +13,7 @@ one is a ``KilledWorker`` error row).
 
 from __future__ import annotations
 
+import copy
 import sys
 import time
 import uuid
@@ -24,7 +25,7 @@ from typing import Any
 # A worker takes one bag at a time (no bags queued on it: a dying worker takes no other bag with it),
 # and a bag whose worker died is given to another worker once.
 #
-# Two of Dask's defaults cost a CPU-bound diagnosis 20-25 % of its wall time on a worker (measured:
+# Two of Dask's defaults cost a CPU-bound diagnosis 27 % of its wall time on a worker (measured:
 # one 10 s 200 Hz bag, the same ``diagnose_bag`` in a plain loop and on a 1-worker cluster; README,
 # "Throughput"), so the local cluster turns them off:
 # - the nanny starts workers with ``MALLOC_TRIM_THRESHOLD_=65536``; setting it also switches off
@@ -35,11 +36,18 @@ from typing import Any
 # - the worker's statistical profiler samples the running thread's stack every 10 ms; the samples
 #   take the GIL from the fit each time: 1.2 s of 8.4 s per bag the fit waited. The dashboard's
 #   "Profile" page stays empty; everything else on the dashboard works.
+# The idle event loops (scheduler, nannies, workers) wake every 20 ms (the blocked-loop watchdog
+# "tick"), 100 ms (memory monitor) and 500 ms (system monitor): 1.45 s of CPU per 20 s of two idle
+# workers, 0.45 s at the intervals below. The memory monitor then enforces a worker's memory limit
+# within 1 s instead of 0.1 s (a bag's memory grows over seconds).
 LOCAL_CONFIG = {
     "distributed.scheduler.allowed-failures": 1,
     "distributed.scheduler.worker-saturation": 1.0,
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
 }
 
 
@@ -49,8 +57,13 @@ def local_cluster(workers: int, **kwargs: Any) -> Any:
     from distributed import LocalCluster
 
     with dask.config.set(LOCAL_CONFIG):
+        # Given to each nanny as its own deep copy: a nanny keeps a shallow merge of the global
+        # config, whose nested dicts dask.config.set restores on leaving this block, so a worker the
+        # nanny restarts after a death would otherwise get Dask's defaults back (test_fleet checks).
+        worker_config = copy.deepcopy(dask.config.config)
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            dashboard_address=kwargs.pop("dashboard_address", ":0"), **kwargs)
+                            dashboard_address=kwargs.pop("dashboard_address", ":0"), config=worker_config,
+                            **kwargs)
 
 
 def dashboard_note(cluster: Any) -> str:
