@@ -122,7 +122,7 @@ def _diagnose(
         try:
             m = fit.fit_candidate(prob, eff, recal_model, nom_off)
             y_c, e_c = val.simulate(m)
-        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
             notes.append(f"{eff.id} skipped: {exc}")
             continue
         fitted[eff.id] = (eff, m, y_c)

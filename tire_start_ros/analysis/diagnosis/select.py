@@ -46,7 +46,7 @@ def forward(
             try:
                 m = fit.fit_addition(prob, model, single, eff)
                 y_m, e_m = val.simulate(m)
-            except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
                 notes.append(f"{eff_id} on top of {model.name} skipped: {exc}")
                 continue
             c_m = val.criterion(e_m, m.k, m.x)
