@@ -111,3 +111,12 @@ def test_the_fuzz_can_fail(tmp_path):
     path = _write(tmp_path, _document({"tire_stiffness": -1.0}))
     with pytest.raises(ParameterError, match="tire_stiffness"):
         load_params_file(path)
+
+
+@pytest.mark.parametrize("params", [
+    {"normal_tire_pressure": 1e-300, "normal_tire_stiffness": 5e-324},
+    {"adverse_tire_damping": 5e-324, "adverse_tire_pressure": 5e-324},
+])
+def test_subnormal_presets_are_refused_by_name(tmp_path, params):
+    """The two cases Hypothesis found in CI (a ZeroDivisionError and a math domain error before)."""
+    assert _load_and_build(_write(tmp_path, _document(params))) is None

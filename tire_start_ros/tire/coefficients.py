@@ -93,7 +93,14 @@ class CoefficientLaw:
                 f"{name}: the adverse preset {adverse_value:g} is below its pneumatic part "
                 f"{gain * adverse_pressure:g}; lower the pressure share"
             )
-        alpha = -math.log(rubber_adverse / rubber_normal) / (adverse_temperature - normal_temperature)
+        ratio = rubber_adverse / rubber_normal if rubber_normal > 0.0 else math.nan
+        alpha = (-math.log(ratio) / (adverse_temperature - normal_temperature)
+                 if math.isfinite(ratio) and ratio > 0.0 else math.nan)
+        if not math.isfinite(alpha):  # e.g. presets of 1e-320: the ratio under- or overflows
+            raise ParameterError(
+                f"{name}: the presets' rubber parts {rubber_normal:g} (normal) and {rubber_adverse:g} "
+                "(adverse) give no temperature law (their ratio is not a finite positive number)"
+            )
         return cls(gain, rubber_normal, alpha, normal_temperature)
 
 
