@@ -36,9 +36,11 @@ demo: $(STAMP)
 	$(VENV)/bin/tire-start diagnose bags/measured_demo --params normal --report demo_out/diagnose \
 	    --predictions demo_out/diagnose/predictions.csv
 
+# Both cores: one pytest-xdist worker each, with its own DDS domain; the modules whose fixtures must
+# be built once (tests/conftest.py, ONE_WORKER_MODULES) stay on one worker (--dist loadgroup).
 test: $(STAMP)
 	$(VENV)/bin/ruff check tire_start_ros tests bench
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow" -n 2 --dist loadgroup
 
 test-sweep: $(STAMP)
 	$(PY) -m pytest -q -m slow

@@ -35,11 +35,13 @@ from typing import Any
 
 from bench.common import REPO_ROOT, check, run_worker, worker_main
 
-N_BAGS, SECONDS, RATE = 40, 30.0, 200.0
-QUICK_BAGS, QUICK_SECONDS = 6, 10.0
+# 40 bags (the issue's count) of 10 s: the ratios are per bag and do not need long bags (a 30 s bag
+# costs about 2.5x a 10 s one), and the whole bench then takes ~10 minutes of a quiet machine.
+N_BAGS, SECONDS, RATE = 40, 10.0, 200.0
+QUICK_BAGS, QUICK_SECONDS = 6, 5.0
 PARAMS = "normal"
-# A mix of what a fleet holds: mostly clean bags and cold starts, a few other effects (strength 1.5,
-# so a 30 s bag shows them), the car taking turns among three vehicles by folder.
+# A mix of what a fleet holds: mostly clean bags and cold starts, a few other effects (strength 1.5),
+# the car taking turns among three vehicles by folder.
 EFFECTS = ("none", "tire_warmup", "none", "speed_damping", "tire_warmup", "parameter_mismatch",
            "flat_spot", "sensor_delay")
 VEHICLES = ("car_a", "car_b", "car_c")
@@ -146,6 +148,57 @@ def run_fleet(folder: Path, workers: int, out: Path) -> dict[str, Any]:
     return res
 
 
+MEMORY_SECONDS, MEMORY_RATE = 600.0, 1000.0
+
+
+def measure_worker_memory(folder: Path) -> dict[str, Any]:
+    """RSS of one worker process (psutil, every 0.1 s) while it diagnoses a 10-minute 1 kHz bag.
+
+    A 1-worker local cluster as ``fleet diagnose`` starts it (``fleet.engine.local_cluster``), one
+    task of ``diagnose_bag``: the worker idle before the bag, its peak during it, and what it keeps
+    after it (freed memory the allocator has not given back to the OS; with the nanny's
+    ``MALLOC_TRIM_THRESHOLD_`` unset, see ``LOCAL_CONFIG``).
+    """
+    import threading
+
+    import psutil
+    from distributed import Client
+
+    from tire_start_ros.config.params_file import load_params_file
+    from tire_start_ros.fleet.engine import local_cluster
+    from tire_start_ros.fleet.jobs import diagnose_bag
+    from tire_start_ros.testing import synth
+    from tire_start_ros.testing.input_bags import write_bag
+
+    data = synth.generate(effect="tire_warmup", seed=7, duration=MEMORY_SECONDS, rate=MEMORY_RATE,
+                          tpms=True).data
+    bag = write_bag(data, folder / "ten_minutes")
+    size = sum(f.stat().st_size for f in bag.iterdir())
+    values = load_params_file(PARAMS)
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        proc = psutil.Process(next(iter(client.run(os.getpid).values())))
+        time.sleep(2.0)
+        idle = proc.memory_info().rss
+        peak, done = idle, threading.Event()
+
+        def sample() -> None:
+            nonlocal peak
+            while not done.is_set():
+                peak = max(peak, proc.memory_info().rss)
+                time.sleep(0.1)
+
+        sampler = threading.Thread(target=sample, daemon=True)
+        sampler.start()
+        result = client.submit(diagnose_bag, str(bag), values, PARAMS, pure=False).result()
+        done.set()
+        sampler.join()
+        time.sleep(2.0)
+        after = proc.memory_info().rss
+    cause = result["document"]["cause"] if result["status"] == "ok" else f"error: {result.get('error')}"
+    return {"idle": idle, "peak": peak, "after": after, "bag_bytes": size, "seconds": result["seconds"],
+            "cause": cause, "load": os.getloadavg()[0]}
+
+
 def _rate(n: int, wall: float) -> float:
     return 60.0 * n / wall if wall > 0 else float("nan")
 
@@ -164,6 +217,7 @@ def run(quick: bool = False, n_bags: int | None = None, bag_seconds: float | Non
             name = f"fleet diagnose, {w} worker{'s' if w > 1 else ''}"
             runs[name] = run_fleet(tmp / "bags", w, tmp / f"out_{w}")
         runs["two serial loops side by side (no engine)"] = run_two_loops(bags)
+        memory = None if quick else measure_worker_memory(tmp)
         errors = [f"{k}: {r['out']['error']}" for k, r in runs.items() if "error" in r["out"]]
         serial = runs["serial loop"]
         base_rate = _rate(n, serial["wall"])
@@ -200,15 +254,26 @@ def run(quick: bool = False, n_bags: int | None = None, bag_seconds: float | Non
             vs_two = two["wall"] / runs["fleet diagnose, 2 workers"]["wall"]
             notes.append(f"2 workers reach {vs_two:.2f}× the bags per minute of the two plain loops.")
         notes += errors
+        tables = [{"caption": "throughput",
+                   "header": ["run", "wall", "CPU", "CPU per bag", "in the job per bag", "bags/min",
+                              "vs serial", "same causes as serial", "load (1 min)"],
+                   "rows": rows}]
+        if memory is not None:
+            mb = 1e6
+            tables.append({
+                "caption": f"memory of one worker, a {MEMORY_SECONDS / 60:.0f}-minute {MEMORY_RATE:.0f} Hz "
+                           f"bag ({memory['bag_bytes'] / mb:.0f} MB, hidden tire warm-up)",
+                "header": ["worker idle", "peak during the bag", "after the bag", "diagnosis",
+                           "cause named", "load (1 min)"],
+                "rows": [[f"{memory['idle'] / mb:.0f} MB", f"{memory['peak'] / mb:.0f} MB",
+                          f"{memory['after'] / mb:.0f} MB", f"{memory['seconds']:.0f} s", memory["cause"],
+                          f"{memory['load']:.1f}"]]})
         return {
             "title": "Fleet: serial loop vs Dask distributed",
             "description": "`fleet diagnose` on an embedded LocalCluster against the serial loop over the "
             "same per-bag function (`fleet.jobs.diagnose_bag`), each a fresh process timed from outside. "
             "Ratio: bags per minute over the serial loop's.",
-            "tables": [{"caption": "throughput",
-                        "header": ["run", "wall", "CPU", "CPU per bag", "in the job per bag", "bags/min",
-                                   "vs serial", "same causes as serial", "load (1 min)"],
-                        "rows": rows}],
+            "tables": tables,
             "checks": [
                 check(f"2 workers ≥ {GOAL_TWO_WORKERS}× the serial loop", f"{r2:.2f}×",
                       None if errors else r2 >= GOAL_TWO_WORKERS),

@@ -1,21 +1,27 @@
-"""suspension_node under load: drops, input-to-x1 latency, CPU share, highest sustained rate.
+"""suspension_node under load, side by side with a plain rclpy relay (bench/relay_node.py).
 
-    python -m bench.bench_node [--quick]     # this section only, printed as JSON
-    python -m bench.run --only node          # as a section of bench/RESULTS.md
+    python -m bench.bench_node [--quick]          # this section, printed as JSON
+    python -m bench.bench_node corners [SECONDS] [ROUNDS]   # four corners: nodes vs relays
+    python -m bench.bench_node ceiling [SECONDS]  # one node vs one relay, rate sweep
+    python -m bench.bench_node tail [RUNS] [SECONDS]        # consecutive 1 kHz runs of one node
+    python -m bench.run --only node               # as a section of bench/RESULTS.md
 
-Three processes beside the node: the node itself (started through the `ros2 run` lookup,
-get_package_prefix then lib/tire_start_ros/suspension_node, with the adverse preset, default QoS
-and ``record`` on), a driver publishing wheel/force at a fixed rate, and a listener on
-suspension/x1 and suspension/tire_wrench. Times are CLOCK_REALTIME in both processes.
+Every run starts a fresh graph: the nodes under test (suspension_node through the `ros2 run`
+lookup, or the relay), a driver process publishing ``<ns>/wheel/force`` for every namespace at a
+fixed rate, and a listener process on ``<ns>/suspension/tire_wrench`` (and ``suspension/x1`` in
+the single-node runs). The node and the relay run alternately, round by round, so both meet the
+same machine; their ratios are per round. Times are CLOCK_REALTIME in all processes.
 
-- drops: samples sent minus samples the node received (its own bag's /wheel/force count, written
-  by the node) and minus samples it published (the bag's /suspension/x1 count); the listener's
-  own losses are reported apart.
-- latency: the k-th x1 the listener receives is matched with the k-th tire_wrench (published right
-  after it, carrying the sample stamp), hence with the send time of that stamp.
-- CPU: utime + stime of the node's process (/proc/<pid>/stat) over the streaming window, as a
-  share of one core.
-- stamps: ``grid`` (t0 + n/rate, a sensor's own clock) or ``wall`` (time of publishing, jittery).
+- one node: the adverse preset, default QoS, ``record`` on; four corners: the launch file's graph
+  (``tire_start_ros.node.vehicle.corner_nodes`` with msg_config/vehicle.yaml and a record_dir),
+  each corner at the rate. The relay: ``rclpy.spin``, republish each sample once.
+- drops: samples sent minus samples the node received (its own bag's /wheel/force count) or the
+  relay received (its own count).
+- latency: receive time of the sample's tire_wrench at the listener (it carries the sample stamp)
+  minus the driver's send time of that stamp; the node publishes it after x1 and x2, so it is the
+  later of the two. ``x1``: the k-th x1 matched with the k-th tire_wrench (single node only).
+- CPU: utime + stime of each tested process over the streaming window, as a share of one core;
+  for the node also per thread (executor, recorder, DDS threads).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ import json
 import os
 import signal
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -34,25 +41,32 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 GOAL_P99_MS = 2.0
 GOAL_CPU = 0.50
-RATES = (1000.0, 1500.0, 2000.0, 5000.0, 10000.0)
+RATES = (1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0, 8000.0, 10000.0)
+CORNERS = ("front_left", "front_right", "rear_left", "rear_right")
 LOOKUP = ("import os\nfrom ament_index_python.packages import get_package_prefix\n"
           "print(os.path.join(get_package_prefix('tire_start_ros'), 'lib', 'tire_start_ros'))\n")
+# geometry_msgs/WrenchStamped, frame_id "": encapsulation, stamp, frame length 1, "\0", pad, 6 doubles
+_WRENCH_CDR = struct.Struct("<4siII1s3x6d")
+_ENCAPS = b"\x00\x01\x00\x00"
+_STAMP = struct.Struct("<iI")
 
 
 # ----------------------------------------------------------------------------- child processes
 
-def _driver(rate: float, duration: float, stamps: str, out: str, ready: str) -> None:
+def _driver(rate: float, duration: float, stamps: str, namespaces: list[str], out: str, ready: str) -> None:
+    """Publish wheel/force in every namespace at ``rate``; send times to ``out``."""
     import rclpy
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import qos_profile_sensor_data
 
     rclpy.init()
     node = rclpy.create_node(f"bench_driver_{os.getpid()}")
-    pub = node.create_publisher(WrenchStamped, "wheel/force", qos_profile_sensor_data)
-    deadline = time.monotonic() + 30
-    while pub.get_subscription_count() == 0 or not os.path.exists(ready):
+    pubs = [node.create_publisher(WrenchStamped, f"{ns}/wheel/force", qos_profile_sensor_data)
+            for ns in namespaces]
+    deadline = time.monotonic() + 60
+    while any(p.get_subscription_count() == 0 for p in pubs) or not os.path.exists(ready):
         if time.monotonic() > deadline:
-            raise SystemExit("driver: the node or the listener did not come up")
+            raise SystemExit("driver: the nodes or the listener did not come up")
         time.sleep(0.01)
     time.sleep(0.5)  # let discovery settle both ways
     n_total = int(rate * duration)
@@ -60,21 +74,24 @@ def _driver(rate: float, duration: float, stamps: str, out: str, ready: str) -> 
     period_ns = int(round(1e9 / rate))
     t0_ns = time.time_ns()
     start = time.perf_counter()
-    send = [0] * n_total
+    send = [[0] * n_total for _ in pubs]
     stamp_of = [0] * n_total
-    msg = WrenchStamped()
+    pack = _WRENCH_CDR.pack
+    publishers = [p.publish for p in pubs]
     n = 0
     while n < n_total:
         due = start + n * period
         wait = due - time.perf_counter()
         if wait > 0:
-            time.sleep(wait)  # no busy-wait: the driver must not take a core from the node
+            time.sleep(wait)  # no busy-wait: the driver must not take a core from the nodes
         now = time.time_ns()
         s = t0_ns + n * period_ns if stamps == "grid" else now
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(s, 1_000_000_000)
-        msg.wrench.force.z = 1000.0 if (n // 500) % 2 else -1000.0  # a square wave
-        pub.publish(msg)
-        send[n] = now
+        sec, nsec = divmod(s, 1_000_000_000)
+        data = pack(_ENCAPS, sec, nsec, 1, b"\x00", 0.0, 0.0, 1000.0 if (n // 500) % 2 else -1000.0,
+                    0.0, 0.0, 0.0)  # a square wave, pre-serialised: the driver stays cheap
+        for i, publish in enumerate(publishers):
+            send[i][n] = time.time_ns()
+            publish(data)
         stamp_of[n] = s
         n += 1
     elapsed = time.perf_counter() - start
@@ -83,34 +100,46 @@ def _driver(rate: float, duration: float, stamps: str, out: str, ready: str) -> 
     rclpy.try_shutdown()
 
 
-def _listener(out: str, ready: str, stop: str) -> None:
+def _listener(out: str, ready: str, stop: str, namespaces: list[str], with_x1: bool) -> None:
+    """Receive tire_wrench (and x1) of every namespace; receive times and stamps to ``out``."""
     import rclpy
     from geometry_msgs.msg import WrenchStamped
+    from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64
 
     rclpy.init()
     node = rclpy.create_node(f"bench_listener_{os.getpid()}")
     qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-    x1_recv: list[int] = []
-    wrench_stamp: list[int] = []
-    sub_x1 = node.create_subscription(Float64, "suspension/x1", lambda m: x1_recv.append(time.time_ns()), qos)
-    node.create_subscription(
-        WrenchStamped, "suspension/tire_wrench",
-        lambda m: wrench_stamp.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), qos)
-    deadline = time.monotonic() + 30
-    while sub_x1.get_publisher_count() == 0:
+    got: dict[str, dict[str, list[int]]] = {}
+    subs = []
+    unpack = _STAMP.unpack_from
+    for ns in namespaces:
+        rec: dict[str, list[int]] = {"x1_recv_ns": [], "wrench_recv_ns": [], "wrench_stamp_ns": []}
+        got[ns] = rec
+
+        def on_wrench(data: bytes, r: dict = rec) -> None:  # raw CDR: the listener stays cheap
+            r["wrench_recv_ns"].append(time.time_ns())
+            sec, nsec = unpack(data, 4)
+            r["wrench_stamp_ns"].append(sec * 1_000_000_000 + nsec)
+
+        subs.append(node.create_subscription(WrenchStamped, f"{ns}/suspension/tire_wrench", on_wrench, qos,
+                                             raw=True))
+        if with_x1:
+            subs.append(node.create_subscription(
+                Float64, f"{ns}/suspension/x1", lambda data, r=rec: r["x1_recv_ns"].append(time.time_ns()),
+                qos, raw=True))
+    deadline = time.monotonic() + 60
+    while any(s.get_publisher_count() == 0 for s in subs):
         if time.monotonic() > deadline:
-            raise SystemExit("listener: no suspension/x1 publisher")
+            raise SystemExit("listener: the outputs have no publisher")
         rclpy.spin_once(node, timeout_sec=0.05)
     Path(ready).write_text("ready")
-    from tire_start_ros.node.suspension_node import make_executor
-
-    executor = make_executor("events")  # the cheapest receive path: the listener shares the CPU
+    executor = EventsExecutor()  # the cheapest receive path: the listener shares the CPU
     executor.add_node(node)
     while not os.path.exists(stop):
         executor.spin_once(timeout_sec=0.05)
-    Path(out).write_text(json.dumps({"x1_recv_ns": x1_recv, "wrench_stamp_ns": wrench_stamp}))
+    Path(out).write_text(json.dumps(got))
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -123,16 +152,50 @@ def _cpu_ticks(pid: int) -> int:
     return int(fields[11]) + int(fields[12])  # utime, stime (fields 14, 15)
 
 
-def _node_executable() -> Path:
-    env = {**os.environ, "AMENT_PREFIX_PATH": sys.prefix}
+def _thread_ticks(pid: int) -> dict[str, int]:
+    """utime + stime per thread name (threads of one name summed) of a process."""
+    ticks: dict[str, int] = {}
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return ticks
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                text = f.read()
+        except OSError:
+            continue
+        name = text[text.index("(") + 1:text.rindex(")")]
+        name = "main (executor)" if tid == str(pid) else name
+        fields = text.rsplit(")", 1)[1].split()
+        ticks[name] = ticks.get(name, 0) + int(fields[11]) + int(fields[12])
+    return ticks
+
+
+def _run_queue_wait_ns(pid: int) -> int:
+    """Time the process's main thread spent runnable but waiting for a CPU (schedstat), in ns."""
+    try:
+        with open(f"/proc/{pid}/task/{pid}/schedstat") as f:
+            return int(f.read().split()[1])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
+def _package_prefix() -> Path:
+    env = {**os.environ, "AMENT_PREFIX_PATH": os.environ.get("AMENT_PREFIX_PATH", sys.prefix)}
     out = subprocess.run([sys.executable, "-c", LOOKUP], env=env, capture_output=True, text=True, check=True)
-    return Path(out.stdout.strip()) / "suspension_node"
+    return Path(out.stdout.strip()).parents[1]
+
+
+def _node_executable() -> Path:
+    return _package_prefix() / "lib" / "tire_start_ros" / "suspension_node"
 
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     return env
 
 
@@ -143,174 +206,275 @@ def _percentile(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(round(q / 100 * (len(s) - 1))))]
 
 
-def measure(runs: list[tuple[float, float, str]], work: Path, params: tuple[str, ...] = (),
-            record: bool = True) -> list[dict]:
-    """One node (record on) for a series of (rate Hz, duration s, stamps) runs, one after another.
-
-    Without ``record`` the node's received count is taken from the listener (an upper bound on
-    drops, which then include the listener's own losses)."""
-    env = _env()
-    bag = work / "bag"
-    log = open(work / "node.log", "wb")  # noqa: SIM115 - closed below
-    args = [str(_node_executable()), "--ros-args", "--params-file", str(REPO / "msg_config/adverse.yaml"),
-            "-p", "max_input_gap:=5.0", *(["-p", f"record:={bag}"] if record else [])]
+def _commands(kind: str, namespaces: list[str], work: Path, record: bool,
+              params: tuple[str, ...]) -> list[tuple[list[str], dict[str, str]]]:
+    """(command line, extra environment) of each process under test."""
+    cmds = []
+    if kind == "relay":
+        for i, ns in enumerate(namespaces):
+            args = [sys.executable, "-m", "bench.relay_node", "--ros-args"]
+            if ns:
+                args += ["-r", f"__ns:={ns}"]
+            cmds.append((args, {"RELAY_COUNT_FILE": str(work / f"relay_count{i}")}))
+        return cmds
+    extra = ["-p", "max_input_gap:=5.0"]
     for p in params:
-        args += ["-p", p]
-    node = subprocess.Popen(args, env=env, cwd=work, stdout=log, stderr=subprocess.STDOUT)
-    results = []
-    try:
-        for i, (rate, duration, stamps) in enumerate(runs):
-            ready, stop = work / f"ready{i}", work / f"stop{i}"
-            lout, dout = work / f"listener{i}.json", work / f"driver{i}.json"
-            me = [sys.executable, "-m", "bench.bench_node"]
-            listener = subprocess.Popen([*me, "listener", str(lout), str(ready), str(stop)],
-                                        env=env, cwd=REPO)
-            driver = subprocess.Popen([*me, "driver", str(rate), str(duration), stamps, str(dout),
-                                       str(ready)], env=env, cwd=REPO)
-            # CPU window: from the driver's first sample (ready + 0.5 s) to its last
-            while not ready.exists() and driver.poll() is None:
-                time.sleep(0.01)
-            time.sleep(0.5)
-            ticks0, t0 = _cpu_ticks(node.pid), time.monotonic()
-            driver.wait(timeout=duration * 3 + 60)
-            ticks1, t1 = _cpu_ticks(node.pid), time.monotonic()
-            time.sleep(1.0)  # let the last outputs arrive
-            stop.write_text("stop")
-            listener.wait(timeout=60)
-            if driver.returncode or listener.returncode:
-                raise RuntimeError(f"driver/listener failed ({driver.returncode}, {listener.returncode})")
-            d = json.loads(dout.read_text())
-            lst = json.loads(lout.read_text())
-            send_of = dict(zip(d["stamp_ns"], d["send_ns"], strict=True))
-            lat = [(recv - send_of[s]) / 1e6 for recv, s in zip(lst["x1_recv_ns"], lst["wrench_stamp_ns"],
-                                                                 strict=False) if s in send_of]
-            cpu = (ticks1 - ticks0) / os.sysconf("SC_CLK_TCK") / max(t1 - t0, 1e-9)
-            results.append({"rate_hz": rate, "duration_s": duration, "stamps": stamps,
-                            "sent": len(d["send_ns"]), "achieved_rate_hz": len(d["send_ns"]) / d["elapsed_s"],
-                            "listener_x1": len(lst["x1_recv_ns"]), "latencies_ms": lat, "cpu": cpu,
-                            "listener_wrench": len(lst["wrench_stamp_ns"])})
-    finally:
-        if node.poll() is None:
-            node.send_signal(signal.SIGINT)
-        try:
-            code = node.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            node.kill()
-            node.wait()
-            code = "killed: no exit within 60 s of SIGINT"
-        log.close()
-    if not record:
-        for r in results:
-            r["node_received"] = r["listener_wrench"]
-            r["dropped"] = r["sent"] - r["node_received"]
-            r["node_exit_code"] = code
-        return results
+        extra += ["-p", p]
+    if namespaces == [""]:
+        args = [str(_node_executable()), "--ros-args", "--params-file", str(REPO / "msg_config/adverse.yaml"),
+                *(["-p", f"record:={work / 'bag0'}"] if record else []), *extra]
+        return [(args, {})]
+    from tire_start_ros.node.vehicle import corner_nodes
+
+    prefix = _package_prefix()
+    corners = [ns.strip("/") for ns in namespaces]
+    nodes = corner_nodes(REPO / "msg_config/vehicle.yaml", work / "bags" if record else "", False,
+                         ",".join(corners))
+    return [([*c.command(prefix), *extra], {}) for c in nodes]
+
+
+def _bag_counts(bag: Path) -> dict[str, int]:
     from tire_start_ros.bags.reader import BagReader
 
-    topics = BagReader(bag).topics()
-    # split the node's own counts per run by the stamps of the received /wheel/force messages
-    received = [0] * len(runs)
-    published = topics.get("/suspension/x1", ("", 0))[1]
-    reader = BagReader(bag)
-    sent_stamps = [set(json.loads((work / f"driver{r_i}.json").read_text())["stamp_ns"])
-                   for r_i in range(len(results))]
-    for m in reader.messages(["/wheel/force"]):
-        s = m.message.header.stamp.sec * 1_000_000_000 + m.message.header.stamp.nanosec
-        for r_i, stamps in enumerate(sent_stamps):
-            if s in stamps:
-                received[r_i] += 1
-                break
-    for r_i, r in enumerate(results):
-        r["node_received"] = received[r_i]
-        r["dropped"] = r["sent"] - received[r_i]
-        r["node_exit_code"] = code
-    results[-1]["bag_x1_total"] = published
-    results[-1]["bag_force_total"] = topics.get("/wheel/force", ("", 0))[1]
-    return results
+    return {t: n for t, (_, n) in BagReader(bag).topics().items()}
 
 
-def _summary(r: dict) -> dict:
-    lat = r["latencies_ms"]
-    return {**{k: v for k, v in r.items() if k != "latencies_ms"},
-            "p50_ms": _percentile(lat, 50), "p99_ms": _percentile(lat, 99),
+def measure(kind: str, rate: float, duration: float, work: Path, namespaces: list[str] | None = None,
+            stamps: str = "grid", record: bool = True, params: tuple[str, ...] = ()) -> dict[str, Any]:
+    """One fresh graph of ``kind`` ("node" or "relay") in ``namespaces`` fed at ``rate`` per
+    namespace for ``duration`` s; per-namespace drops and latencies, CPU per process."""
+    namespaces = namespaces or [""]
+    work.mkdir(parents=True, exist_ok=True)
+    env = _env()
+    with_x1 = kind == "node" and namespaces == [""]
+    procs, logs = [], []
+    for i, (args, extra) in enumerate(_commands(kind, namespaces, work, record, params)):
+        log = open(work / f"{kind}{i}.log", "wb")  # noqa: SIM115 - closed below
+        logs.append(log)
+        procs.append(subprocess.Popen(args, env={**env, **extra}, cwd=REPO if kind == "relay" else work,
+                                      stdout=log, stderr=subprocess.STDOUT))
+    ready, stop = work / "ready", work / "stop"
+    lout, dout = work / "listener.json", work / "driver.json"
+    me = [sys.executable, "-m", "bench.bench_node"]
+    ns_arg = ",".join(namespaces) if namespaces != [""] else "-"
+    codes: list[Any] = []
+    try:
+        listener = subprocess.Popen([*me, "listener", str(lout), str(ready), str(stop), ns_arg,
+                                     "x1" if with_x1 else "-"], env=env, cwd=REPO)
+        driver = subprocess.Popen([*me, "driver", str(rate), str(duration), stamps, ns_arg, str(dout),
+                                   str(ready)], env=env, cwd=REPO)
+        while not ready.exists() and driver.poll() is None:
+            time.sleep(0.01)
+        time.sleep(0.5)  # the driver's first sample: ready + 0.5 s
+        ticks0, threads0 = [_cpu_ticks(p.pid) for p in procs], _thread_ticks(procs[0].pid)
+        wait0, t0 = _run_queue_wait_ns(procs[0].pid), time.monotonic()
+        driver.wait(timeout=duration * 3 + 90)
+        ticks1, threads1 = [_cpu_ticks(p.pid) for p in procs], _thread_ticks(procs[0].pid)
+        wait1, t1 = _run_queue_wait_ns(procs[0].pid), time.monotonic()
+        time.sleep(1.0)  # let the last outputs arrive
+        stop.write_text("stop")
+        listener.wait(timeout=60)
+        if driver.returncode or listener.returncode:
+            raise RuntimeError(f"driver/listener failed ({driver.returncode}, {listener.returncode})")
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                codes.append(p.wait(timeout=60))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+                codes.append("killed")
+        for log in logs:
+            log.close()
+    d = json.loads(dout.read_text())
+    lst = json.loads(lout.read_text())
+    hz = os.sysconf("SC_CLK_TCK")
+    span = max(t1 - t0, 1e-9)
+    per_ns = []
+    for i, ns in enumerate(namespaces):
+        key = ns if ns else ""
+        rec = lst[key]
+        send_of = dict(zip(d["stamp_ns"], d["send_ns"][i], strict=True))
+        stamps_rx = rec["wrench_stamp_ns"]
+        lat = [(r - send_of[s]) / 1e6 for r, s in zip(rec["wrench_recv_ns"], stamps_rx, strict=True)
+               if s in send_of]
+        lat_x1 = [(r - send_of[s]) / 1e6 for r, s in zip(rec["x1_recv_ns"], stamps_rx, strict=False)
+                  if s in send_of]
+        if kind == "relay":
+            count_file = work / f"relay_count{i}"
+            received = int(count_file.read_text()) if count_file.exists() else len(rec["wrench_recv_ns"])
+        elif record:
+            bag = work / "bag0" if ns == "" else work / "bags" / ns.strip("/")
+            received = _bag_counts(bag).get(f"{ns}/wheel/force", 0)
+        else:
+            received = len(rec["wrench_recv_ns"])
+        per_ns.append({"ns": ns or "/", "sent": len(d["stamp_ns"]), "received": received,
+                       "dropped": len(d["stamp_ns"]) - received, "at_listener": len(rec["wrench_recv_ns"]),
+                       "latencies_ms": lat, "x1_latencies_ms": lat_x1,
+                       "cpu": (ticks1[i] - ticks0[i]) / hz / span})
+    threads = {name: (threads1.get(name, 0) - threads0.get(name, 0)) / hz / span for name in threads1}
+    return {"kind": kind, "rate_hz": rate, "duration_s": duration, "stamps": stamps, "record": record,
+            "achieved_rate_hz": len(d["stamp_ns"]) / d["elapsed_s"], "per_ns": per_ns, "exit_codes": codes,
+            "runq_wait_ms_per_s": (wait1 - wait0) / 1e6 / span,
+            "threads": {k: v for k, v in sorted(threads.items(), key=lambda kv: -kv[1]) if v > 0}}
+
+
+def summary(run: dict[str, Any]) -> dict[str, Any]:
+    """One run over all its namespaces: drops summed, latencies pooled, CPU per process (mean)."""
+    lat = [x for p in run["per_ns"] for x in p["latencies_ms"]]
+    lat_x1 = [x for p in run["per_ns"] for x in p["x1_latencies_ms"]]
+    cpus = [p["cpu"] for p in run["per_ns"]]
+    return {"kind": run["kind"], "rate_hz": run["rate_hz"], "n": len(run["per_ns"]),
+            "sent": sum(p["sent"] for p in run["per_ns"]),
+            "dropped": sum(p["dropped"] for p in run["per_ns"]),
+            "at_listener": sum(p["at_listener"] for p in run["per_ns"]),
+            "p50_ms": _percentile(lat, 50), "p99_ms": _percentile(lat, 99), "p999_ms": _percentile(lat, 99.9),
             "max_ms": max(lat, default=float("nan")),
-            "mean_ms": statistics.fmean(lat) if lat else float("nan")}
+            "x1_p50_ms": _percentile(lat_x1, 50), "x1_p99_ms": _percentile(lat_x1, 99),
+            "cpu_mean": statistics.fmean(cpus), "cpu_max": max(cpus), "threads": run["threads"],
+            "runq_wait_ms_per_s": run["runq_wait_ms_per_s"],
+            "exit_codes": run["exit_codes"]}
+
+
+def _row(s: dict[str, Any]) -> list[str]:
+    return [s["kind"], f"{s['rate_hz']:.0f}", str(s["n"]), str(s["sent"]), str(s["dropped"]),
+            f"{s['p50_ms']:.3f}", f"{s['p99_ms']:.3f}", f"{s['p999_ms']:.3f}", f"{s['max_ms']:.1f}",
+            f"{100 * s['cpu_mean']:.1f} %"]
+
+
+HEADER = ["process", "rate Hz (each)", "processes", "sent", "dropped", "p50 ms", "p99 ms", "p99.9 ms",
+          "max ms", "CPU per process"]
+
+
+def compare(rate: float, duration: float, rounds: int, work: Path, namespaces: list[str] | None = None,
+            **kw: Any) -> list[tuple[dict, dict]]:
+    """(relay, node) summaries, round by round, alternating which starts."""
+    pairs = []
+    for r in range(rounds):
+        order = ("relay", "node") if r % 2 == 0 else ("node", "relay")
+        got = {k: summary(measure(k, rate, duration, work / f"{k}_{rate:.0f}_{r}", namespaces, **kw))
+               for k in order}
+        pairs.append((got["relay"], got["node"]))
+        print(json.dumps({"round": r, "rate": rate, **{k: {x: v for x, v in s.items() if x != "threads"}
+                                                        for k, s in got.items()},
+                          "node_threads": got["node"]["threads"]}), file=sys.stderr)
+    return pairs
+
+
+def ceiling(summaries: list[dict], kind: str) -> float:
+    """Highest rate of a sweep with 0 drops and p99 <= the goal (rates below it all pass too)."""
+    best = 0.0
+    for s in sorted((s for s in summaries if s["kind"] == kind), key=lambda s: s["rate_hz"]):
+        if s["dropped"] == 0 and s["p99_ms"] <= GOAL_P99_MS:
+            best = s["rate_hz"]
+        else:
+            break
+    return best
 
 
 def run(quick: bool = False) -> dict[str, Any]:
+    corner_s, rounds = (5.0, 1) if quick else (30.0, 2)
+    sweep_s = 2.0 if quick else 5.0
     main_s = 5.0 if quick else 60.0
-    step_s = 2.0 if quick else 5.0
     with tempfile.TemporaryDirectory(prefix="bench_node_") as tmp:
         work = Path(tmp)
-        (work / "main").mkdir()
-        main = [_summary(r) for r in measure([(1000.0, main_s, "grid"), (1000.0, min(5.0, main_s), "wall")],
-                                             work / "main")]
-        (work / "norecord").mkdir()
-        norec = [_summary(r) for r in measure([(1000.0, 10.0 if not quick else 3.0, "grid")],
-                                              work / "norecord", record=False)]
-        for r in norec:
-            r["stamps"] += ", record off"
-        (work / "sweep").mkdir()
-        sweep = [_summary(r) for r in measure([(rate, step_s, "grid") for rate in RATES], work / "sweep")]
-    # sustained: nothing dropped and the node keeps up (median latency within the p99 goal)
-    best = max((s["rate_hz"] for s in sweep if s["dropped"] == 0 and s["p50_ms"] <= GOAL_P99_MS),
-               default=0.0)
-    m = main[0]
-    rows = [[f"{r['rate_hz']:.0f}", r["stamps"], f"{r['duration_s']:.0f}", r["sent"], r["node_received"],
-             r["dropped"], r["listener_x1"], f"{r['p50_ms']:.3f}", f"{r['p99_ms']:.3f}", f"{r['max_ms']:.1f}",
-             f"{100 * r['cpu']:.0f} %"] for r in main + norec + sweep]
-    header = ["rate Hz", "stamps", "s", "sent", "node got", "dropped", "x1 at listener", "p50 ms", "p99 ms",
-              "max ms", "node CPU"]
+        corners = compare(1000.0, corner_s, rounds, work / "corners", [f"/{c}" for c in CORNERS])
+        main = summary(measure("node", 1000.0, main_s, work / "main"))
+        wall = summary(measure("node", 1000.0, min(5.0, main_s), work / "wall", stamps="wall"))
+        sweep = []
+        for rate in RATES[:3] if quick else RATES:
+            for relay, node in compare(rate, sweep_s, 1, work / "sweep"):
+                sweep += [relay, node]
+    corner_rows = [_row(s) for pair in corners for s in pair]
+    ratios = [(n["cpu_mean"] / r["cpu_mean"], n["p50_ms"] / r["p50_ms"], n["p99_ms"] / r["p99_ms"])
+              for r, n in corners]
+    node_corner_ok = all(n["dropped"] == 0 and n["p50_ms"] <= r["p50_ms"] and n["p99_ms"] <= r["p99_ms"]
+                         and n["cpu_mean"] <= 0.5 * r["cpu_mean"] for r, n in corners)
+    node_best, relay_best = ceiling(sweep, "node"), ceiling(sweep, "relay")
+    threads = corners[-1][1]["threads"]
     return {
-        "title": "suspension_node: 1 kHz with recording, latency, CPU, highest rate",
-        "description": (
-            "The node runs in its own process (through the `ros2 run` lookup, adverse preset, default QoS: "
-            "sensor-data inputs, reliable depth-10 outputs, `record` on); a driver process publishes "
-            "wheel/force, a listener process receives suspension/x1 and suspension/tire_wrench. "
-            "`grid` stamps are t0 + n/rate (a sensor clock); `wall` stamps are the publishing time, "
-            "so every dt differs. Without recording, drops are counted at the listener. "
-            "Drops = sent − received by the node (its own bag). Latency = x1 receive "
-            "time − send time. CPU = utime+stime of the node process over the stream / wall time. The sweep "
-            f"steps the rate with {step_s:.0f} s runs on one node."),
-        "tables": [{"caption": "runs (first two: the main 1 kHz runs; third: the same without recording; "
-                    "then the rate sweep)", "header": header,
-                    "rows": rows}],
+        "title": "suspension_node: four corners and one node, side by side with a plain rclpy relay",
+        "description": __doc__.split("\n\n", 2)[2].replace("\n", " "),
+        "tables": [
+            {"caption": f"four corners at 1 kHz each, {corner_s:.0f} s, recording on (node) — round by round",
+             "header": HEADER, "rows": corner_rows},
+            {"caption": "one process, rate sweep (relay and node alternately, fresh graph each)",
+             "header": HEADER, "rows": [_row(s) for s in sweep]},
+            {"caption": "one node, 1 kHz, adverse preset, record on: tire_wrench and x1 latency",
+             "header": ["stamps", "s", "sent", "dropped", "p50 ms", "p99 ms", "p99.9 ms", "max ms",
+                        "x1 p50 ms", "x1 p99 ms", "CPU"],
+             "rows": [[st, f"{dur:.0f}", s["sent"], s["dropped"], f"{s['p50_ms']:.3f}", f"{s['p99_ms']:.3f}",
+                       f"{s['p999_ms']:.3f}", f"{s['max_ms']:.1f}", f"{s['x1_p50_ms']:.3f}",
+                       f"{s['x1_p99_ms']:.3f}", f"{100 * s['cpu_mean']:.1f} %"]
+                      for st, dur, s in (("grid", main_s, main), ("wall", min(5.0, main_s), wall))]},
+            {"caption": "where a corner node's CPU goes: per thread, last four-corner round (of a core)",
+             "header": ["thread", "CPU"], "rows": [[k, f"{100 * v:.1f} %"] for k, v in threads.items()]},
+        ],
         "checks": [
-            {"goal": f"1 kHz for {main_s:.0f} s, grid stamps: zero dropped samples",
-             "value": f"{m['dropped']} dropped of {m['sent']}", "passed": m["dropped"] == 0},
-            {"goal": f"input→x1 latency p99 ≤ {GOAL_P99_MS} ms", "value": f"p50 {m['p50_ms']:.3f} ms, "
-             f"p99 {m['p99_ms']:.3f} ms", "passed": m["p99_ms"] <= GOAL_P99_MS},
-            {"goal": f"node CPU ≤ {100 * GOAL_CPU:.0f} % of one core", "value": f"{100 * m['cpu']:.0f} %",
-             "passed": m["cpu"] <= GOAL_CPU},
+            {"goal": "four corners at 1 kHz: 0 drops, p50 and p99 ≤ the relay's, CPU ≤ half the relay's",
+             "value": "; ".join(f"CPU {c:.2f}×, p50 {a:.2f}×, p99 {b:.2f}× the relay's"
+                                for c, a, b in ratios),
+             "passed": node_corner_ok},
+            {"goal": "one node's ceiling (0 drops, p99 ≤ 2 ms) ≥ 5 kHz",
+             "value": f"node {node_best:.0f} Hz, relay {relay_best:.0f} Hz", "passed": node_best >= 5000},
+            {"goal": f"one node, 1 kHz for {main_s:.0f} s: zero dropped, p99 ≤ 2 ms, CPU ≤ 50 %",
+             "value": f"{main['dropped']} dropped, p99 {main['p99_ms']:.3f} ms, "
+                      f"CPU {100 * main['cpu_mean']:.0f} %",
+             "passed": (main["dropped"] == 0 and main["p99_ms"] <= GOAL_P99_MS
+                        and main["cpu_mean"] <= GOAL_CPU)},
             {"goal": "1 kHz with wall-clock stamps (jittery dt): zero dropped, p99 ≤ 2 ms",
-             "value": f"{main[1]['dropped']} dropped of {main[1]['sent']}, p99 {main[1]['p99_ms']:.1f} ms, "
-             f"CPU {100 * main[1]['cpu']:.0f} %",
-             "passed": main[1]["dropped"] == 0 and main[1]["p99_ms"] <= GOAL_P99_MS},
-            {"goal": "highest sustained rate: no drops and p50 latency ≤ 2 ms (grid stamps, record on)",
-             "value": f"{best:.0f} Hz", "passed": None},
-            {"goal": "for comparison, 1 kHz with record off: p99 ≤ 2 ms, CPU ≤ 50 %",
-             "value": f"p50 {norec[0]['p50_ms']:.3f} ms, p99 {norec[0]['p99_ms']:.3f} ms, "
-             f"CPU {100 * norec[0]['cpu']:.0f} %, {norec[0]['dropped']} dropped",
-             "passed": norec[0]["p99_ms"] <= GOAL_P99_MS and norec[0]["cpu"] <= GOAL_CPU},
+             "value": f"{wall['dropped']} dropped, p99 {wall['p99_ms']:.3f} ms",
+             "passed": wall["dropped"] == 0 and wall["p99_ms"] <= GOAL_P99_MS},
         ],
         "notes": [
-            "With wall-clock stamps every sample has a new dt, and the stepper's (Phi, Gamma) cache is keyed "
-            "by the exact dt, so each sample pays a matrix exponential: ≈70 µs per sample in process with "
-            "one BLAS thread, ≈0.75 ms with OpenBLAS's thread pool, which is why the node sets "
-            "OPENBLAS_NUM_THREADS=1 (grid stamps: ≈13 µs vs ≈27 µs per model step).",
-            "The machine is shared (2 cores; other test runs were active, see the load average), and the "
-            "driver and the listener run beside the node on the same 2 cores: latency tails are sensitive "
-            "to that.",
-            f"Node exit code after SIGINT: {m['node_exit_code']}; bag /wheel/force total "
-            f"{main[-1].get('bag_force_total')}, /suspension/x1 total {main[-1].get('bag_x1_total')}.",
+            "The machine is shared (2 cores); the driver and the listener run beside the tested processes. "
+            "Compare node and relay within a round; absolute figures move with the load.",
+            f"Exit codes after SIGINT: {corners[-1][1]['exit_codes']} (four corners), "
+            f"{main['exit_codes']} (one node).",
         ],
     }
 
 
+def tail(runs: int, seconds: float, work: Path) -> list[dict]:
+    """``runs`` consecutive 1 kHz runs of one node (fresh each), for the p99 / p99.9 table."""
+    out = []
+    for i in range(runs):
+        s = summary(measure("node", 1000.0, seconds, work / f"tail{i}"))
+        out.append(s)
+        print(json.dumps({k: v for k, v in s.items() if k != "threads"}), file=sys.stderr)
+    return out
+
+
+def _namespaces(arg: str) -> list[str]:
+    return [""] if arg == "-" else arg.split(",")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) > 1 and sys.argv[1] == "driver":
-        _driver(float(sys.argv[2]), float(sys.argv[3]), sys.argv[4], sys.argv[5], sys.argv[6])
-    elif len(sys.argv) > 1 and sys.argv[1] == "listener":
-        _listener(sys.argv[2], sys.argv[3], sys.argv[4])
+    cmd = sys.argv[1] if len(sys.argv) > 1 else ""
+    if cmd == "driver":
+        _driver(float(sys.argv[2]), float(sys.argv[3]), sys.argv[4], _namespaces(sys.argv[5]), sys.argv[6],
+                sys.argv[7])
+    elif cmd == "listener":
+        _listener(sys.argv[2], sys.argv[3], sys.argv[4], _namespaces(sys.argv[5]), sys.argv[6] == "x1")
+    elif cmd in ("corners", "ceiling", "tail"):
+        with tempfile.TemporaryDirectory(prefix="bench_node_") as tmp:
+            if cmd == "corners":
+                secs = float(sys.argv[2]) if len(sys.argv) > 2 else 30.0
+                rounds = int(sys.argv[3]) if len(sys.argv) > 3 else 2
+                res = compare(1000.0, secs, rounds, Path(tmp), [f"/{c}" for c in CORNERS])
+                print(json.dumps([[r, n] for r, n in res], default=str))
+            elif cmd == "ceiling":
+                secs = float(sys.argv[2]) if len(sys.argv) > 2 else 5.0
+                rates = [float(x) for x in sys.argv[3].split(",")] if len(sys.argv) > 3 else RATES
+                res = [s for rate in rates for pair in compare(rate, secs, 1, Path(tmp)) for s in pair]
+                print(json.dumps({"node": ceiling(res, "node"), "relay": ceiling(res, "relay"),
+                                  "runs": res}, default=str))
+            else:
+                n = int(sys.argv[2]) if len(sys.argv) > 2 else 10
+                secs = float(sys.argv[3]) if len(sys.argv) > 3 else 60.0
+                print(json.dumps(tail(n, secs, Path(tmp)), default=str))
     else:
         print(json.dumps(run(quick="--quick" in sys.argv), indent=1, default=str))

@@ -12,7 +12,10 @@ Each benchmark is a module ``bench/bench_<name>.py`` listed in :data:`MODULES` w
 A module that returns another dict shape is shown as a key/value table. A module that is not
 there (yet) is skipped with a note. Comparisons are measured side by side inside each module.
 A full run writes bench/RESULTS.md; ``--quick`` or ``--only`` write bench/RESULTS.partial.md
-unless ``--out`` says otherwise, so a smoke run never overwrites the full figures.
+unless ``--out`` says otherwise, so a smoke run never overwrites the full figures. ``--only NAME
+--merge`` puts the new sections into bench/RESULTS.md in place of the old ones (and their rows of
+the goal summary), each marked with the date and load of its own run, so one benchmark can be
+rerun after a change without running all of them.
 """
 
 from __future__ import annotations
@@ -155,6 +158,55 @@ def render_section(name: str, sec: dict[str, Any], seconds: float) -> list[str]:
     return lines
 
 
+def _split_sections(text: str) -> tuple[list[str], list[list[str]]]:
+    """(head, sections): the lines before the first ``## `` header, then each ``## `` section."""
+    head: list[str] = []
+    sections: list[list[str]] = []
+    for line in text.splitlines():
+        if line.startswith("## "):
+            sections.append([line])
+        elif sections:
+            sections[-1].append(line)
+        else:
+            head.append(line)
+    return head, sections
+
+
+def _module_of(section: list[str]) -> str | None:
+    for line in section[1:4]:
+        if line.startswith("_Module `bench/bench_"):
+            return line.split("bench/bench_", 1)[1].split(".py", 1)[0]
+    return None
+
+
+def merge_into(results: Path, new: dict[str, list[str]], summary: dict[str, list[str]], stamp: str) -> str:
+    """RESULTS.md with the sections (and goal-summary rows) of the benchmarks in ``new`` replaced."""
+    head, sections = _split_sections(results.read_text())
+    by_name = {_module_of(sec): sec for sec in sections}
+    order = [m for m in MODULES if m in by_name or m in new]
+    out = head[:]
+    if not any(line.startswith("Sections rerun alone") for line in out):
+        out += ["Sections rerun alone since (`python -m bench.run --only NAME --merge`): see the mark "
+                "under each section's title.", ""]
+    for sec in sections:
+        if sec[0] == "## Summary of goals":
+            rows = [line for line in sec if line.startswith("| ") and not line.startswith("| benchmark")]
+            kept = [r for r in rows if r.split("|")[1].strip() not in new]
+            merged = [r for m in MODULES for r in (summary.get(m, []) if m in new else
+                                                   [k for k in kept if k.split("|")[1].strip() == m])]
+            out += ["## Summary of goals", "", "| benchmark | goal | result |", "|---|---|---|"]
+            out += merged + [""]
+        elif _module_of(sec) is None:
+            out += sec
+    for m in order:
+        if m in new:
+            sec = new[m]
+            out += [sec[0], "", sec[2].removesuffix("._") + f"; rerun alone on {stamp}._"] + sec[3:]
+        else:
+            out += by_name[m]
+    return "\n".join(out).rstrip() + "\n"
+
+
 def run_module(name: str, quick: bool) -> tuple[dict[str, Any], float]:
     t0 = time.perf_counter()
     modname = f"bench.bench_{name}"
@@ -183,21 +235,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", action="append", metavar="NAME", choices=MODULES,
                     help=f"run only this benchmark (repeatable): {', '.join(MODULES)}")
     ap.add_argument("--out", type=Path, default=None, help="where to write the markdown")
+    ap.add_argument("--merge", action="store_true",
+                    help="with --only: replace those sections of bench/RESULTS.md (or --out) in place")
     args = ap.parse_args(argv)
+    if args.merge and (not args.only or args.quick):
+        ap.error("--merge needs --only NAME and a full (not --quick) run")
     names = [m for m in MODULES if not args.only or m in args.only]
     partial = args.quick or bool(args.only)
-    out = args.out or BENCH_DIR / ("RESULTS.partial.md" if partial else "RESULTS.md")
+    out = args.out or BENCH_DIR / ("RESULTS.partial.md" if partial and not args.merge else "RESULTS.md")
 
     info = machine_info()
     t_start = time.perf_counter()
     body: list[str] = []
     summary: list[str] = []
+    sections: dict[str, list[str]] = {}
+    summaries: dict[str, list[str]] = {}
     for name in names:
         print(f"== bench_{name}", file=sys.stderr, flush=True)
         sec, seconds = run_module(name, args.quick)
-        body += render_section(name, sec, seconds)
-        for c in sec.get("checks", []):
-            summary.append(f"| {name} | {_cell(c.get('goal', ''))} | {_verdict(c)} |")
+        sections[name] = render_section(name, sec, seconds)
+        body += sections[name]
+        summaries[name] = [f"| {name} | {_cell(c.get('goal', ''))} | {_verdict(c)} |"
+                           for c in sec.get("checks", [])]
+        summary += summaries[name]
+    if args.merge and out.exists():
+        stamp = f"{info['Date (UTC)']} UTC, load {info['Load average at start (1, 5, 15 min)']} at its start"
+        text = merge_into(out, sections, summaries, stamp)
+        out.write_text(text)
+        print(text)
+        print(f"merged into {out}", file=sys.stderr)
+        return 0
 
     cmd = "python -m bench.run" + (" --quick" if args.quick else "") + "".join(
         f" --only {n}" for n in (args.only or []))

@@ -44,9 +44,10 @@ def fit_percent(y, yhat):
     return 100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - y.mean()))
 
 
-def generated_bag(path, effect="tire_warmup", seed=3, duration=60.0):
-    """A measured-style bag from the test generator (one hidden effect at strength 1)."""
-    return write_bag(synth.generate(effect, 1.0, seed, duration=duration, rate=200.0).data, path)
+def generated_bag(path, effect="tire_warmup", seed=3, duration=20.0, rate=100.0):
+    """A measured-style bag from the test generator (one hidden effect at strength 1); 20 s at
+    100 Hz name the effect as 60 s at 200 Hz do, for a fifth of the diagnosis's cost."""
+    return write_bag(synth.generate(effect, 1.0, seed, duration=duration, rate=rate).data, path)
 
 
 # -- the report on a hand-made diagnosis (no dependence on the method) --------------------------------
@@ -300,8 +301,9 @@ def test_diagnose_end_to_end(tmp_path, capsys):
 
 
 def test_diagnose_with_validate_bag(tmp_path, capsys):
-    a = generated_bag(tmp_path / "a", seed=5, duration=30.0)
-    b = generated_bag(tmp_path / "b", seed=6, duration=30.0)
+    # the document's shape with a second bag, not a cause: 10 s records do
+    a = generated_bag(tmp_path / "a", seed=5, duration=10.0)
+    b = generated_bag(tmp_path / "b", seed=6, duration=10.0)
     rc, out, err = run_cli(["diagnose", a, "--params", "normal", "--validate", b, "--json"], capsys)
     assert rc == 0, err
     doc = json.loads(out)

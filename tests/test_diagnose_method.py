@@ -25,7 +25,10 @@ from tire_start_ros.testing import synth
 from tire_start_ros.testing.truth import truth_simulate
 
 NORMAL = load_model_params("normal")
-DURATION, RATE = 60.0, 200.0
+# 20 s at 100 Hz: every effect of the library is named at moderate strength in records this short
+# (as in 60 s at 200 Hz, which cost each diagnosis 4-5 times as much); the sweep (make test-sweep)
+# keeps the 60 s records and counts the detection rates.
+DURATION, RATE = 20.0, 100.0
 MODERATE = (1.0, 1.5)  # the strength band the tests require to be found
 
 
@@ -188,7 +191,7 @@ def test_clean_data_gives_none():
 
 
 def test_a_constant_off_by_20_percent_is_parameter_mismatch():
-    syn, seed, _ = _case("parameter_mismatch")
+    seed = _seed("parameter_mismatch")
     # Force exactly 20 % on a named constant (the generator picks one at random).
     truth_p = NORMAL.as_dict()
     truth_p["suspension_stiffness"] *= 1.2

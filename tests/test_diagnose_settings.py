@@ -28,8 +28,9 @@ def _params_file(path, **changes):
 
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory):
-    """20 s of the generator's tire warm-up without TPMS: the effect models the tire's temperature."""
-    data = synth.generate("tire_warmup", 1.0, 21, 20.0, 200.0).data
+    """20 s of the generator's tire warm-up without TPMS (100 Hz: the rate does not matter to the
+    warm-up laws, and halves the two diagnoses): the effect models the tire's temperature."""
+    data = synth.generate("tire_warmup", 1.0, 21, 20.0, 100.0).data
     return write_bag(data, tmp_path_factory.mktemp("warm") / "bag")
 
 

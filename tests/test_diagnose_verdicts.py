@@ -23,6 +23,8 @@ from tire_start_ros.model.params import MODEL_PARAMETER_NAMES
 from tire_start_ros.testing import synth
 
 NORMAL = load_model_params("normal")
+# The end-to-end records: 20 s at 100 Hz name the same causes as 40 s at 200 Hz at a quarter of the cost.
+DURATION, RATE = 20.0, 100.0
 
 
 def _lowpassed(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -141,7 +143,7 @@ def test_prior_penalty_is_zero_at_nominal_and_weighted_by_the_recalibration():
 # --- end to end, out of the library ----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def clean_record():
-    return synth.generate("none", 0.0, 5, 40.0, 200.0, NORMAL).data
+    return synth.generate("none", 0.0, 5, DURATION, RATE, NORMAL).data
 
 
 def test_coloured_sensor_noise_alone_is_none(clean_record):
@@ -177,10 +179,10 @@ EDGES = ["sensor_delay_-30ms", "input_gain_actuator_sign", "damper_asymmetry_rat
 
 @pytest.mark.parametrize("case", EDGES)
 def test_an_effect_at_the_edge_of_its_range_is_named_and_fitted_like_the_truth(case):
-    """The generator's edge cases (synth.EDGE_CASES: physical values, not strengths), 40 s records:
+    """The generator's edge cases (synth.EDGE_CASES: physical values, not strengths), 20 s records:
     the right cause, and the extended model within 1 point of the true model's fit."""
     effect, values = synth.EDGE_CASES[case]
-    syn = synth.generate(effect, 1.0, 11, 40.0, 200.0, NORMAL, effect_params=values)
+    syn = synth.generate(effect, 1.0, 11, DURATION, RATE, NORMAL, effect_params=values)
     diag = diagnose(syn.data, NORMAL)
     assert diag.cause == effect, (case, diag.cause, diag.detail.to_json())
     for o in ("x1", "x2"):
@@ -192,8 +194,8 @@ def test_an_effect_at_the_edge_of_its_range_is_named_and_fitted_like_the_truth(c
 
 def test_two_hidden_effects_are_both_named():
     """A sensor delay and dry friction at once (synth: effects=[...]): forward selection keeps both."""
-    syn = synth.generate(effects=[("sensor_delay", 1.0), ("damper_friction", 1.5)], seed=12, duration=40.0,
-                         rate=200.0, params=NORMAL)
+    syn = synth.generate(effects=[("sensor_delay", 1.0), ("damper_friction", 1.5)], seed=12,
+                         duration=DURATION, rate=RATE, params=NORMAL)
     diag = diagnose(syn.data, NORMAL)
     assert set(diag.causes) == {"sensor_delay", "damper_friction"}, (diag.causes, diag.cause)
     assert diag.cause == diag.causes[0] and diag.extended.effect == "+".join(diag.causes)

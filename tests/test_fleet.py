@@ -5,8 +5,9 @@ or clean; one corrupt, one empty, one without measured topics, one too short), g
 the module, short (5 s at 100 Hz, about 3 s of CPU a bag; 8 s cost 4 s: the optimiser's fixed
 iterations dominate, and 4 s missed two causes of 16) so the module stays cheap. The fleet is
 diagnosed once on a 2-worker local cluster of worker processes, during which one worker is
-SIGKILLed while it fits a bag; and once on 1 worker through a subprocess of the real entry point,
-SIGKILLed half-way and then resumed. The two stores must hold identical rows. The replay part
+SIGKILLed while it fits a bag; and one bag of each place and the bad ones once more on 1 worker
+through a subprocess of the real entry point, SIGKILLed half-way and then resumed. The two stores
+must hold identical rows for those bags. The replay part
 records outputs with the replay code path and changes a parameter; it runs on the same 2-worker
 cluster (``--address``).
 """
@@ -173,12 +174,15 @@ def _without_timings(doc: Any) -> Any:
     return doc
 
 
-def _comparable(out: Path) -> dict[str, list[dict]]:
-    """Every table's rows without wall-clock columns; result_json without its timings."""
+def _comparable(out: Path, bag_hashes: set[str] | None = None) -> dict[str, list[dict]]:
+    """Every table's rows (of these bags only, if given) without wall-clock columns; result_json
+    without its timings."""
     tables = {}
     for t in ("bags", "diagnoses", "candidates", "errors"):
         rows = []
         for r in _table(out, t):
+            if bag_hashes is not None and r["bag_hash"] not in bag_hashes:
+                continue
             r = {k: v for k, v in r.items() if k not in WALL_CLOCK}
             if "result_json" in r:
                 r["result_json"] = _without_timings(json.loads(r["result_json"]))
@@ -302,8 +306,9 @@ def test_second_run_recomputes_nothing(fleet, two_workers, capsys):
     assert _table(two_workers["out"], "diagnoses") == before  # finished_at unchanged: not rewritten
 
 
-def _wait_done(proc: subprocess.Popen, at_least: int, timeout: float) -> list[str]:
-    """stderr lines of ``proc`` until a progress line says at least ``at_least`` bags are done."""
+def _wait_done(proc: subprocess.Popen, at_least: int, total: int, timeout: float) -> list[str]:
+    """stderr lines of ``proc`` until a progress line says at least ``at_least`` of ``total`` bags
+    are done."""
     lines: list[str] = []
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
@@ -311,22 +316,34 @@ def _wait_done(proc: subprocess.Popen, at_least: int, timeout: float) -> list[st
         if not line:
             break
         lines.append(line)
-        m = re.search(rf"fleet diagnose: (\d+)/{N_BAGS} done", line)
+        m = re.search(rf"fleet diagnose: (\d+)/{total} done", line)
         if m and int(m.group(1)) >= at_least:
             return lines
     raise AssertionError(f"no progress line with {at_least} done:\n" + "".join(lines))
 
 
+def _one_bag_per_place(fleet: dict) -> list[str]:
+    """The first record of each place (plain, custom_data vehicle, namespaced car, namespace, corner)
+    and the four bad bags: the 1-worker run's share of the fleet."""
+    records = sorted(fleet["truth"], key=lambda p: Path(p).name)[:len(PLACES)]
+    bad = sorted(str(p) for p in fleet["bad"].iterdir())
+    return [*bad, *records]
+
+
 def test_one_worker_subprocess_killed_resumed_gives_identical_rows(fleet, two_workers):
-    """The real entry point on 1 worker: SIGKILLed after a few bags, the store opens with each of
-    them; a rerun does only the rest; the rows equal the 2-worker run's."""
+    """The real entry point on 1 worker, over one bag of each place and the four bad ones (the whole
+    fleet is the 2-worker run's: this part is about the kill, the resume and equal rows): SIGKILLed
+    after six bags, the store opens with each of them; a rerun does only the rest; the rows equal
+    the 2-worker run's rows of those bags."""
     out = fleet["root"] / "results_1"
-    cmd = [sys.executable, "-m", "tire_start_ros.cli.main", "fleet", "diagnose", str(fleet["bags"]),
+    share = _one_bag_per_place(fleet)
+    total = len(share)
+    cmd = [sys.executable, "-m", "tire_start_ros.cli.main", "fleet", "diagnose", *share,
            "--params", "normal", "--out", str(out), "--workers", "1"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        lines = _wait_done(proc, 6, timeout=400)  # the four bad bags come first, then real diagnoses
+        lines = _wait_done(proc, 6, total, timeout=400)  # the four bad bags come first, then real diagnoses
         children = psutil.Process(proc.pid).children(recursive=True)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
@@ -343,11 +360,14 @@ def test_one_worker_subprocess_killed_resumed_gives_identical_rows(fleet, two_wo
         partial = store.con.execute(
             "SELECT count(*) FROM diagnoses d WHERE NOT EXISTS "
             "(SELECT 1 FROM candidates c WHERE c.bag_hash = d.bag_hash)").fetchone()[0]
-    assert 6 <= finished < N_BAGS and partial == 0  # each finished bag whole, nothing half-written
+    assert 6 <= finished < total and partial == 0  # each finished bag whole, nothing half-written
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert f"{N_BAGS} bag(s) found, {finished} skipped" in done.stderr
-    assert _comparable(out) == _comparable(two_workers["out"])
+    assert f"{total} bag(s) found, {finished} skipped" in done.stderr
+    mine = _comparable(out)
+    assert len(mine["diagnoses"]) == len(PLACES) and len(mine["errors"]) == 4
+    hashes = {r["bag_hash"] for rows in mine.values() for r in rows}
+    assert mine == _comparable(two_workers["out"], hashes)
 
 
 # -- replay ------------------------------------------------------------------------------------------

@@ -4,6 +4,13 @@ one line what to install.
 
 The wheel is built once from a copy of the source tree and installed with its base dependencies
 from the package index into a fresh venv (no system site packages, so a missing dependency shows).
+Installing those dependencies (numpy, scipy, matplotlib, numba, ...) costs minutes, so the venv of
+the base dependencies alone is made once per distinct set of declared dependencies (the wheel's
+Requires-Dist, and the Python) in a cache folder (``TIRE_START_TEST_CACHE``, default
+``~/.cache/tire_start_ros/tests``) and each session gets a hard-linked copy of it into which the
+wheel is installed without dependencies: the copy holds exactly what pip resolved for the declared
+dependencies, so an undeclared import still fails. ``TIRE_START_PLAIN_FRESH=1`` installs everything
+from the index into a new venv instead.
 That venv is checked to have no rclpy, then runs the offline commands. The bags it writes are
 compared record by record with the same bags written here, under ROS (the `[ros,dev]` project
 venv), which is the other half of "both installs".
@@ -69,23 +76,92 @@ def _clean_env(venv: Path) -> dict[str, str]:
     return env
 
 
-@pytest.fixture(scope="module")
-def plain(wheel, tmp_path_factory) -> tuple[Path, dict[str, str]]:
-    """A fresh venv with `pip install tire_start_ros` (no extras): (venv, environment for it)."""
-    venv = tmp_path_factory.mktemp("plain") / "venv"
-    r = _run([sys.executable, "-m", "venv", str(venv)])
-    assert r.returncode == 0, r.stderr
+def _declared_dependencies(wheel: Path) -> list[str]:
+    """The wheel's Requires-Dist lines without extras (what a plain `pip install` resolves)."""
+    import zipfile
+
+    with zipfile.ZipFile(wheel) as z:
+        (meta,) = [n for n in z.namelist() if n.endswith(".dist-info/METADATA")]
+        lines = z.read(meta).decode().splitlines()
+    return sorted(line.split(":", 1)[1].strip() for line in lines
+                  if line.startswith("Requires-Dist:") and "extra ==" not in line)
+
+
+def _install(venv: Path, *args: str) -> None:
+    """``pip install ARGS`` into ``venv``; skip when the index cannot be reached."""
     env = _clean_env(venv)
     t0 = time.monotonic()
-    r = _run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", str(wheel)], env=env,
-             timeout=900)
+    r = _run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", *args], env=env, timeout=900)
     took = time.monotonic() - t0
     if r.returncode != 0 and _OFFLINE.search(r.stderr):
         pytest.skip(f"the package index cannot be reached ({_OFFLINE.search(r.stderr).group(0)}); "
                     "the plain-install test needs it to install the base dependencies")
-    assert r.returncode == 0, f"pip install of the wheel failed after {took:.0f} s:\n{r.stderr[-3000:]}"
-    print(f"plain venv: pip install of the wheel and its base dependencies took {took:.1f} s")
-    return venv, env
+    assert r.returncode == 0, f"pip install {' '.join(args)} failed after {took:.0f} s:\n{r.stderr[-3000:]}"
+    print(f"plain venv: pip install {' '.join(args)} took {took:.1f} s")
+
+
+def _new_venv(venv: Path) -> None:
+    r = _run([sys.executable, "-m", "venv", str(venv)])
+    assert r.returncode == 0, r.stderr
+
+
+def _cache_root() -> Path:
+    root = Path(os.environ.get("TIRE_START_TEST_CACHE", Path.home() / ".cache" / "tire_start_ros" / "tests"))
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
+def _base_venv(wheel: Path) -> Path:
+    """The cached venv holding the wheel's base dependencies and nothing else (made once per
+    dependency set and Python; a file lock keeps concurrent sessions from building it twice)."""
+    import fcntl
+    import hashlib
+
+    key = hashlib.sha256(json.dumps([sys.version, _declared_dependencies(wheel)]).encode()).hexdigest()[:16]
+    root = _cache_root()
+    base = root / f"plain-venv-{key}"
+    with open(root / f"plain-venv-{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for stale in root.glob("session-*"):  # left by a killed session a day ago or more
+            if time.time() - stale.stat().st_mtime > 86400:
+                shutil.rmtree(stale, ignore_errors=True)
+        if not (base / "complete").is_file():
+            shutil.rmtree(base, ignore_errors=True)
+            building = root / f"plain-venv-{key}.building"
+            shutil.rmtree(building, ignore_errors=True)
+            _new_venv(building / "venv")
+            _install(building / "venv", str(wheel))  # resolves the declared dependencies
+            r = _run([str(building / "venv" / "bin" / "python"), "-m", "pip", "uninstall", "-y", "-q",
+                      "tire_start_ros"], env=_clean_env(building / "venv"))
+            assert r.returncode == 0, r.stderr
+            (building / "complete").write_text(json.dumps(_declared_dependencies(wheel)))
+            building.rename(base)
+    return base / "venv"
+
+
+@pytest.fixture(scope="module")
+def plain(wheel, tmp_path_factory):
+    """A venv with `pip install tire_start_ros` (no extras): (venv, environment for it)."""
+    if os.environ.get("TIRE_START_PLAIN_FRESH") == "1":
+        venv = tmp_path_factory.mktemp("plain") / "venv"
+        _new_venv(venv)
+        _install(venv, str(wheel))
+        yield venv, _clean_env(venv)
+        return
+    import tempfile
+
+    base = _base_venv(wheel)
+    # A hard-linked copy beside the cache (one file system): pip and Python replace files (new
+    # inodes) and never write into one, so the cached venv stays as it was.
+    session = Path(tempfile.mkdtemp(prefix="session-", dir=base.parent.parent))
+    try:
+        venv = session / "venv"
+        r = _run(["cp", "-al", str(base), str(venv)])
+        assert r.returncode == 0, r.stderr
+        _install(venv, "--no-deps", str(wheel))
+        yield venv, _clean_env(venv)
+    finally:
+        shutil.rmtree(session, ignore_errors=True)
 
 
 def tire_start(plain, *args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:

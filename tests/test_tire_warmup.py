@@ -231,10 +231,11 @@ def test_parameters_registered_in_schema() -> None:
     assert WarmupParams.from_values({"wheel_mass": 30.0, "warmup": True}).set_pressure == 0.24e6
 
 
-def test_benchmark_runs_and_step_is_cheap() -> None:
+def test_benchmark_runs() -> None:
+    """The benchmark's measurement works (its figures go to bench/RESULTS.md, not into asserts)."""
     from bench.bench_warmup import measure
 
     results = measure(calls=5000, repeats=3)
-    for name, r in results.items():
-        assert r["min_us"] <= r["median_us"] <= r["max_us"]
-        assert r["median_us"] < 50.0, name  # a few µs on a desktop; lenient for loaded CI
+    assert results
+    for r in results.values():
+        assert 0.0 < r["min_us"] <= r["median_us"] <= r["max_us"]

@@ -83,26 +83,20 @@ def modal_recursion(
     """The same recursion in modal form, Phi = V diag(mu) V^-1 (``Vinv`` = V^-1), ``modal_gamma``
     = V^-1 Gamma.
 
-    One first-order complex filter per mode (``scipy.signal.lfilter``): about 20x faster than the
-    blocked form at the analysis's sizes. The caller checks that V is well conditioned
+    One first-order complex filter per mode, compiled (:func:`~tire_start_ros.model.compiled_modal.
+    modal_filter`: one pass over the samples): about 20x faster than the blocked form at the
+    analysis's sizes. The caller checks that V is well conditioned
     (:func:`tire_start_ros.model.state_space.modal_form`); y[n] depends on u[0..n-1] only.
     """
-    from scipy.signal import lfilter  # lazy: scipy.signal costs ~0.4 s of start-up (simulate CLI)
+    from tire_start_ros.model.compiled_modal import modal_filter  # numba: loaded by the first call
 
-    u = np.asarray(u, dtype=float)
-    n = len(u)
-    g = np.einsum("nk,jk->nj", u, modal_gamma)  # (N, ns) modal drive (einsum: no BLAS threads)
-    q = np.empty_like(g)
-    for i in range(len(mu)):
-        q[:, i] = lfilter([0.0, 1.0], [1.0, -mu[i]], g[:, i])
-    if s0 is not None and np.any(s0):
-        q0 = Vinv @ s0
-        decay = np.exp(np.arange(n)[:, None] * np.log(mu.astype(complex))[None, :])
-        if not np.iscomplexobj(q):  # all modes real (an overdamped trial): mu^n is real too
-            decay = decay.real
-        q += decay * q0[None, :]
-    if n == 0:
+    u = np.ascontiguousarray(u, dtype=float)
+    if len(u) == 0:
         s_end = np.zeros(V.shape[0]) if s0 is None else np.asarray(s0, float).copy()
         return np.zeros((0, C.shape[0])), s_end
-    q_end = mu * q[-1] + g[-1]
-    return np.real(np.einsum("nj,pj->np", q, C @ V)), np.real(V @ q_end)
+    ns = V.shape[0]
+    q0 = np.zeros(ns, complex) if s0 is None else (Vinv @ np.asarray(s0, float)).astype(complex)
+    y = np.empty((len(u), C.shape[0]))
+    q_end = modal_filter(u, np.ascontiguousarray(modal_gamma, complex), np.asarray(mu, complex), q0,
+                         np.ascontiguousarray(C @ V, complex), y)
+    return y, np.real(V @ q_end)

@@ -20,6 +20,7 @@ from tire_start_ros.model.toeplitz import simulate_toeplitz
 
 Method = Literal["state-space", "convolution", "toeplitz"]
 METHODS: tuple[str, ...] = ("state-space", "convolution", "toeplitz")
+BLOCKED_FROM = 100_000  # samples: the state-space method's blocked form from here on (see below)
 
 
 def input_matrix(
@@ -39,17 +40,26 @@ def input_matrix(
 def simulate_state_space(params: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
     """Exact zero-order hold for constant coefficients.
 
-    With distinct poles this is the convolution form's modal sum with the exact weight of one
-    held sample, int_0^dt exp(s_j tau) dtau = (exp(s_j dt) - 1)/s_j, in place of the midpoint
-    rule's dt exp(s_j dt/2): the two methods differ only in that weight. With (nearly) repeated
-    poles, or a pole at s = 0, it is the blocked state recursion, which needs no residues.
+    With distinct poles and fewer than :data:`BLOCKED_FROM` samples this is the convolution form's
+    modal sum with the exact weight of one held sample, int_0^dt exp(s_j tau) dtau =
+    (exp(s_j dt) - 1)/s_j, in place of the midpoint rule's dt exp(s_j dt/2): the two methods differ
+    only in that weight. From :data:`BLOCKED_FROM` samples on, and with (nearly) repeated poles or a
+    pole at s = 0, it is the blocked state recursion of the exact ZOH matrices over the inputs that
+    are not zero throughout: the same values to rounding (4e-13 relative at 10^6 samples), no
+    residues and no ``scipy.signal``, whose import (0.4-1 s) cost more than the whole simulation of
+    10^6 samples (issue 15: ``tire-start simulate``). Below that size the blocked form's fixed
+    costs (the block Toeplitz matrix, BLAS threads waking for a small product: 8 ms instead of
+    1 ms at 2·10^4 samples) would make it the slower one.
     """
     kernel = Kernel(params)
-    if kernel.form == "residue" and np.all(np.abs(kernel.poles) * dt > 1e-8):
+    if len(u) < BLOCKED_FROM and kernel.form == "residue" and np.all(np.abs(kernel.poles) * dt > 1e-8):
         return modal_sum(kernel, np.expm1(kernel.poles * dt) / kernel.poles, dt, u)
     A, B, C = state_matrices(params)
     Phi, Gamma = zoh_discretize(A, B, dt)
-    return simulate_recursion(Phi, Gamma, C, u)[0]
+    used = np.flatnonzero(np.any(u != 0.0, axis=0))  # an input zero throughout adds nothing
+    if used.size == 0:
+        return np.zeros((len(u), C.shape[0]))
+    return simulate_recursion(Phi, Gamma[:, used], C, u[:, used])[0]
 
 
 def simulate(

@@ -7,9 +7,10 @@ rest, inputs held per sample (contract §1's causality). It picks the evaluation
   the exact ZOH recursion in modal form (:func:`~tire_start_ros.model.recursion.modal_recursion`),
   one call per coefficient segment, the state carried across a change of c1, k1 with positions and
   velocities continuous (as :meth:`StateSpaceStepper.set_params`);
-* a force of the state or a contact: the per-sample loop, the exact ZOH step of the stepper
-  (:func:`~tire_start_ros.model.state_space.zoh_step`, the same matrices from
-  :func:`~tire_start_ros.model.state_space.discretize`) with every force held over its (sub)step.
+* a force of the state or a contact: the per-sample loop, compiled
+  (:mod:`~tire_start_ros.model.compiled_loop`), the exact ZOH step of the stepper (the same
+  matrices from :func:`~tire_start_ros.model.state_space.discretize`, the same sum as
+  :func:`~tire_start_ros.model.state_space.zoh_step`) with every force held over its (sub)step.
 
 Both use the one discretisation and the one step of the node's stepper, and the forces of
 :mod:`~tire_start_ros.model.state_space`. The delay is exact for held inputs:
@@ -26,17 +27,8 @@ import numpy as np
 
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.recursion import modal_recursion, simulate_recursion
-from tire_start_ros.model.state_space import (
-    Rows,
-    W,
-    continuous,
-    discretize,
-    step_rows,
-    strut_force,
-    tire_force,
-    zoh_step,
-)
-from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Coefficients, Contact, OutputScale, Terms
+from tire_start_ros.model.state_space import W, continuous, discretize, strut_force, tire_force
+from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Coefficients, OutputScale, StateForce, Terms
 
 C_OUT = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 EYE4 = np.eye(4)
@@ -169,135 +161,67 @@ def _segment_groups(segments: list[Segment], n: int, sub: int = 1
 
 def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Segment], terms: Terms
           ) -> np.ndarray:
-    """[x1, x2] of the model with forces of the state (and a contact), step by exact step."""
-    contact_term: Contact | None = terms.contact
-    sub = max([1, *(int(f.substeps(params, dt)) for f in terms.forces)])
+    """[x1, x2] of the model with forces of the state (and a contact), step by exact step: the
+    matrices and the laws as arrays for the compiled loop (model/compiled_loop.py), which runs it."""
+    from tire_start_ros.model import compiled_loop as cl  # numba is loaded by the first nonlinear run
+
+    contact = terms.contact
+    forces = terms.forces
+    sub = max([1, *(int(f.substeps(params, dt)) for f in forces)])
     h = dt / sub
     n = len(u)
     delay = terms.delay
     keep = delay != 0.0
-    # Laws held at their value at the step's start, by channel; smooth ones at the mid-step state.
-    wheel = tuple(f.law(params, h) for f in terms.forces if f.channel == WHEEL and not f.midpoint
-                  and not f.through_tire)
-    strut = tuple(f.law(params, h) for f in terms.forces if f.channel != WHEEL and not f.midpoint)
-    tire_held = tuple(f.law(params, h) for f in terms.forces if f.channel == WHEEL and f.through_tire
-                      and not f.midpoint)
-    smooth = tuple((f.channel == WHEEL, f.through_tire, f.law(params, h)) for f in terms.forces
-                   if f.midpoint)
-    memory = [0.0] * len(smooth)
-    F, ZR, FA = (u[:, j].tolist() for j in range(3))
-    out = np.empty((n, 2))
-    zs: list[tuple[float, ...]] = []
-    us: list[tuple[float, float, float]] = []
-    flight_at: list[bool] = []
 
-    # The contact: the flight model has no tire (c1 -> 0, k1 = 0), so there its w is v1 itself.
-    fs = 0.0 if contact_term is None else float(contact_term.static_load)
-    K = 8 if contact_term is None else int(contact_term.fractions)
+    # [Φ | Γ] of every step the loop takes: k·h/K (k = 1 .. K: the pieces of a step split at a
+    # contact crossing, K the whole step) and h/2 (the midpoint predictor), per segment in contact
+    # and for the flight model (no tire: c1 -> 0, k1 = 0, so there its w is v1 itself).
+    K = 8 if contact is None else int(contact.fractions)
     flight = params.with_tire(1e-9, 0.0)
-    rows_cache: dict[tuple[bool, int, int], Rows] = {}
+    models = [q for _, _, q in segments] + ([flight] if contact is not None else [])
+    rows = np.zeros((len(segments) + 1, K + 2, 4, 7))
+    for m, q in enumerate(models):
+        for k in range(1, K + 1) if contact is not None else (K,):
+            rows[m, k] = np.hstack(discretize(q, h * k / K))
+        if any(f.midpoint for f in forces):
+            rows[m, K + 1] = np.hstack(discretize(q, 0.5 * h))
 
-    def rows_of(seg: int, is_contact: bool, k: int) -> Rows:
-        key = (is_contact, seg if is_contact else -1, k)
-        rows = rows_cache.get(key)
-        if rows is None:
-            rows = rows_cache[key] = step_rows(segments[seg][2] if is_contact else flight, h * k / K)
-        return rows
+    # The laws: kind and parameters, and how each enters the step (HELD_* at the (sub)step's
+    # start, by channel; MIDPOINT: smooth ones at the mid-step state).
+    def role(f: StateForce) -> int:
+        if f.midpoint:
+            return cl.MIDPOINT
+        if f.channel == WHEEL:
+            return cl.HELD_TIRE if f.through_tire else cl.HELD_WHEEL
+        return cl.HELD_STRUT
 
-    def half_of(seg: int, is_contact: bool) -> Rows:  # the midpoint predictor's half step
-        if not smooth:
-            return ()
-        key = (is_contact, seg if is_contact else -1, -1)
-        rows = rows_cache.get(key)
-        if rows is None:
-            rows = rows_cache[key] = step_rows(segments[seg][2] if is_contact else flight, 0.5 * h)
-        return rows
+    roles = np.array([role(f) for f in forces], dtype=np.int64)
+    on_wheel = np.array([f.channel == WHEEL for f in forces], dtype=np.bool_)
+    through_tire = np.array([bool(f.through_tire) for f in forces], dtype=np.bool_)
+    forms = [f.compiled(params, h) for f in forces]
+    if all(form is not None for form in forms):
+        kernel = cl.run
+        kinds = np.array([form[0] for form in forms], dtype=np.int64)
+        pars = np.zeros((len(forces), max([1, *(len(form[1]) for form in forms)])))
+        for j, form in enumerate(forms):
+            pars[j, : len(form[1])] = form[1]
+    else:  # a law in Python only: the same loop as plain Python
+        kernel = cl.python_loop([f.law(params, h) if form is None else cl.law_of(form)
+                                 for f, form in zip(forces, forms, strict=True)])
+        kinds, pars = np.arange(len(forces), dtype=np.int64), np.zeros((len(forces), 1))
 
-    seg_starts = [a for a, _, _ in segments]
-    seg = 0
-    q = segments[0][2]
-    r, c1 = q.k1 / q.m1, q.c1
-    rows, rows_half = rows_of(0, True, K), half_of(0, True)
-    z: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
-    contact = True
-    next_start = seg_starts[1] if len(seg_starts) > 1 else n
-    for i in range(n):
-        if i == next_start:  # new c1, k1: keep v1 = w + r zr (the road held before the change)
-            seg += 1
-            q = segments[seg][2]
-            r_new = q.k1 / q.m1
-            if contact:
-                z = (z[0], z[1] + (r - r_new) * ZR[i - 1], z[2], z[3])
-            r, c1 = r_new, q.c1
-            rows, rows_half = rows_of(seg, contact, K), half_of(seg, contact)
-            next_start = seg_starts[seg + 1] if seg + 1 < len(seg_starts) else n
-        out[i, 0] = z[0]
-        out[i, 1] = z[2]
-        zr, fw0, fa0 = ZR[i], F[i], FA[i]
-        for _ in range(sub):
-            x1, w, x2, v2 = z
-            if contact_term is not None:
-                g0 = fs + c1 * (zr - x1)
-                if (g0 > 0.0) != contact:  # v1 continuous: w = v1 − r zr in contact, v1 in flight
-                    contact = g0 > 0.0
-                    w = w - r * zr if contact else w + r * zr
-                    z = (x1, w, x2, v2)
-                    rows, rows_half = rows_of(seg, contact, K), half_of(seg, contact)
-                    memory = [0.0] * len(smooth)
-            v1 = w + r * zr if contact else w
-            fw, fa = fw0, fa0
-            for law in wheel:
-                fw += law(x1, v1, x2, v2, zr)
-            for law in strut:
-                fa += law(x1, v1, x2, v2, zr)
-            if contact:
-                for law in tire_held:
-                    fw += law(x1, v1, x2, v2, zr)
-            else:
-                fw -= fs
-            if smooth:  # the exact half step under the other forces and their own last values
-                hw = hs = 0.0
-                for j, (on_wheel, _, _) in enumerate(smooth):
-                    if on_wheel:
-                        hw += memory[j]
-                    else:
-                        hs += memory[j]
-                m1, mw, m2, mv2 = zoh_step(rows_half, z, (fw + hw, zr, fa + hs))
-                mv1 = mw + r * zr if contact else mw
-                for j, (on_wheel, through_tire, law) in enumerate(smooth):
-                    value = 0.0 if (through_tire and not contact) else law(m1, mv1, m2, mv2, zr)
-                    memory[j] = value
-                    if on_wheel:
-                        fw += value
-                    else:
-                        fa += value
-            if keep:
-                zs.append(z)
-                us.append((fw, zr, fa))
-                flight_at.append(not contact)
-            if contact_term is None:
-                z = zoh_step(rows, z, (fw, zr, fa))
-                continue
-            trial = zoh_step(rows, z, (fw, zr, fa))
-            g1 = fs + c1 * (zr - trial[0])
-            if (g1 > 0.0) == contact:
-                z = trial
-                continue
-            # The sign changes within the step: split it at the crossing, finish in the other mode.
-            k = min(max(int(round(g0 / (g0 - g1) * K)), 1), K - 1)
-            mid = zoh_step(rows_of(seg, contact, k), z, (fw, zr, fa))
-            contact = not contact
-            memory = [0.0] * len(smooth)
-            mid = (mid[0], mid[1] - r * zr if contact else mid[1] + r * zr, mid[2], mid[3])
-            fw = fw + fs if contact else fw - fs
-            z = zoh_step(rows_of(seg, contact, K - k), mid, (fw, zr, fa))
-            rows, rows_half = rows_of(seg, contact, K), half_of(seg, contact)
+    out = np.empty((n, 2))
+    n_kept = n * sub if keep else 0
+    zs, us, flying = np.empty((n_kept, 4)), np.empty((n_kept, 3)), np.zeros(n_kept, dtype=np.bool_)
+    kernel(np.ascontiguousarray(u, dtype=float), sub, np.array([a for a, _, _ in segments], dtype=np.int64),
+           np.array([q.k1 / q.m1 for _, _, q in segments]), np.array([q.c1 for _, _, q in segments]),
+           rows, K, contact is not None, 0.0 if contact is None else float(contact.static_load),
+           kinds, pars, roles, on_wheel, through_tire, keep, out, zs, us, flying)
     if not keep:
         return out
-    zf, uf, fl = np.array(zs), np.array(us), np.array(flight_at)
-    groups = [(mask & ~fl, qq) for mask, qq in _segment_groups(segments, len(zf), sub)]
-    groups.append((fl, flight))
-    return _delayed(zf, uf, groups, h, delay)[::sub]
+    groups = [(mask & ~flying, qq) for mask, qq in _segment_groups(segments, n_kept, sub)]
+    groups.append((flying, flight))
+    return _delayed(zs, us, groups, h, delay)[::sub]
 
 
 # --- the one entry -------------------------------------------------------------------------------

@@ -9,7 +9,8 @@ actuator channel: + on the body, − on the wheel, i.e. a force inside the strut
   segments (exact ZOH per segment, positions and velocities continuous across a change);
 * :class:`ExtraInput`: an additive input on a channel (linear);
 * :class:`StateForce`: a force law of the state, evaluated per (sub)step and held over it (the
-  exact ZOH step of the stepper, the force as an input); :class:`Contact`: the tire cannot pull;
+  exact ZOH step of the stepper, the force as an input), given as a law kind and its parameters
+  (the compiled loop of model/compiled_loop.py); :class:`Contact`: the tire cannot pull;
 * :class:`OutputDelay`, :class:`OutputScale`: what the sensor does to the outputs.
 
 Terms add up (``a + b``), so several effects simulate in one pass.
@@ -17,7 +18,6 @@ Terms add up (``a + b``), so several effects simulate in one pass.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -30,6 +30,15 @@ CHANNELS = {"wheel": WHEEL, "road": ROAD, "strut": STRUT}
 
 # A force law bound to the constants and the step: (x1, v1, x2, v2, zr) -> force (N), plain floats.
 ForceLaw = Callable[[float, float, float, float, float], float]
+
+# The law kinds of the compiled loop (their formulas: model/compiled_loop.py, whose cached machine
+# code has them built in: change them there too), with the parameter vector each takes
+# (StateForce.compiled):
+PROGRESSIVE_TIRE = 1  # [1/q_s, c1·q_s, b2, b3, clip]: c1·q_s·q²·(b2 + b3·q), q = (zr − x1)/q_s clipped
+STRUT_FRICTION = 2  # [Ff, v0, μ/h]: Ff·tanh((v1 − v2)/v0) limited to (μ/h)·|v1 − v2|
+ASYMMETRIC_DAMPING = 3  # [Δk compression, Δk rebound]: Δk·(v1 − v2), by the sign of v1 − v2
+BUMP_STOP = 4  # [k, s_c, s_e]: k·(s − s_c) above s_c, k·(s − s_e) below s_e, s = x1 − x2
+CompiledLaw = tuple[int, tuple[float, ...]]
 
 
 @dataclass(frozen=True)
@@ -80,7 +89,7 @@ class ExtraInput:
     values: np.ndarray
 
 
-class StateForce(ABC):
+class StateForce:
     """A force law of the physical state, evaluated at the start of every (sub)step and held over
     it: the step itself stays the exact ZOH step of the linear model, the force an input of it.
 
@@ -90,6 +99,10 @@ class StateForce(ABC):
     under the other forces and the law's own last value), so the held force is its mean over the
     step to second order; off (the value at the step's start) for laws with a kink or a limit that
     depends on the start (friction, which must not reverse the relative velocity within a step).
+
+    A subclass gives :meth:`compiled` (a law kind of this module and its parameters: the loop runs
+    as machine code) or, for a law the compiled loop does not know, :meth:`law` (the same loop
+    then runs as plain Python, far slower: for tests and trials of a new law).
     """
 
     channel: int = STRUT
@@ -100,9 +113,14 @@ class StateForce(ABC):
         """Substeps per sample this law needs to be accurate (1: the sample step)."""
         return 1
 
-    @abstractmethod
+    def compiled(self, params: QuarterCarParams, h: float) -> CompiledLaw | None:
+        """(law kind, parameter vector) for steps of h seconds, or None: no compiled form."""
+        return None
+
     def law(self, params: QuarterCarParams, h: float) -> ForceLaw:
-        """The law as a plain-float function for steps of h seconds (the per-sample hot path)."""
+        """The law as a plain-float function for steps of h seconds, for a law with no compiled
+        form (the loop then runs as plain Python)."""
+        raise NotImplementedError(f"{type(self).__name__} defines neither compiled() nor law()")
 
 
 @dataclass(frozen=True)

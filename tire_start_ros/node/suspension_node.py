@@ -10,12 +10,18 @@ published on the contract's topics: x1, x2, the wrenches and ``suspension/state`
 model's policy (see :mod:`tire_start_ros.runtime.realtime`): counted, logged with throttling,
 reported in ``/diagnostics``; the node never stops on it.
 
+The per-sample path is kept short (issue 15): raw subscriptions (the few input fields read from
+the CDR bytes by :mod:`.fastpath`, the same bytes recorded), outputs packed once per sample and
+handed to the publishers' ``publish_raw``, rclpy's C++ EventsExecutor, and the cyclic garbage
+collector on a clock (:class:`ScheduledCollector`) instead of inside a callback.
+
     ros2 run tire_start_ros suspension_node --ros-args --params-file adverse.yaml
     python -m tire_start_ros.node.suspension_node --ros-args -p warmup:=false
 """
 
 from __future__ import annotations
 
+import functools
 import gc
 import signal
 import sys
@@ -30,7 +36,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64
 
@@ -40,6 +46,7 @@ from tire_start_ros.config.settings import Settings
 from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.node import diagnostics as diag
 from tire_start_ros.node.diagnostics import PROBLEMS, NodeStatistics
+from tire_start_ros.node.fastpath import SamplePacker, float64_value, temperature_value, wrench_force_z
 from tire_start_ros.node.messages import message_class
 from tire_start_ros.node.parameters import coerce_parameters, declare_all, refusal_reason, settings_for
 from tire_start_ros.node.qos import input_qos, output_qos
@@ -47,8 +54,55 @@ from tire_start_ros.runtime.outputs import OUTPUTS, OutputSchedule, sample_cdr, 
 from tire_start_ros.runtime.realtime import RealtimeSuspension
 
 INPUTS = ("wheel/force", "ambient/temperature", "vehicle/speed", "road/height", "suspension/actuator_force")
+INPUT_TYPES = {"wheel/force": WrenchStamped, "ambient/temperature": Temperature, "vehicle/speed": Float64,
+               "road/height": Float64, "suspension/actuator_force": Float64}
 LOG_THROTTLE_S = 2.0
 GIL_SWITCH_INTERVAL_S = 0.0005
+GC_PERIOD_S = 1.0  # ScheduledCollector: one pass over the young generations per second
+
+
+class ScheduledCollector:
+    """Python's cyclic garbage collector on a clock instead of on allocation counts (issue 15).
+
+    CPython runs a collection whenever allocations minus deallocations pass a threshold, so it
+    lands inside a callback at random, and its oldest generation scans every object the process
+    made since start-up. Here automatic collection is off; every ``period_s``, between two
+    samples, one pass over the young generations collects what became garbage since the last
+    pass, and :func:`gc.freeze` moves the survivors out of sight of every later pass. Each pass
+    then costs what one period allocated and still holds (a few thousand objects at 1 kHz), not
+    the heap. The price: a cycle that becomes garbage after its objects were frozen is never
+    collected; the per-sample path makes no cycles (tests/test_node_fastpath.py).
+    """
+
+    def __init__(self, period_s: float = GC_PERIOD_S) -> None:
+        self.period_s = period_s
+        self.passes = 0
+        self.longest_s = 0.0
+        gc.collect()
+        gc.freeze()  # start-up objects (rclpy, numpy, the node) out of every later pass
+        gc.disable()
+        self._next = time.monotonic() + period_s
+
+    def __call__(self) -> None:
+        """Collect if a period has passed (called after each sample and by the idle timer)."""
+        now = time.monotonic()
+        if now < self._next:
+            return
+        self._next = now + self.period_s
+        t0 = time.perf_counter()
+        gc.collect(1)
+        gc.freeze()
+        self.passes += 1
+        self.longest_s = max(self.longest_s, time.perf_counter() - t0)
+
+    def close(self) -> None:
+        """Back to CPython's own schedule (shutdown, tests)."""
+        gc.unfreeze()
+        gc.enable()
+
+
+def _no_collection() -> None:
+    """The collector hook of a node whose process keeps CPython's automatic collection (tests)."""
 
 
 def _change_key(params: list) -> tuple[tuple[str, str], ...]:
@@ -68,9 +122,12 @@ class SuspensionNode(Node):
         self._schedule = OutputSchedule.for_settings(self._settings.realtime)
         self._apply_settings()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._clock_handle = self.get_clock().handle  # the same clock use_sim_time switches to /clock
+        self._context_ok = self.context.handle.ok  # Context.ok() without its lock and checks
         self._problem_loggers = {c: self.get_logger().get_child(c) for c in PROBLEMS}
         self._seen = dict.fromkeys(PROBLEMS, 0)
         self.stats = NodeStatistics(INPUTS)
+        self.collect_garbage: Any = _no_collection  # main() installs a ScheduledCollector
         self.last_output = None
 
         n = self._settings.node
@@ -79,13 +136,17 @@ class SuspensionNode(Node):
         # one publisher per output topic of the table; sample_cdr/tire_cdr name the topic of each payload
         self._pub = {o.topic: self.create_publisher(message_class(o.type_name), o.topic, out_qos)
                      for o in OUTPUTS}
+        # publish_raw of the rclpy handle: Publisher.publish(bytes) without its type checks and
+        # context manager (the node's publishers live as long as the executor spins it)
+        self._publish_raw = {t: p.handle.publish_raw for t, p in self._pub.items()}
         self._diag_pub = self.create_publisher(diag.DiagnosticArray, "/diagnostics", 10)
-        types = {"wheel/force": WrenchStamped, "ambient/temperature": Temperature,
-                 "vehicle/speed": Float64, "road/height": Float64, "suspension/actuator_force": Float64}
+        # raw=True: the callbacks get the CDR bytes, read the few fields with struct (node.fastpath)
+        # and record those same bytes; rclpy builds no message object per sample.
         callbacks = {"wheel/force": self._on_force, "ambient/temperature": self._on_temperature,
                      "vehicle/speed": self._on_speed, "road/height": self._on_road_height,
                      "suspension/actuator_force": self._on_actuator_force}
-        self._sub = {t: self.create_subscription(types[t], t, callbacks[t], in_qos) for t in INPUTS}
+        self._sub = {t: self.create_subscription(INPUT_TYPES[t], t, callbacks[t], in_qos, raw=True)
+                     for t in INPUTS}
         self._topic_name = {t: s.topic_name for t, s in self._sub.items()}
         self._topic_name.update({t: p.topic_name for t, p in self._pub.items()})
         self._topic_name["diagnostics"] = self._diag_pub.topic_name
@@ -139,6 +200,10 @@ class SuspensionNode(Node):
         self.stale_timeout = node.stale_timeout
         self.max_lag_ns = int(node.max_lag * 1e9)
         self.frame_id = node.frame_id
+        try:
+            self._pack_sample = SamplePacker(node.frame_id)
+        except ValueError:  # an output the packer has no layout for: the table's own encoders
+            self._pack_sample = functools.partial(sample_cdr, frame_id=node.frame_id)
 
     def _before_set_parameters(self, params: list) -> list:
         """Each value in its parameter's declared type (1500000 or '1.6e6' for a double)."""
@@ -184,12 +249,22 @@ class SuspensionNode(Node):
     # --- inputs -------------------------------------------------------------------------------
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        """The node clock (ROS time: the system clock, or /clock with use_sim_time) in ns."""
+        return self._clock_handle.get_now().nanoseconds  # Clock.now() without its Time object
 
-    def _received(self, topic: str, msg: Any, now_ns: int) -> None:
+    def _received(self, topic: str, data: bytes, now_ns: int) -> None:
         self.stats.message(topic)
-        if self.recorder is not None:
-            self.recorder.write(self._topic_name[topic], serialize_message(msg), now_ns)
+        self._record_input(topic, data, now_ns)
+
+    def _decode(self, topic: str, data: bytes) -> Any:
+        """rclpy's own deserialisation, for bytes node.fastpath does not read (not little-endian
+        XCDR1); None (logged) if even rclpy cannot read them."""
+        try:
+            return deserialize_message(data, INPUT_TYPES[topic])
+        except Exception as exc:  # noqa: BLE001 - a malformed message must not stop the node
+            self.get_logger().warning(f"{topic}: cannot deserialise a message ({exc})",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return None
 
     def _report(self) -> None:
         """Log each new rejection, throttled per kind (one child logger per counter)."""
@@ -204,62 +279,86 @@ class SuspensionNode(Node):
     def _counter_text(self) -> str:
         return ", ".join(f"{k}={v}" for k, v in self.model.counters.items() if v)
 
-    def _on_force(self, msg: WrenchStamped) -> None:
-        if not self.context.ok():
+    def _on_force(self, data: bytes) -> None:
+        if not self._context_ok():
             return  # shutting down (a signal arrived): publishing would fail
         t0 = time.perf_counter()
         now = self._now_ns()
-        self._received("wheel/force", msg, now)
-        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self.stats.message("wheel/force")
+        parsed = wrench_force_z(data)
+        if parsed is None:
+            msg = self._decode("wheel/force", data)
+            if msg is None:
+                self._record_input("wheel/force", data, now)
+                return
+            parsed = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, msg.wrench.force.z)
+        stamp, force = parsed
         if stamp == 0:
             self.stats.unstamped += 1
             stamp = now
-        out = self.model.on_force(stamp, msg.wrench.force.z)
-        self._report()
+        counters = self.model.counters
+        problems = sum(counters.values())
+        out = self.model.on_force(stamp, force)
+        if sum(counters.values()) != problems:
+            self._report()
         if out is None:
+            self._record_input("wheel/force", data, now)
             return
         self.last_output = out
         self.stats.sample(now - stamp)
         sample, tire = self._schedule(out.stamp_ns)
-        if sample:
-            self._publish(sample_cdr(out, self.frame_id), now)
-            self.stats.published += 1
+        encoded = self._pack_sample(out) if sample else []
         if tire:
-            self._publish(tire_cdr(out, self.frame_id), now)
+            encoded += tire_cdr(out, self.frame_id)
+        publish = self._publish_raw
+        for topic, payload in encoded:
+            publish[topic](payload)
+        if sample:
+            self.stats.published += 1
+        if self.recorder is not None:  # the input and its outputs: one queue entry, one log time
+            names = self._topic_name
+            self.recorder.write_many([(names["wheel/force"], data),
+                                      *[(names[topic], payload) for topic, payload in encoded]], now)
         self.stats.processed(time.perf_counter() - t0)
         if self.stats.due(self._diag_period):
             # Overloaded, the executor may not get round to the timer: report from here.
             self._publish_diagnostics()
+        self.collect_garbage()
 
-    def _on_temperature(self, msg: Temperature) -> None:
-        self._received("ambient/temperature", msg, self._now_ns())
-        if not self.model.on_ambient_temperature(msg.temperature):
+    def _record_input(self, topic: str, data: bytes, now_ns: int) -> None:
+        if self.recorder is not None:
+            self.recorder.write(self._topic_name[topic], data, now_ns)  # the bytes as they came
+
+    def _value(self, topic: str, data: bytes, parse: Any, field: str) -> float | None:
+        """One input's value: received and recorded, then read (None: unreadable, logged)."""
+        self._received(topic, data, self._now_ns())
+        value = parse(data)
+        if value is None:
+            msg = self._decode(topic, data)
+            value = None if msg is None else getattr(msg, field)
+        return value
+
+    def _on_temperature(self, data: bytes) -> None:
+        value = self._value("ambient/temperature", data, temperature_value, "temperature")
+        if value is not None and not self.model.on_ambient_temperature(value):
             self._report()
 
-    def _on_speed(self, msg: Float64) -> None:
-        self._received("vehicle/speed", msg, self._now_ns())
-        if not self.model.on_speed(msg.data):
+    def _on_speed(self, data: bytes) -> None:
+        value = self._value("vehicle/speed", data, float64_value, "data")
+        if value is not None and not self.model.on_speed(value):
             self._report()
 
-    def _on_road_height(self, msg: Float64) -> None:
-        self._received("road/height", msg, self._now_ns())
-        if not self.model.on_road_height(msg.data):
+    def _on_road_height(self, data: bytes) -> None:
+        value = self._value("road/height", data, float64_value, "data")
+        if value is not None and not self.model.on_road_height(value):
             self._report()
 
-    def _on_actuator_force(self, msg: Float64) -> None:
-        self._received("suspension/actuator_force", msg, self._now_ns())
-        if not self.model.on_actuator_force(msg.data):
+    def _on_actuator_force(self, data: bytes) -> None:
+        value = self._value("suspension/actuator_force", data, float64_value, "data")
+        if value is not None and not self.model.on_actuator_force(value):
             self._report()
 
     # --- outputs ------------------------------------------------------------------------------
-
-    def _publish(self, encoded: list[tuple[str, bytes]], now_ns: int) -> None:
-        """Outputs as CDR (the same bytes replay writes), published and recorded by topic name."""
-        pub, names = self._pub, self._topic_name
-        for topic, data in encoded:
-            pub[topic].publish(data)
-        if self.recorder is not None:
-            self.recorder.write_many([(names[topic], data) for topic, data in encoded], now_ns)
 
     # --- diagnostics --------------------------------------------------------------------------
 
@@ -275,6 +374,7 @@ class SuspensionNode(Node):
         """The idle path (no forces arriving); while forces arrive, _on_force reports when due."""
         if self.stats.due(0.9 * self._diag_period):
             self._publish_diagnostics()
+        self.collect_garbage()
 
     def _publish_diagnostics(self) -> None:
         msg = self.diagnostics()
@@ -327,7 +427,8 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = SuspensionNode()
-        gc.freeze()  # start-up objects out of the collector's sight: shorter GC pauses per sample
+        collector = ScheduledCollector()  # no collection inside a callback (see its docstring)
+        node.collect_garbage = collector
         executor = make_executor(node.executor_kind)
         executor.add_node(node)
         while rclpy.ok():  # spin() of the EventsExecutor does not return on shutdown: poll

@@ -76,6 +76,18 @@ class SampleOutput:
     road_height: float  # zr actually applied, including the flat spot, m
 
 
+_new, _set = object.__new__, object.__setattr__
+
+
+def _sample_output(values: dict[str, Any]) -> SampleOutput:
+    """``SampleOutput(**values)`` in a third of the time (once per sample): the frozen dataclass's
+    generated ``__init__`` sets each of the 12 fields with ``object.__setattr__``; this sets the
+    instance dict at once. ``values`` must name every field (tests/test_node_fastpath.py)."""
+    out = _new(SampleOutput)
+    _set(out, "__dict__", values)
+    return out
+
+
 def _finite(value: float) -> bool:
     return isinstance(value, (int, float)) and math.isfinite(value)
 
@@ -193,12 +205,14 @@ class RealtimeSuspension:
 
     def on_force(self, stamp_ns: int, force_n: float) -> SampleOutput | None:
         """Advance to this wheel-force sample and return the state at its stamp (None: dropped)."""
-        if not _finite(force_n):
-            self._reject("non_finite", f"wheel force is not finite ({force_n})")
-            return None
-        if abs(force_n) > MAX_FORCE_N:
-            self._reject("value_out_of_range", f"wheel force {force_n:g} N is not plausible")
-            return None
+        # One comparison chain for the usual case (a float in range; NaN fails every comparison).
+        if not (type(force_n) is float and -MAX_FORCE_N <= force_n <= MAX_FORCE_N):
+            if not _finite(force_n):
+                self._reject("non_finite", f"wheel force is not finite ({force_n})")
+                return None
+            if abs(force_n) > MAX_FORCE_N:
+                self._reject("value_out_of_range", f"wheel force {force_n:g} N is not plausible")
+                return None
         stamp_ns = int(stamp_ns)
         last = self.last_stamp_ns
         if last is not None and stamp_ns == last:
@@ -275,9 +289,9 @@ class RealtimeSuspension:
             temperature, pressure = state.temperature_c, state.pressure_pa
             flat = state.flat_spot_height if self.use_warmup else 0.0
         zr = self.road_height + flat
-        return SampleOutput(
-            stamp_ns=stamp_ns, x1=x1, x2=x2, v1=v1, v2=v2,
-            tire_force=tire_force(p, x1, v1, zr), strut_force=strut_force(p, x1, v1, x2, v2),
-            tire_temperature_c=temperature, tire_pressure_pa=pressure,
-            tire_stiffness=p.c1, tire_damping=p.k1, road_height=zr,
-        )
+        return _sample_output({
+            "stamp_ns": stamp_ns, "x1": x1, "x2": x2, "v1": v1, "v2": v2,
+            "tire_force": tire_force(p, x1, v1, zr), "strut_force": strut_force(p, x1, v1, x2, v2),
+            "tire_temperature_c": temperature, "tire_pressure_pa": pressure,
+            "tire_stiffness": p.c1, "tire_damping": p.k1, "road_height": zr,
+        })

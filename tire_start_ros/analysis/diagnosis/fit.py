@@ -344,7 +344,7 @@ def fit_candidate(prob: Problem, eff: Effect, recal: Model, nominal: Model | Non
 
 def _max_nfev(eff: Effect) -> int:
     """Effects simulated by the per-sample loop get fewer evaluations (each costs ~10x more)."""
-    return MAX_NFEV_LOOP if getattr(eff, "per_sample", False) else MAX_NFEV_JOINT
+    return MAX_NFEV_LOOP if eff.per_sample else MAX_NFEV_JOINT
 
 
 def _best_of(prob: Problem, m: Model, starts: list[np.ndarray], lo: np.ndarray, hi: np.ndarray,

@@ -243,26 +243,17 @@ def candidate(
 
 
 def departure_z(eff: Effect, data: Dataset, theta: np.ndarray, unc: dict[str, float]) -> float:
-    """How many σ the effect's size stands from its neutral value (NaN: not determined).
-
-    Uses the effect's own ``departure_z`` (effects/base.py); for an effect without one, the largest
-    |θ − θ_neutral|/σ over its parameters."""
-    own = getattr(eff, "departure_z", None)
+    """How many σ the effect's size stands from its null (:meth:`Effect.departure_z`); NaN where
+    the effect cannot say (a parameter vector it does not accept)."""
     try:
-        if own is not None:
-            return float(own(data, theta, unc))
-        ps = eff.parameters(data)
-        neutral = eff.neutral(data)
-        zs = [abs(t - n) / unc[q.name] for q, t, n in zip(ps, theta, neutral, strict=True)
-              if unc.get(q.name) and np.isfinite(unc[q.name]) and unc[q.name] > 0 and np.isfinite(n)]
-        return float(max(zs)) if zs else float("nan")
-    except (ValueError, KeyError, ZeroDivisionError):
+        return float(eff.departure_z(data, theta, unc))
+    except (ValueError, KeyError, ZeroDivisionError, IndexError):
         return float("nan")
 
 
 def describe(eff: Effect, data: Dataset, theta: np.ndarray) -> dict:
-    own = getattr(eff, "describe", None)
+    """The effect's own summary at ``theta`` (:meth:`Effect.describe`); empty where it cannot say."""
     try:
-        return dict(own(data, theta)) if own is not None else {}
+        return dict(eff.describe(data, theta))
     except (ValueError, KeyError, IndexError):
         return {}

@@ -21,7 +21,17 @@ from tire_start_ros.analysis.effects.base import Effect, Param
 from tire_start_ros.model import state_space
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.simulator import linear_states, physical_states, simulate_record
-from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Contact, ForceLaw, StateForce, Terms
+from tire_start_ros.model.terms import (
+    NO_TERMS,
+    PROGRESSIVE_TIRE,
+    STRUT,
+    STRUT_FRICTION,
+    WHEEL,
+    CompiledLaw,
+    Contact,
+    StateForce,
+    Terms,
+)
 
 G = 9.80665  # standard gravity, m/s² (ISO 80000-3)
 
@@ -57,16 +67,9 @@ class ProgressiveTireForce(StateForce):
         tangent = max(1.0, 1.0 + 4.0 * abs(self.quadratic) + 12.0 * abs(self.cubic))
         return max(1, int(math.ceil(math.sqrt((params.c1 * tangent + params.c2) / params.m1) * dt / 0.5)))
 
-    def law(self, params: QuarterCarParams, h: float) -> ForceLaw:
+    def compiled(self, params: QuarterCarParams, h: float) -> CompiledLaw:
         qs = (params.m1 + params.m2) * G / params.c1
-        inv, k, b2, b3, clip = 1.0 / qs, params.c1 * qs, self.quadratic, self.cubic, self.CLIP
-
-        def force(x1: float, v1: float, x2: float, v2: float, zr: float) -> float:
-            q = (zr - x1) * inv
-            q = clip if q > clip else (-clip if q < -clip else q)
-            return k * q * q * (b2 + b3 * q)
-
-        return force
+        return PROGRESSIVE_TIRE, (1.0 / qs, params.c1 * qs, self.quadratic, self.cubic, self.CLIP)
 
 
 def wheel_substeps(params: QuarterCarParams, dt: float, wh: float = 0.25) -> int:
@@ -93,18 +96,9 @@ class StrutFriction(StateForce):
     def substeps(self, params: QuarterCarParams, dt: float) -> int:
         return self.steps_per_sample
 
-    def law(self, params: QuarterCarParams, h: float) -> ForceLaw:
+    def compiled(self, params: QuarterCarParams, h: float) -> CompiledLaw:
         mu = params.m1 * params.m2 / (params.m1 + params.m2)
-        ff, v0, per_speed = self.friction_force, self.smoothing_velocity, mu / h
-        tanh = math.tanh
-
-        def force(x1: float, v1: float, x2: float, v2: float, zr: float) -> float:
-            vrel = v1 - v2
-            fr = ff * tanh(vrel / v0)
-            lim = per_speed * abs(vrel)
-            return lim if fr > lim else (-lim if fr < -lim else fr)
-
-        return force
+        return STRUT_FRICTION, (self.friction_force, self.smoothing_velocity, mu / h)
 
 
 def friction_outputs(p: QuarterCarParams, dt: float, u: np.ndarray, friction_force: float,

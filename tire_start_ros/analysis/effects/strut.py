@@ -19,7 +19,7 @@ from tire_start_ros.analysis.effects.base import Effect, Param
 from tire_start_ros.analysis.effects.nonlinear import wheel_substeps
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.simulator import linear_states, physical_states
-from tire_start_ros.model.terms import STRUT, ForceLaw, StateForce, Terms
+from tire_start_ros.model.terms import ASYMMETRIC_DAMPING, BUMP_STOP, STRUT, CompiledLaw, StateForce, Terms
 
 
 def _reduced_mass(p: QuarterCarParams) -> float:
@@ -49,14 +49,8 @@ class AsymmetricDamping(StateForce):
         dk = max(abs(v) for v in self.extra(params))
         return max(wheel_substeps(params, dt, 0.35), int(math.ceil(dk * dt / (0.25 * _reduced_mass(params)))))
 
-    def law(self, params: QuarterCarParams, h: float) -> ForceLaw:
-        dk_c, dk_r = self.extra(params)
-
-        def force(x1: float, v1: float, x2: float, v2: float, zr: float) -> float:
-            vrel = v1 - v2
-            return (dk_c if vrel > 0.0 else dk_r) * vrel
-
-        return force
+    def compiled(self, params: QuarterCarParams, h: float) -> CompiledLaw:
+        return ASYMMETRIC_DAMPING, self.extra(params)
 
 
 class BumpStop(StateForce):
@@ -75,18 +69,8 @@ class BumpStop(StateForce):
         k = params.c1 + params.c2 * (1.0 + max(self.ratio, 0.0))
         return max(1, int(math.ceil(math.sqrt(k / params.m1) * dt / 0.5)))
 
-    def law(self, params: QuarterCarParams, h: float) -> ForceLaw:
-        k, sc, se = self.ratio * params.c2, self.compression, -self.extension
-
-        def force(x1: float, v1: float, x2: float, v2: float, zr: float) -> float:
-            s = x1 - x2
-            if s > sc:
-                return k * (s - sc)
-            if s < se:
-                return k * (s - se)
-            return 0.0
-
-        return force
+    def compiled(self, params: QuarterCarParams, h: float) -> CompiledLaw:
+        return BUMP_STOP, (self.ratio * params.c2, self.compression, -self.extension)
 
 
 def _strut_motion(data: Any, params: QuarterCarParams) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,40 @@
+"""The modal recursion of the linear fast path compiled with numba (one pass, no temporaries).
+
+:func:`~tire_start_ros.model.recursion.modal_recursion` computes, per mode j of
+Phi = V diag(mu) V^-1, the first-order filter q_j[n+1] = mu_j q_j[n] + g_j[n] with the modal drive
+g[n] = (V^-1 Gamma) u[n], then y[n] = Re(C V q[n]). In numpy that is three passes over (N, 4)
+complex arrays (an einsum, ``lfilter`` per mode, an einsum); the analysis calls it tens of
+thousands of times per diagnosis (every coefficient segment of every trial), where those passes
+were most of its time (issue 15). Here it is one loop over the samples with the modes in registers.
+Loaded only by the first call (numba's import costs ~0.45 s); ``cache=True`` as in
+:mod:`~tire_start_ros.model.compiled_loop`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def modal_filter(u: np.ndarray, modal_gamma: np.ndarray, mu: np.ndarray, q0: np.ndarray,
+                 out_map: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """y[n] = Re(out_map q[n]) for q[0] = q0, q[n+1] = mu q[n] + modal_gamma u[n]; returns q[N].
+
+    u (N, m) real, modal_gamma (ns, m) and out_map (p, ns) complex, y (N, p) real, written."""
+    n, m = u.shape
+    ns = mu.shape[0]
+    p = out_map.shape[0]
+    q = q0.copy()
+    for i in range(n):
+        for r in range(p):
+            acc = 0.0
+            for j in range(ns):
+                acc += (out_map[r, j] * q[j]).real
+            y[i, r] = acc
+        for j in range(ns):
+            g = 0.0j
+            for k in range(m):
+                g += modal_gamma[j, k] * u[i, k]
+            q[j] = mu[j] * q[j] + g
+    return q
