@@ -206,3 +206,17 @@ def test_diagnosis_on_float_stamps(exact, float_stamped):
     for o in ("x1", "x2"):
         assert got.baseline.fit_percent[o] == pytest.approx(want.baseline.fit_percent[o], abs=0.1)
         assert got.baseline.fit_percent[o] == pytest.approx(baseline_fit(float_stamped)[o], abs=1e-9)
+
+
+def test_a_truncated_rosbags_file_says_so(record, tmp_path):
+    """rosbags writes large chunks: cut in half, no chunk is whole and no topic survives. The error
+    must name the cut, not only the missing topics."""
+    from tire_start_ros.analysis.load import LoadError
+
+    src = next(write_float_bag(record, tmp_path / "bag").glob("*.mcap"))
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    data = src.read_bytes()
+    (cut / "cut.mcap").write_bytes(data[: len(data) // 2])
+    with pytest.raises(LoadError, match="no valid summary \\(truncated or unfinished\\)"):
+        load_bag(cut)

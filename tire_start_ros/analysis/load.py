@@ -258,14 +258,16 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         raise LoadError(f"cannot read the bag: {exc}") from None
     notes: list[str] = [f"{path.name}: {w}" for w in reader.warnings]  # after reading: skipped chunks too
 
+    # A topic can be missing because the file was cut before it (the reader's warnings say so).
+    why = "".join(f"; {w}" for w in reader.warnings if "truncated" in w or "corrupt" in w)
     outputs = [k for k in OUTPUTS if k in series]
     if not outputs:
         raise LoadError(f"{path}: no measured/x1 or measured/x2 topic{where}: nothing to compare the model "
-                        f"with (the bag has {available})")
+                        f"with (the bag has {available}{why})")
     inputs = [k for k in MODEL_INPUTS if k in series]
     if not inputs:
-        raise LoadError(f"{path}: no input topic{where} (wheel/force, road/height or "
-                        f"suspension/actuator_force): nothing drives the model (the bag has {available})")
+        raise LoadError(f"{path}: no input topic{where} (wheel/force, road/height or suspension/"
+                        f"actuator_force): nothing drives the model (the bag has {available}{why})")
 
     raw_count = {k: len(series[k][0]) for k in series}
     for k in list(series):
