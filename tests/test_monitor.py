@@ -95,6 +95,43 @@ def test_with_no_node_it_says_nothing_is_received_on_which_topics_and_for_how_lo
     assert doc["elapsed_s"] >= 1.5
 
 
+def test_a_message_that_does_not_decode_is_counted_and_shown_and_the_monitor_goes_on(tmp_path):
+    """Bytes that are no Float64 on /suspension/x1 (a broken publisher, or a buffer rclpy could
+    not convert, seen once under load): counted per topic, named, and the good ones still used."""
+    pytest.importorskip("rclpy")
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+
+    env = {**os.environ, "ROS_DOMAIN_ID": _other_domain()}
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))  # the monitor's domain
+    node = rclpy.create_node(f"undecodable_test_{os.getpid()}", context=context)
+    pub = node.create_publisher(Float64, "suspension/x1",
+                                QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+    monitors = [_monitor(["--json", "--duration", "4"], tmp_path, env),
+                _monitor(["--duration", "4"], tmp_path, env)]
+    try:
+        while any(m.poll() is None for m in monitors):  # good and broken ones until both exit
+            pub.publish(Float64(data=0.25))
+            pub.publish(b"\x00\x01\x00\x00\x01")  # CDR header and one byte: no float64
+            time.sleep(0.02)
+        (out, err), (text, err_plain) = (m.communicate(timeout=30) for m in monitors)
+    finally:
+        for m in monitors:
+            if m.poll() is None:
+                m.kill()
+        node.destroy_node()
+        context.try_shutdown()
+    assert [m.returncode for m in monitors] == [0, 0], (err, err_plain)
+    doc = json.loads(out)
+    assert doc["undecodable"]["/suspension/x1"] > 5
+    assert doc["received"]["suspension/x1"] > 5 and doc["values"]["x1"] == 0.25
+    line = next(line for line in text.splitlines() if "undecodable" in line)
+    assert "undecodable message(s) on /suspension/x1 (last: RMWError: failed to deserialize" in line
+    assert "x1 wheel                 x1                 0.25 m" in text
+
+
 def test_live_against_a_node_a_drift_of_picometres_is_flat_and_labelled(tmp_path):
     pytest.importorskip("rclpy")
     import rclpy
@@ -103,6 +140,7 @@ def test_live_against_a_node_a_drift_of_picometres_is_flat_and_labelled(tmp_path
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Temperature
+    from std_msgs.msg import Float64
 
     # warmup off: no flat spot, so 1e-4 N moves the wheel by ~6e-11 m only (c1 = 1.7e6 N/m)
     proc = NodeProcess(tmp_path, "warmup:=false", "input_qos:=reliable")
@@ -114,26 +152,45 @@ def test_live_against_a_node_a_drift_of_picometres_is_flat_and_labelled(tmp_path
     ambient = node.create_publisher(Temperature, "ambient/temperature", qos)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
+    probe_x1 = []
+    node.create_subscription(Float64, "suspension/x1", lambda m: probe_x1.append(m.data), qos)
     monitors = []
 
     def spin() -> None:
         executor.spin_once(timeout_sec=0.01)
 
+    t0 = time.time_ns() // MS * MS
+    sent = 0
+    next_t = time.monotonic()
+
+    def feed(n: int) -> None:  # n samples at 200 Hz of wall time
+        nonlocal sent, next_t
+        for _ in range(n):
+            msg = set_stamp(WrenchStamped(), t0 + sent * 5 * MS)
+            msg.wrench.force.z = 1e-4
+            force.publish(msg)
+            sent += 1
+            next_t += 0.005
+            while time.monotonic() < next_t:
+                spin()
+
     try:
         wait_for(lambda: proc.proc.poll() is None and force.get_subscription_count() == 1, spin, 60.0,
                  "the node")
         monitors = [_monitor([], tmp_path), _monitor(["--json"], tmp_path)]
-        wait_for(lambda: force.get_subscription_count() == 3, spin, 60.0, "the monitors")
+        wait_for(lambda: force.get_subscription_count() == 3
+                 and node.count_subscribers("/suspension/x1") == 3, spin, 60.0, "the monitors")
         ambient.publish(Temperature(temperature=-30.0))
-        t0 = time.time_ns() // MS * MS
+        # Under load the node and a monitor can take 2-3 s more to match each other (seen: a
+        # monitor received the test's wheel/force but nothing of the node's for 2.5 s). Nothing
+        # outside the two processes shows that match, so: feed until the node answers this probe,
+        # then a further 4 s, longer than any match delay seen.
         next_t = time.monotonic()
-        for k in range(300):  # 1.5 s of wall time, 200 Hz
-            msg = set_stamp(WrenchStamped(), t0 + k * 5 * MS)
-            msg.wrench.force.z = 1e-4
-            force.publish(msg)
-            next_t += 0.005
-            while time.monotonic() < next_t:
-                spin()
+        while not probe_x1:
+            feed(1)
+            if sent > 6000:
+                raise AssertionError("the node published no x1 in 30 s")
+        feed(800)
         for m in monitors:
             m.send_signal(signal.SIGINT)
         (text, err_plain), (out, err_json) = (m.communicate(timeout=20) for m in monitors)
@@ -161,4 +218,5 @@ def test_live_against_a_node_a_drift_of_picometres_is_flat_and_labelled(tmp_path
     scale = doc["sparkline_scale"]["x1"]
     assert scale["flat"] and 0 < scale["span"] < 1e-9 and scale["unit"] == "m"
     assert doc["received"]["suspension/x1"] > 100
+    assert doc["undecodable"] == {}
     assert {d["node"] for d in doc["diagnostics"]} == {"/suspension_node"}

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import select
+import signal
 import sys
 import time
 from collections import deque
@@ -114,6 +115,8 @@ class MonitorState:
         self.statuses: dict[str, tuple[int, str, str]] = {}  # name -> (level, message, node)
         self.other_nodes: set[str] = set()  # /diagnostics senders outside the namespace
         self.diag_time: float | None = None
+        self.undecodable: dict[str, int] = {}  # topic -> messages that could not be deserialised
+        self.undecodable_reason: dict[str, str] = {}
 
     def arrived(self, topic: str) -> None:
         q = self.arrivals[topic]
@@ -123,6 +126,11 @@ class MonitorState:
         self.last_rx[topic] = now
         while q and now - q[0] > WINDOW_S:
             q.popleft()
+
+    def bad_message(self, topic: str, reason: str) -> None:
+        """A message on ``topic`` that did not deserialise: counted and shown, never fatal."""
+        self.undecodable[topic] = self.undecodable.get(topic, 0) + 1
+        self.undecodable_reason[topic] = reason
 
     def value(self, key: str, topic: str, value: float) -> None:
         self.values[key] = value
@@ -173,6 +181,13 @@ class MonitorState:
         """Fully qualified names of the topics nothing has arrived on."""
         return [self.topics[t] for t, n in self.counts.items() if n == 0]
 
+    def problem_lines(self) -> list[str]:
+        """What was not received and what could not be decoded, said plainly (empty when every
+        topic delivered something decodable)."""
+        bad = [f"{n} undecodable message(s) on {self.topics[t]} (last: {self.undecodable_reason[t]})"
+               for t, n in sorted(self.undecodable.items())]
+        return self.silence_lines() + bad
+
     def silence_lines(self) -> list[str]:
         """What was not received, said plainly (empty when every topic delivered something)."""
         missing = self.never_received()
@@ -213,6 +228,7 @@ class MonitorState:
         return {"namespace": self.namespace, "elapsed_s": self.elapsed(), "values": dict(self.values),
                 "rates_hz": self.rates(), "received": dict(self.counts), "topics": dict(self.topics),
                 "never_received": self.never_received(),
+                "undecodable": {self.topics[t]: n for t, n in self.undecodable.items()},
                 "sparkline": {k: sparkline(list(v), SPARK_RESOLUTION[k]) for k, v in self.spark.items()},
                 "sparkline_scale": {k: None if s is None else {**s, "unit": SPARK_UNIT[k]}
                                     for k, s in scales.items()},
@@ -249,6 +265,21 @@ class _Keys:
             termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
 
 
+class _StopRequest:
+    """SIGINT and SIGTERM as a flag while the monitor runs; the previous handlers come back after."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.saved = {sig: signal.signal(sig, self._handle) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.requested = True
+
+    def restore(self) -> None:
+        for sig, handler in self.saved.items():
+            signal.signal(sig, handler)
+
+
 def run(args: Any) -> int:
     require_ros()  # a plain install (no [ros] extra): one line naming what to install
     try:
@@ -257,6 +288,7 @@ def run(args: Any) -> int:
         from geometry_msgs.msg import WrenchStamped
         from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
         from rclpy.qos import qos_profile_sensor_data
+        from rclpy.serialization import deserialize_message
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import FluidPressure, Temperature
         from std_msgs.msg import Float64
@@ -269,7 +301,10 @@ def run(args: Any) -> int:
     if any(not part.isidentifier() for part in ns.split("/")[1:]):
         raise UserError(f"--namespace {args.namespace!r}: not a ROS namespace (e.g. /front_left)")
     state = MonitorState(ns)
-    # Ctrl-C stays a KeyboardInterrupt in this loop (spin_once returns every 50 ms)
+    # Ctrl-C and SIGTERM set a flag the loop looks at (spin_once returns every 50 ms): a
+    # KeyboardInterrupt raised inside a callback or inside rclpy's executor could leave work it
+    # tracks unfinished, and executor.shutdown() then waits for it forever (seen under load).
+    stop = _StopRequest()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"tire_start_monitor_{os.getpid()}")
     qos = qos_profile_sensor_data
@@ -278,13 +313,31 @@ def run(args: Any) -> int:
     types = {"suspension/x1": Float64, "suspension/x2": Float64, "suspension/tire_wrench": WrenchStamped,
              "suspension/strut_wrench": WrenchStamped, "tire/temperature": Temperature,
              "tire/pressure": FluidPressure, "tire/stiffness": Float64, "tire/damping": Float64}
+    def decoded(topic: str, cls: Any, use: Any) -> Any:
+        """A raw-subscription callback: deserialise here, so that a message rclpy cannot convert
+        (seen under load with best-effort readers) is counted instead of raising out of spin_once."""
+        def callback(data: bytes) -> None:
+            try:
+                msg = deserialize_message(data, cls)
+            except Exception as exc:  # noqa: BLE001 - any decoding failure is the message's
+                state.bad_message(topic, f"{type(exc).__name__}: {exc}"[:160])
+                return
+            use(msg)
+        return callback
+
     callbacks: dict[str, tuple[Any, Any]] = {
         topic: (types[topic], lambda m, k=key, t=topic, g=extract[types[topic]]: state.value(k, t, g(m)))
         for key, topic, _, _ in FIELDS}
     callbacks["wheel/force"] = (WrenchStamped, lambda m: state.arrived("wheel/force"))
     callbacks["ambient/temperature"] = (Temperature, lambda m: state.arrived("ambient/temperature"))
-    subs = {t: node.create_subscription(cls, state.topics[t], cb, qos) for t, (cls, cb) in callbacks.items()}
-    node.create_subscription(DiagnosticArray, DIAGNOSTICS, state.diagnostics, 10)
+
+    def subscribe(topic: str, name: str) -> Any:
+        cls, use = callbacks[topic]
+        return node.create_subscription(cls, name, decoded(topic, cls, use), qos, raw=True)
+
+    subs = {t: subscribe(t, state.topics[t]) for t in callbacks}
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS,
+                             decoded(DIAGNOSTICS, DiagnosticArray, state.diagnostics), 10, raw=True)
 
     retired: list[Any] = []
 
@@ -302,8 +355,7 @@ def run(args: Any) -> int:
             # Nothing publishes under the old name, so it costs nothing.
             retired.append(subs[rel])
             state.topics[rel] = name
-            cls, cb = callbacks[rel]
-            subs[rel] = node.create_subscription(cls, name, cb, qos)
+            subs[rel] = subscribe(rel, name)
         return True
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -320,7 +372,7 @@ def run(args: Any) -> int:
             live.start()
         last_draw = 0.0
         found, last_look = False, 0.0
-        while end is None or time.monotonic() < end:
+        while (end is None or time.monotonic() < end) and not stop.requested:
             if time.monotonic() - last_look > GRAPH_LOOK_S[found]:
                 last_look = time.monotonic()
                 found = follow_remaps()
@@ -334,10 +386,11 @@ def run(args: Any) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        stop.restore()
         if live is not None:
             live.stop()
         keys.restore()
-        executor.shutdown()
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
     if args.json:

@@ -65,7 +65,7 @@ def scale_text(scale: dict[str, Any] | None, unit: str) -> str:
 def plain_frame(state: Any) -> str:
     """One frame as text (``state``: a :class:`~tire_start_ros.cli.monitor.MonitorState`)."""
     lines = [f"tire-start monitor: {state.namespace or 'root namespace'}, {state.elapsed():.1f} s"]
-    lines += state.silence_lines()
+    lines += state.problem_lines()
     for key, topic, label, unit in FIELDS:
         lines.append(f"{label:24s} {key:18s} {state.value_text(key, topic, unit)}")
     rates = state.rates()
@@ -85,7 +85,7 @@ def rich_frame(state: Any) -> Any:
     from rich.table import Table
     from rich.text import Text
 
-    parts: list[Any] = [Text(line, style="bold red") for line in state.silence_lines()]
+    parts: list[Any] = [Text(line, style="bold red") for line in state.problem_lines()]
     table = Table(title=f"suspension_node {state.namespace}".rstrip(), expand=False)
     table.add_column("quantity")
     table.add_column("value", justify="right")
