@@ -19,6 +19,12 @@ seeds), ``SWEEP_EDGE_SEEDS`` (default 1), ``SWEEP_PARTS`` (default ``single,pair
 ``SWEEP_EFFECTS`` (restrict the single effects, comma-separated), ``SWEEP_PROCESSES`` (default 2),
 ``SWEEP_SEED_BASE`` (default 1000) and ``SWEEP_DOC`` (write elsewhere).
 
+Resumable: each result is appended to ``SWEEP_CACHE`` (default ``.sweep/results.jsonl``, ignored
+by git) with a hash of the code it depends on; a rerun of the same code reuses it, so a sweep that
+is stopped goes on where it was. Records run round robin over the effects, so a stopped sweep has
+about as many of each. ``SWEEP_RENDER_ONLY=1`` writes the document from what is done (marked
+partial) without running anything.
+
 The documented full run (issue 13: 60 records per effect give a 95 % lower bound of 95 % when all
 are named right):
 
@@ -167,9 +173,96 @@ def sweep_jobs(seeds: int, strengths: list[float], seed_base: int, parts: list[s
     return jobs
 
 
-def run_jobs(jobs: list[Job], processes: int) -> list[Outcome]:
-    with ProcessPoolExecutor(processes) as pool:
-        return list(pool.map(_one, jobs))
+# --- the result cache: a sweep of hours can stop and go on ---------------------------------------------
+
+FINGERPRINTED = ("analysis", "model", "tire", "config", "testing")  # code a diagnosis depends on
+
+
+def code_fingerprint() -> str:
+    """A hash of the sources a result depends on: a cached result of other code is not reused."""
+    import hashlib
+
+    import tire_start_ros
+
+    root = Path(tire_start_ros.__file__).parent
+    h = hashlib.sha256()
+    for sub in FINGERPRINTED:
+        for f in sorted((root / sub).rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def job_key(job: Job) -> str:
+    import json
+    from dataclasses import asdict
+
+    return json.dumps(asdict(job), sort_keys=True)
+
+
+def _outcome_line(o: Outcome, fingerprint: str) -> str:
+    import json
+    from dataclasses import asdict
+
+    return json.dumps({"code": fingerprint, "key": job_key(o.job), "outcome": asdict(o)}) + "\n"
+
+
+def _outcome_of(doc: dict) -> Outcome:
+    j = doc["job"]
+    job = Job(j["part"], j["label"], tuple((i[0], i[1], i[2]) for i in j["items"]), j["strength"], j["seed"],
+              j["preset"], j["duration"], j["rate"])
+    return Outcome(job, tuple(doc["truth_causes"]), doc["truth_cause"], doc["cause"], tuple(doc["causes"]),
+                   doc["generate_s"], doc["diagnose_s"])
+
+
+def load_cache(path: Path | None, fingerprint: str) -> dict[str, Outcome]:
+    """Results of earlier runs of the same code, by job key (a cut last line is skipped)."""
+    import json
+
+    out: dict[str, Outcome] = {}
+    if path is None or not path.exists():
+        return out
+    for line in path.read_text().splitlines():
+        try:
+            doc = json.loads(line)
+        except ValueError:
+            continue
+        if doc.get("code") == fingerprint:
+            out[doc["key"]] = _outcome_of(doc["outcome"])
+    return out
+
+
+def interleaved(jobs: list[Job]) -> list[Job]:
+    """Round robin over (part, label): a sweep stopped early has about as many records of each."""
+    groups: dict[tuple[str, str], list[Job]] = {}
+    for j in jobs:
+        groups.setdefault((j.part, j.label), []).append(j)
+    out: list[Job] = []
+    for k in range(max((len(g) for g in groups.values()), default=0)):
+        out += [g[k] for g in groups.values() if k < len(g)]
+    return out
+
+
+def run_jobs(jobs: list[Job], processes: int, cache: Path | None = None,
+             run_new: bool = True) -> list[Outcome]:
+    """The outcomes of ``jobs`` in their order. With ``cache`` (a JSON-lines file), results of the
+    same code are reused and each new one is appended as soon as it is done; ``run_new=False``
+    returns only the cached ones (a partial document while a sweep still runs)."""
+    from concurrent.futures import as_completed
+
+    fingerprint = code_fingerprint()
+    done = load_cache(cache, fingerprint)
+    todo = interleaved([j for j in jobs if job_key(j) not in done]) if run_new else []
+    if todo:
+        with ProcessPoolExecutor(processes) as pool:
+            futures = [pool.submit(_one, j) for j in todo]
+            for f in as_completed(futures):
+                o = f.result()
+                done[job_key(o.job)] = o
+                if cache is not None:
+                    cache.parent.mkdir(parents=True, exist_ok=True)
+                    with cache.open("a") as fh:
+                        fh.write(_outcome_line(o, fingerprint))
+    return [done[job_key(j)] for j in jobs if job_key(j) in done]
 
 
 # --- the document --------------------------------------------------------------------------------------
@@ -183,8 +276,10 @@ def _named(o: Outcome) -> str:
     return "+".join(o.causes) if len(o.causes) > 1 else o.cause
 
 
-def render(results: list[Outcome], strengths: list[float], columns: list[str]) -> str:
-    """The sweep's Markdown: confusion matrix, detection rates with bounds, pairs, edges, out of library."""
+def render(results: list[Outcome], strengths: list[float], columns: list[str],
+           planned: int | None = None) -> str:
+    """The sweep's Markdown: confusion matrix, detection rates with bounds, pairs, edges, out of
+    library (``planned``: the records the run asked for, said when fewer are done)."""
     single = [o for o in results if o.job.part == "single"]
     rows = list(dict.fromkeys(o.job.label for o in single))
     seeds = Counter(o.job.label for o in single if o.job.strength in (0.0, 1.0))
@@ -195,7 +290,9 @@ def render(results: list[Outcome], strengths: list[float], columns: list[str]) -
         f"Generated by `make test-sweep` (tests/test_diagnose_sweep.py): the {PRESET} car, {DURATION:g} s at "
         f"{RATE:g} Hz, cold start at −30 °C with speed changes, 1 % white sensor noise; the ground truth "
         "(RK4 on the physical equations, effects and strengths in tire_start_ros/testing/synth.py; 1 = "
-        f"moderate). Records: {len(results)} ({parts}). "
+        f"moderate). Records: {len(results)} ({parts})"
+        + (f", **{len(results)} of the {planned} planned: a partial run**"
+           if planned and planned > len(results) else "") + ". "
         "Bounds: Clopper–Pearson (exact binomial, scipy.stats.beta).",
         "",
     ]
@@ -304,6 +401,12 @@ def render(results: list[Outcome], strengths: list[float], columns: list[str]) -
     return "\n".join(lines)
 
 
+def sweep_cache() -> Path | None:
+    """``SWEEP_CACHE`` (default .sweep/results.jsonl in the checkout; ``none``: no cache)."""
+    value = os.environ.get("SWEEP_CACHE", str(DOC.parents[1] / ".sweep" / "results.jsonl"))
+    return None if value == "none" else Path(value)
+
+
 def _env_int(name: str, default: int) -> int:
     return int(os.environ.get(name, str(default)))
 
@@ -318,8 +421,9 @@ def test_sweep_writes_confusion_matrix():
     jobs = sweep_jobs(seeds, strengths, _env_int("SWEEP_SEED_BASE", 1000), parts,
                       _env_int("SWEEP_PAIR_SEEDS", seeds), _env_int("SWEEP_OOL_SEEDS", seeds),
                       _env_int("SWEEP_EDGE_SEEDS", 1))
-    results = run_jobs(jobs, _env_int("SWEEP_PROCESSES", 2))
-    text = render(results, strengths, list(ALL_CAUSES))
+    results = run_jobs(jobs, _env_int("SWEEP_PROCESSES", 2), sweep_cache(),
+                       run_new=os.environ.get("SWEEP_RENDER_ONLY") != "1")
+    text = render(results, strengths, list(ALL_CAUSES), planned=len(jobs))
     doc = Path(os.environ.get("SWEEP_DOC", DOC))
     doc.parent.mkdir(exist_ok=True)
     doc.write_text(text)
@@ -354,7 +458,8 @@ def render_generality(results: list[Outcome]) -> str:
 
 @pytest.mark.slow
 def test_other_presets_rates_and_durations():
-    results = run_jobs(generality_jobs(), _env_int("SWEEP_PROCESSES", 2))
+    results = run_jobs(generality_jobs(), _env_int("SWEEP_PROCESSES", 2), sweep_cache(),
+                       run_new=os.environ.get("SWEEP_RENDER_ONLY") != "1")
     text = render_generality(results)
     GENERALITY_DOC.write_text(text)
     print(text)
@@ -426,3 +531,26 @@ def test_jobs_read_the_library_at_run_time(monkeypatch):
             assert all(i[0] in ALL_CAUSES for i in j.items)
     monkeypatch.setenv("SWEEP_EFFECTS", "none,sensor_delay")
     assert {j.label for j in sweep_jobs(1, [1.0], 1000, ["single"], 1, 1, 1)} == {"none", "sensor_delay"}
+
+
+def test_the_cache_keeps_results_of_the_same_code_and_a_cut_line_is_skipped(tmp_path):
+    cache = tmp_path / "results.jsonl"
+    a = _outcome("single", "sensor_delay", "sensor_delay")
+    b = _outcome("pair", "sensor_delay+damper_friction", "sensor_delay", ("sensor_delay", "damper_friction"),
+                 items=PAIR_ITEMS)
+    cache.write_text(_outcome_line(a, "code1") + _outcome_line(b, "code2") + _outcome_line(b, "code1")[:40])
+    assert load_cache(cache, "code1") == {job_key(a.job): a}
+    assert load_cache(cache, "code2") == {job_key(b.job): b}
+    assert run_jobs([a.job, b.job], 1, cache, run_new=False) == []  # other code: nothing reused
+    fp = code_fingerprint()
+    cache.write_text(_outcome_line(b, fp))
+    assert run_jobs([a.job, b.job], 1, cache, run_new=False) == [b]
+    assert len(fp) == 16 and fp == code_fingerprint()
+
+
+def test_jobs_run_round_robin_over_the_effects():
+    jobs = sweep_jobs(3, [1.0], 1000, ["single"], 1, 1, 1)
+    order = [j.label for j in interleaved(jobs)]
+    n = len(single_ids())
+    assert sorted(order) == sorted(j.label for j in jobs)
+    assert len(set(order[:n])) == n and order[:n] == order[n:2 * n]
