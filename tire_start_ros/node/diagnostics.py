@@ -186,9 +186,12 @@ class NodeStatistics:
                   ("clock", "sim (/clock)" if sim_time else "ros")]
         if recorder is not None:
             values += [("record", recorder.path), ("record backlog", recorder.backlog),
-                       ("record error", recorder.error or "none")]
+                       ("record dropped", recorder.dropped), ("record error", recorder.error or "none")]
         if recorder is not None and recorder.error:
             level, text = ERROR, f"recording failed: {recorder.error}"
+        elif recorder is not None and recorder.dropped:
+            level, text = WARN, (f"recording behind: {recorder.dropped} messages not recorded "
+                                 f"(backlog full at {recorder.max_backlog})")
         elif overload:
             level, text = WARN, "overloaded: " + "; ".join(overload)
         else:

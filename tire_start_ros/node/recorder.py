@@ -5,6 +5,11 @@ Callbacks only append CDR bytes to a deque; a background thread writes them in b
 ``BATCH_PERIOD_S`` (one wake-up per batch rather than per message, so the thread takes the GIL
 from the callbacks rarely), and chunk compression never runs in a callback. :meth:`close` writes
 what is left and finalises the bag (idempotent).
+
+The queue is bounded (``max_backlog`` items, one per input message or per sample's outputs): when
+the disk or the thread cannot keep up, the newest messages are not recorded and counted
+(``dropped``, on /diagnostics), and what is queued and already written is kept. An unbounded queue
+would instead grow until the process runs out of memory and the whole bag is lost.
 """
 
 from __future__ import annotations
@@ -16,17 +21,24 @@ from typing import Any
 from tire_start_ros.bags.writer import BagWriteError, BagWriter
 
 BATCH_PERIOD_S = 0.01
+# About 100 MB of queued CDR at most: 50 s of a 1 kHz node's messages (2 items per sample) behind
+# the disk before anything is dropped (an assumption: a stall longer than that is a failure).
+MAX_BACKLOG = 100_000
 
 
 class Recorder:
-    def __init__(self, path: str, logger: Any = None) -> None:
+    def __init__(self, path: str, logger: Any = None, max_backlog: int = MAX_BACKLOG) -> None:
+        if max_backlog < 1:
+            raise ValueError(f"max_backlog must be at least 1, got {max_backlog}")
         self.writer = BagWriter(path)
         self.path = path
         self._logger = logger
         self._queue: deque = deque()
+        self.max_backlog = max_backlog
         self._stop = threading.Event()
         self.error: str | None = None
         self.written = 0
+        self.dropped = 0  # messages not recorded because the backlog was full
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="suspension-recorder", daemon=True)
         self._thread.start()
@@ -35,13 +47,27 @@ class Recorder:
         return self.writer.add_topic(name, type_name, qos)
 
     def write(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        if not self._closed:
+        if self._closed:
+            return
+        if len(self._queue) >= self.max_backlog:
+            self._drop(1)
+        else:
             self._queue.append((topic, data, log_time_ns))
 
     def write_many(self, messages: list[tuple[str, bytes]], log_time_ns: int) -> None:
         """One sample's outputs (topic, CDR) sharing a log time, written under one writer lock."""
-        if not self._closed:
+        if self._closed:
+            return
+        if len(self._queue) >= self.max_backlog:
+            self._drop(len(messages))
+        else:
             self._queue.append((messages, log_time_ns))
+
+    def _drop(self, n: int) -> None:
+        if self.dropped == 0 and self._logger is not None:
+            self._logger.warning(f"recording behind: backlog full ({self.max_backlog} items), the newest "
+                                 "messages are not recorded (counted on /diagnostics)")
+        self.dropped += n
 
     def _drain(self) -> None:
         q = self._queue

@@ -392,8 +392,10 @@ class SuspensionNode(Node):
             if self.recorder.error:
                 print(f"[{NODE_NAME}] bag {self.recorder.path}: {self.recorder.error}", file=sys.stderr)
             else:
+                behind = (f"; {self.recorder.dropped} not recorded, the backlog was full"
+                          if self.recorder.dropped else "")
                 print(f"[{NODE_NAME}] bag {self.recorder.path} finalised ({self.recorder.written} "
-                      "messages)", file=sys.stderr)
+                      f"messages{behind})", file=sys.stderr)
 
 
 def make_executor(kind: str) -> Any:
