@@ -218,5 +218,8 @@ def test_a_truncated_rosbags_file_says_so(record, tmp_path):
     cut.mkdir()
     data = src.read_bytes()
     (cut / "cut.mcap").write_bytes(data[: len(data) // 2])
-    with pytest.raises(LoadError, match="no valid summary \\(truncated or unfinished\\)"):
+    with pytest.raises(LoadError, match="no valid summary \\(truncated or unfinished\\)") as err:
         load_bag(cut)
+    from tire_start_ros.fleet.jobs import classify  # the fleet's errors table counts it as the cut
+
+    assert classify(str(err.value)) == "truncated bag"

@@ -73,6 +73,7 @@ def classify(message: str) -> str:
         ("empty file", "empty bag"),
         ("no such bag", "missing bag"),
         ("not a bag", "not a bag"),
+        ("(truncated or unfinished)", "truncated bag"),  # before "no ... topic": the cut is the why
         ("no measured/x1 or measured/x2", "no measured topic"),
         ("no input topic", "no input topic"),
         ("no wheel/force", "no input topic"),
