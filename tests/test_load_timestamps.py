@@ -208,18 +208,34 @@ def test_diagnosis_on_float_stamps(exact, float_stamped):
         assert got.baseline.fit_percent[o] == pytest.approx(baseline_fit(float_stamped)[o], abs=1e-9)
 
 
-def test_a_truncated_rosbags_file_says_so(record, tmp_path):
-    """rosbags writes large chunks: cut in half, no chunk is whole and no topic survives. The error
-    must name the cut, not only the missing topics."""
-    from tire_start_ros.analysis.load import LoadError
-
+def test_a_truncated_rosbags_file_keeps_the_whole_records_of_its_cut_chunk(record, tmp_path):
+    """rosbags writes large uncompressed chunks: cut in half, no chunk is whole. The records before
+    the cut are read one by one, they equal the record's first samples, and the note says so."""
     src = next(write_float_bag(record, tmp_path / "bag").glob("*.mcap"))
     cut = tmp_path / "cut"
     cut.mkdir()
     data = src.read_bytes()
     (cut / "cut.mcap").write_bytes(data[: len(data) // 2])
+    d = load_bag(cut)
+    note = next(n for n in d.notes if "no valid summary (truncated or unfinished)" in n)
+    assert "whole messages were read from it record by record" in note
+    assert 0.25 * record.n < d.n < 0.9 * record.n  # half the bytes: the indexes and summary are lost too
+    np.testing.assert_array_equal(d.x1, record.x1[: d.n])
+    np.testing.assert_array_equal(d.force, record.force[: d.n])
+
+
+def test_a_rosbags_file_cut_before_any_message_says_so(record, tmp_path):
+    """Cut a few hundred bytes into the first chunk: no topic survives, and the error names the
+    cut, not only the missing topics (the fleet counts it as a truncated bag)."""
+    from tire_start_ros.analysis.load import LoadError
+    from tire_start_ros.fleet.jobs import classify
+
+    src = next(write_float_bag(record, tmp_path / "bag").glob("*.mcap"))
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    data = src.read_bytes()
+    chunk = data.index(b"\x06", 8)  # the first record after the header is rosbags' first chunk
+    (cut / "cut.mcap").write_bytes(data[: chunk + 120])
     with pytest.raises(LoadError, match="no valid summary \\(truncated or unfinished\\)") as err:
         load_bag(cut)
-    from tire_start_ros.fleet.jobs import classify  # the fleet's errors table counts it as the cut
-
     assert classify(str(err.value)) == "truncated bag"

@@ -69,7 +69,7 @@ class McapFile:
     def _recover(self, warnings: list[str]) -> None:
         msgs: list[tuple[int, int, int, bytes]] = []
         chunks = bad_chunks = 0
-        good_end = 0
+        good_end = salvaged = 0
         reason = "an incomplete record"
         with open(self.path, "rb") as fh:
             reader = StreamReader(fh, emit_chunks=True, record_size_limit=self.size)
@@ -95,6 +95,7 @@ class McapFile:
                 if good_end == 0:
                     raise BagError(f"{self.path}: not an MCAP file ({type(exc).__name__}: {exc})") from None
                 reason = "an incomplete chunk" if msgs or chunks else "an incomplete record"
+                salvaged = self._salvage_cut_chunk(fh, good_end, msgs)
         msgs.sort(key=lambda m: (m[0], m[1]))
         self.recovered = msgs
         for _, _, cid, _ in msgs:
@@ -102,11 +103,35 @@ class McapFile:
         lost = self.size - good_end
         text = f"{self.path.name}: no valid summary (truncated or unfinished); recovered {len(msgs)} " \
                f"messages from {chunks} complete chunks"
-        if lost > 0:
+        if lost > 0 and salvaged:
+            text += (f"; the last {_kb(lost)} were an incomplete uncompressed chunk: {salvaged} whole "
+                     "messages were read from it record by record, the rest was lost")
+        elif lost > 0:
             text += f"; the last {_kb(lost)} ({reason}) were lost"
         if bad_chunks:
             text += f"; {bad_chunks} corrupt chunks were skipped"
         warnings.append(text)
+
+    def _salvage_cut_chunk(self, fh: Any, offset: int, msgs: list[tuple[int, int, int, bytes]]) -> int:
+        """The whole records of an uncompressed chunk that the cut ended inside (writers such as
+        rosbags write chunks of about a megabyte, seconds of data): read one by one up to the cut.
+        A compressed chunk cannot be read in part; returns the number of messages taken."""
+        fh.seek(offset)
+        head = fh.read(1 + 8 + 8 + 8 + 8 + 4 + 4)
+        if len(head) < 41 or head[0] != 0x06:  # not a chunk
+            return 0
+        (name_len,) = struct.unpack_from("<I", head, 37)
+        name = fh.read(name_len)
+        records_len = fh.read(8)
+        if name != b"" or len(records_len) < 8:  # compressed, or cut inside the chunk's header
+            return 0
+        before = len(msgs)
+        try:
+            for rec in StreamReader(fh, skip_magic=True, record_size_limit=self.size).records:
+                self._take(rec, msgs)
+        except _DECODE_ERRORS:
+            pass  # the cut: every record before it is whole
+        return len(msgs) - before
 
     def _take(self, rec: Any, msgs: list[tuple[int, int, int, bytes]]) -> None:
         if isinstance(rec, Schema):
