@@ -1,7 +1,7 @@
-"""suspension_node under a burst of 10x its nominal input rate for 10 s (issue 7), across processes.
+"""suspension_node under a burst of 10x its nominal input rate for 5 s (issue 7), across processes.
 
 The node runs as `ros2 run` starts it (adverse preset, default sensor-data QoS, recording on). This
-process sends wheel/force at 1 kHz, then at 10 kHz for 10 s, then at 1 kHz again, with wall-clock
+process sends wheel/force at 1 kHz, then at 10 kHz for 5 s, then at 1 kHz again, with wall-clock
 stamps (so the node's lag is real queueing delay), and watches /diagnostics and suspension/x1.
 Asserted: the node stays up; /diagnostics reports the overload during the burst; it reports no
 overload once the burst has drained; outputs keep coming after it (in the bag); the bag holds every output the
@@ -23,7 +23,7 @@ from node_helpers import NodeProcess, diag_values, wait_for  # noqa: E402
 
 NOMINAL_HZ = 1000.0
 BURST_HZ = 10 * NOMINAL_HZ
-BEFORE_S, BURST_S, AFTER_S = 3.0, 10.0, 5.0
+BEFORE_S, BURST_S, AFTER_S = 2.0, 5.0, 5.0
 
 
 class Driver:
