@@ -69,6 +69,10 @@ def test_nan_inf_repeated_gap_and_backwards_stamps(h):
     assert _counters(h)["stamp_repeated"] == 1
     assert h.node.accepted == 50
 
+    h.forces([(T0 + 47 * MS, 1000.0)])  # 2 ms late (reordered): dropped, no reset
+    assert _counters(h)["stamp_late"] == 1 and _counters(h)["stamp_backwards"] == 0
+    assert h.node.accepted == 50 and h.node.last_output.stamp_ns == T0 + 49 * MS
+
     h.forces([(T0 + 2000 * MS, 1000.0)])  # 1.95 s gap > max_input_gap 0.5 s: advanced, counted
     assert _counters(h)["gap"] == 1
     assert h.node.accepted == 51
@@ -89,7 +93,7 @@ def test_nan_inf_repeated_gap_and_backwards_stamps(h):
     # /diagnostics shows the counts and the last problem
     status, values = diag_values(h.next_diagnostics(), ": samples")
     assert values["non_finite"] == "3" and values["stamp_repeated"] == "1"
-    assert values["stamp_backwards"] == "1" and values["gap"] == "1"
+    assert values["stamp_backwards"] == "1" and values["gap"] == "1" and values["stamp_late"] == "1"
     assert "went back" in values["last problem"]
 
 

@@ -102,11 +102,42 @@ def test_repeated_stamp_is_dropped():
 
 
 def test_stamp_going_back_resets_cleanly_as_a_looping_bag():
-    rt = RealtimeSuspension.from_values({"warmup": False})
+    rt = RealtimeSuspension.from_values({"warmup": False, "max_input_gap": 0.1})
     first = run(rt, [500.0] * 200)
-    again = run(rt, [500.0] * 200)  # the same stamps again: a bag restarting
-    assert rt.counters["stamp_backwards"] == 1
+    again = run(rt, [500.0] * 200)  # the same stamps again: a 0.2 s bag restarting
+    assert rt.counters["stamp_backwards"] == 1 and rt.counters["stamp_late"] == 0
     assert [o.x1 for o in again] == [o.x1 for o in first]
+
+
+def test_a_late_sample_is_dropped_and_the_run_goes_on_warm():
+    """One sample two periods late (reordered by a logger): dropped and counted, the state and the
+    tire's warm-up continue; the outputs equal a run that never had that sample."""
+    values = load_params_file("normal") | {"warmup": True}
+    rng = np.random.default_rng(3)
+    force = rng.normal(0, 500, 3000)
+    stamps = [k * 5 * MS for k in range(3000)]
+    order = list(range(3000))
+    order.remove(1500)
+    order.insert(1502, 1500)  # sample 1500 logged after 1502: 10 ms behind it
+    late, clean = RealtimeSuspension.from_values(values), RealtimeSuspension.from_values(values)
+    for rt in (late, clean):
+        rt.on_ambient_temperature(-30.0)
+        rt.on_speed(20.0)
+    got = [late.on_force(stamps[k], force[k]) for k in order]
+    want = [clean.on_force(stamps[k], force[k]) for k in range(3000) if k != 1500]
+    assert got[1502] is None and late.counters["stamp_late"] == 1 and late.counters["stamp_backwards"] == 0
+    assert "10.000 ms before the previous one" in late.last_problem
+    assert [o for o in got if o is not None] == want
+    assert want[-1].tire_temperature_c > want[1499].tire_temperature_c > -30.0  # warming on, not reset
+
+
+def test_a_step_back_longer_than_max_input_gap_is_a_loop():
+    rt = RealtimeSuspension.from_values({"warmup": False, "max_input_gap": 0.5})
+    run(rt, [500.0] * 700)  # 0.7 s
+    assert rt.on_force(100 * MS, 500.0) is not None  # 0.6 s back: a restart
+    assert rt.counters["stamp_backwards"] == 1 and rt.counters["stamp_late"] == 0
+    assert rt.on_force(50 * MS, 500.0) is None  # then 50 ms back: late
+    assert rt.counters["stamp_late"] == 1
 
 
 def test_a_gap_is_counted_and_bridged_exactly():

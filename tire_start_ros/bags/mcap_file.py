@@ -2,12 +2,14 @@
 
 The reader (:mod:`tire_start_ros.bags.reader`) merges these; :mod:`tire_start_ros.bags.arrays` walks
 their chunks for the bulk read. A corrupt chunk is skipped with one warning in the reader's list.
+The stored message data may be zstd frames (rosbag2 ``compression_mode: message``): both read paths
+take it through :meth:`McapFile.message_unpacker`, so everything above sees plain CDR.
 """
 
 from __future__ import annotations
 
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +26,8 @@ class BagError(Exception):
 
 
 
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"  # a zstd frame; CDR data starts with 0x00 (its encapsulation id)
+
 _DECODE_ERRORS = (McapError, ValueError, EOFError, OSError, IndexError, KeyError, TypeError,
                   MemoryError, struct.error, zstandard.ZstdError)
 
@@ -35,8 +39,12 @@ def _kb(n: int) -> str:
 class McapFile:
     """One .mcap file: indexed when its summary is sound, else recovered chunk by chunk."""
 
-    def __init__(self, path: Path, warnings: list[str]) -> None:
-        self.path = path
+    def __init__(self, path: Path, warnings: list[str], shown: Path | None = None) -> None:
+        self.path = path  # the file read: a temporary one when the bag's file is zstd-compressed
+        self.shown = shown or path  # the name messages give (the bag's own file)
+        # rosbag2 per-message compression of the data: "" none, "zstd", None not declared (no
+        # metadata.yaml): zstd frames are recognised by their magic, CDR never starts with it
+        self.message_compression: str | None = ""
         self._warnings = warnings  # the reader's list: a corrupt chunk found while reading adds to it
         self._skipped: set[int] = set()  # offsets of corrupt chunks already reported
         size = path.stat().st_size
@@ -93,7 +101,7 @@ class McapFile:
                         break
             except _DECODE_ERRORS as exc:
                 if good_end == 0:
-                    raise BagError(f"{self.path}: not an MCAP file ({type(exc).__name__}: {exc})") from None
+                    raise BagError(f"{self.shown}: not an MCAP file ({type(exc).__name__}: {exc})") from None
                 reason = "an incomplete chunk" if msgs or chunks else "an incomplete record"
                 salvaged = self._salvage_cut_chunk(fh, good_end, msgs)
         msgs.sort(key=lambda m: (m[0], m[1]))
@@ -101,7 +109,7 @@ class McapFile:
         for _, _, cid, _ in msgs:
             self.counts[cid] = self.counts.get(cid, 0) + 1
         lost = self.size - good_end
-        text = f"{self.path.name}: no valid summary (truncated or unfinished); recovered {len(msgs)} " \
+        text = f"{self.shown.name}: no valid summary (truncated or unfinished); recovered {len(msgs)} " \
                f"messages from {chunks} complete chunks"
         if lost > 0 and salvaged:
             text += (f"; the last {_kb(lost)} were an incomplete uncompressed chunk: {salvaged} whole "
@@ -169,9 +177,32 @@ class McapFile:
             return
         self._skipped.add(index.chunk_start_offset)
         self._warnings.append(
-            f"{self.path.name}: corrupt chunk at byte {index.chunk_start_offset} ({reason}): skipped; "
+            f"{self.shown.name}: corrupt chunk at byte {index.chunk_start_offset} ({reason}): skipped; "
             f"messages logged {index.message_start_time / 1e9:.3f}–{index.message_end_time / 1e9:.3f} s "
             "are lost, the rest of the file is read")
+
+    def message_unpacker(self) -> Callable[[bytes], bytes] | None:
+        """The stored data of one message → its CDR bytes; None when the data is stored as is.
+        A frame that does not decompress raises BagError naming the file."""
+        if self.message_compression == "":
+            return None
+        dctx = zstandard.ZstdDecompressor()
+        only_frames = self.message_compression is None
+        shown = self.shown
+
+        def unpack(data: bytes) -> bytes:
+            if only_frames and data[:4] != ZSTD_MAGIC:
+                return data
+            try:
+                return dctx.decompress(data)
+            except zstandard.ZstdError:
+                try:  # a frame without its content size in the header
+                    return dctx.decompressobj().decompress(data)
+                except zstandard.ZstdError as exc:
+                    raise BagError(f"{shown}: a message's data (per-message zstd compression) does "
+                                   f"not decompress ({exc})") from None
+
+        return unpack
 
     def iter_raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, int, bytes]]:
         if self.recovered is not None:
@@ -193,5 +224,5 @@ class McapFile:
                 except StopIteration:
                     return
                 except _DECODE_ERRORS as exc:
-                    raise BagError(f"{self.path}: corrupt data ({type(exc).__name__}: {exc})") from None
+                    raise BagError(f"{self.shown}: corrupt data ({type(exc).__name__}: {exc})") from None
                 yield ch, msg.log_time, msg.data

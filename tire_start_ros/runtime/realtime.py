@@ -16,8 +16,12 @@ Bad input never raises and never reaches the state; what happened is counted in 
 
 - ``non_finite``: a NaN or Inf value on any input (the sample is dropped);
 - ``stamp_repeated``: a force stamp equal to the previous one (dropped);
-- ``stamp_backwards``: a force stamp before the previous one, as when a bag restarts in a loop:
-  everything is reset to the initial state and the sample starts a new run;
+- ``stamp_late``: a force stamp before the previous one by at most ``max_input_gap``: a sample
+  reordered in transport or by a logger (seen: 2.5 samples late in a rosbags-written bag). It is
+  dropped; the state, the tire's warm-up and the run go on from the later sample;
+- ``stamp_backwards``: a force stamp before the previous one by more than ``max_input_gap``, as
+  when a bag restarts in a loop: everything is reset to the initial state and the sample starts a
+  new run (a loop shorter than ``max_input_gap`` is taken for late samples);
 - ``gap``: a force stamp more than ``max_input_gap`` after the previous one (a dropout while
   driving): the state is advanced across the gap under the held inputs (exact for the zero-order
   hold), the tire with the held speed, and the gap is counted;
@@ -50,7 +54,7 @@ from tire_start_ros.tire.parameters import WarmupParams
 from tire_start_ros.tire.schedule import coefficients_due
 from tire_start_ros.tire.warmup import MAX_DT_S, TireWarmup
 
-COUNTERS = ("non_finite", "stamp_repeated", "stamp_backwards", "gap", "stamp_jump",
+COUNTERS = ("non_finite", "stamp_repeated", "stamp_late", "stamp_backwards", "gap", "stamp_jump",
             "temperature_out_of_range", "speed_out_of_range", "value_out_of_range", "no_temperature")
 AMBIENT_RANGE_C = (-60.0, 60.0)
 MAX_SPEED_MPS = 100.0
@@ -217,6 +221,10 @@ class RealtimeSuspension:
         last = self.last_stamp_ns
         if last is not None and stamp_ns == last:
             self._reject("stamp_repeated", f"wheel force stamp {stamp_ns} ns repeats the previous one")
+            return None
+        if last is not None and last - stamp_ns <= self.max_gap_ns and stamp_ns < last:
+            self._reject("stamp_late", f"wheel force stamp {(last - stamp_ns) / 1e6:.3f} ms before the "
+                         "previous one (a late, reordered sample): dropped")
             return None
         if last is not None and stamp_ns < last:
             self._reject("stamp_backwards",
