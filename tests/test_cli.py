@@ -102,3 +102,17 @@ def test_reproduce_writes_figures_and_table(tmp_path):
     assert 10.0 < -rows["x1 settled"]["difference_percent"] < 15.0
     assert rows["x1 settled"]["normal"] == pytest.approx(1 / 1.5e6, rel=2e-3)
     assert doc["toeplitz_check"]["max_relative_difference"] < 1e-10
+
+
+def test_a_reader_that_stops_early_is_not_an_error():
+    """`tire-start simulate ... | head -2`: quiet, and the status of a process SIGPIPE ended (141)."""
+    import os
+
+    cmd = [sys.executable, "-m", "tire_start_ros.cli.main", "simulate", "--params", "normal",
+           "--duration", "100", "--dt", "0.001"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    assert proc.stdout.readline() == b"t,x1,x2\r\n"
+    proc.stdout.close()  # the reader goes away with 10^5 rows unread
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and err == ""

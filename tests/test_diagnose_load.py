@@ -83,10 +83,32 @@ def test_zero_order_hold_of_a_slower_input(tmp_path):
     assert any("wheel/force: starts 0.004 s after" in n for n in d.notes)
 
 
-def test_jittered_stamps_are_resampled(tmp_path):
+def test_stamps_scattered_by_a_fifth_of_a_sample_keep_the_samples_as_they_are(tmp_path):
+    """Software log times jitter: ±0.2 of a sample is scatter in the stamps, and two messages logged
+    2.5 samples late are dropped, not a reason to interpolate the other 998."""
     rng = np.random.default_rng(1)
     t, f, x1, x2 = signals()
-    tj = t + rng.uniform(-0.0008, 0.0008, len(t))
+    tj = t + rng.uniform(-0.0008, 0.0008, len(t))  # dt 4 ms
+    tj[0] = 0.0
+    tj[[300, 700]] += 0.010  # logged 2.5 samples late
+    bag = write_bag(tmp_path / "b", {"wheel/force": (t, f), "measured/x1": (tj, x1),
+                                     "measured/x2": (tj, x2)})
+    d = load_bag(bag)
+    assert d.n == 1000 and d.dt == pytest.approx(0.004, rel=1e-3)
+    keep = np.ones(1000, bool)
+    keep[[300, 700]] = False
+    np.testing.assert_array_equal(d.x1[keep], x1[keep])  # exact: no interpolation
+    np.testing.assert_array_equal(d.x2[keep], x2[keep])
+    np.testing.assert_allclose(d.x1[~keep], x1[~keep], rtol=0, atol=1e-7)  # neighbours; amplitude 1e-4
+    assert sum("2 of 1000 samples logged more than 0.3 of a sample off their grid point or behind "
+               "a later one (late, reordered): dropped" in n for n in d.notes) == 2
+    assert not any("resampled" in n for n in d.notes)
+
+
+def test_stamps_scattered_beyond_a_quarter_of_a_sample_are_resampled(tmp_path):
+    rng = np.random.default_rng(1)
+    t, f, x1, x2 = signals()
+    tj = t + rng.uniform(-0.0018, 0.0018, len(t))  # ±0.45 of a sample
     tj[0] = 0.0
     bag = write_bag(tmp_path / "b", {"wheel/force": (tj, f), "measured/x1": (tj, x1),
                                      "measured/x2": (tj, x2)})

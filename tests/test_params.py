@@ -60,7 +60,8 @@ def test_ros_style_exponents_are_doubles(tmp_path):
     ("body", "reason"),
     [
         ("", "mapping"),
-        ("other_node:\n  ros__parameters: {}\n", "no 'suspension_node' section"),
+        ("other_node:\n  ros__parameters: {}\n",
+         "no section of the file applies to node /suspension_node \\(its sections: other_node"),
         ("suspension_node: 3\n", "ros__parameters"),
         ("suspension_node: [\n", "not valid YAML"),
     ],

@@ -117,8 +117,9 @@ def test_node_selector_syntax(tmp_path):
     odd.write_text("/**:\n  ros__parameters:\n    wheel_mass: 30.0\n", encoding="utf-8")
     assert split_node_selector(str(odd)) == (str(odd), None)
     assert load_params_file(str(odd)) == {"wheel_mass": 30.0}
-    with pytest.raises(ParameterError, match=f"no 'suspension_node' section for node {fl}"):
+    with pytest.raises(ParameterError, match=f"no section of the file applies to node {fl} ") as err:
         load_params_file(f"adverse:{fl}")
+    assert "'suspension_node', is the root namespace's /suspension_node only" in str(err.value)
     with pytest.raises(ParameterError, match="fully qualified"):
         load_params_file(VEHICLE, node="front_left/suspension_node")
 
@@ -130,7 +131,7 @@ def test_the_cli_reads_one_corner(capsys):
                  "--json"]) == 0
     code = main(["simulate", "--params", "adverse:/rear_left/suspension_node", "--duration", "0.01"])
     err = capsys.readouterr().err
-    assert code == 2 and "no 'suspension_node' section for node /rear_left/suspension_node" in err
+    assert code == 2 and "no section of the file applies to node /rear_left/suspension_node" in err
     assert "Traceback" not in err
 
 

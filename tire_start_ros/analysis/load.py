@@ -9,12 +9,14 @@ grid therefore follows the stamps rather than any one interval:
   (stamp ≈ t0 + k·dt; a sample's index is found from the intervals and refined against the line, so a
   dropped sample makes the index jump instead of bending the line). The grid is the line of the
   faster measured output, over the time both outputs cover.
-* **Uniform stamps** (every stamp within :data:`SNAP_TOLERANCE` of a sample of its line: exact
-  integer stamps, float-second stamps, jitter of a few percent): the samples are taken as they
-  are, at their grid points, with no interpolation (assumption: the sampling is uniform and the
-  stamps carry the scatter, as with a hardware-clocked sensor stamped in software).
-  Stamps further off the line: the outputs are resampled onto the fitted grid (linear
-  interpolation) and inputs held from their stamps (zero-order hold).
+* **Uniform stamps** (outputs: 99 % of the stamps within :data:`UNIFORM_SCATTER` of a sample of
+  their line; inputs: every stamp within :data:`SNAP_TOLERANCE`: exact integer stamps, float-second
+  stamps, software log times): the samples are taken as they are, at their grid points, with no
+  interpolation (assumption: the sampling is uniform and the stamps carry the scatter, as with a
+  hardware-clocked sensor stamped in software). An output sample far off its point or behind one
+  already placed (logged late) is dropped and its point interpolated, with a note. Stamps further
+  off the line: the outputs are resampled onto the fitted grid (linear interpolation) and inputs
+  held from their stamps (zero-order hold).
 * **Repeated stamps:** the repeat is dropped (the first kept). **Missing samples** (gaps): outputs
   are interpolated across them; inputs placed on the grid are interpolated across gaps of up to
   :data:`SHORT_GAP` samples (the input went on while its messages were lost) and hold the previous
@@ -56,6 +58,17 @@ SAME_RATE = 1e-3
 SHORT_GAP = 10
 # Scatter about the fitted line below this is integer rounding of an exact rate: not worth a note.
 SCATTER_NOTE_NS = 1.0
+# Outputs: uniform sampling with scattered stamps (software log times jitter by a tenth of a sample
+# and more) while 99 % of the samples lie within this fraction of a sample of their grid point
+# (assumption: up to a quarter period the scatter is in the stamps, not in the sampling). A sample
+# further off than OFF_GRID, or behind a sample already placed (logged late, reordered), is dropped
+# and its grid point interpolated; more than MAX_OFF_GRID_FRACTION of those and the whole topic is
+# resampled instead. One threshold on the largest deviation (SNAP_TOLERANCE) made two late messages
+# in 6000 or ±10 % log-time jitter interpolate every sample (found from outside: a clean bag was
+# then called `unexplained`).
+UNIFORM_SCATTER = 0.25
+OFF_GRID = 0.3
+MAX_OFF_GRID_FRACTION = 0.01
 
 OUTPUTS = ("measured/x1", "measured/x2")
 MODEL_INPUTS = ("wheel/force", "road/height", "suspension/actuator_force")
@@ -152,6 +165,24 @@ def _scatter_note(key: str, line: StampLine, b: float) -> str:
     return (f"{key}: stamps scatter by up to {_span_ms(line.scatter)} ({100 * line.scatter / b:.2g} % of a "
             f"sample) about a uniform {_hz(line.step * 1e-9)} grid (least squares through stamp against "
             "sample index; e.g. float-second or software stamps): the samples kept as they are, on that grid")
+
+
+def _grid_points(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """(grid index of each sample, which samples keep theirs, the 99th percentile of the kept
+    samples' distance to it) for positions ``p`` in samples of the grid, in arrival order."""
+    r = np.rint(p)
+    dev = np.abs(p - r)
+    keep = dev <= OFF_GRID
+    if len(r) > 1:  # on or behind a grid point already taken: a late (reordered) message
+        placed = np.maximum.accumulate(np.where(keep, r, -np.inf))
+        keep[1:] &= r[1:] > placed[:-1]
+    q99 = float(np.quantile(dev[keep], 0.99)) if keep.any() else math.inf
+    return r, keep, q99
+
+
+def _uniform(p: np.ndarray) -> bool:
+    _, keep, q99 = _grid_points(p)
+    return q99 <= UNIFORM_SCATTER and 1.0 - float(np.mean(keep)) <= MAX_OFF_GRID_FRACTION
 
 
 def _output_notes(outputs: list[str], ref: str, lines: dict, full: dict, pos: dict, on_grid: dict,
@@ -292,11 +323,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     a, b = lines[ref].origin, lines[ref].step
     pos = {k: (full[k] - a) / b for k in outputs}  # every stamp, in samples of the grid
     same_rate = {k: abs(lines[k].step / b - 1.0) <= SAME_RATE for k in outputs}
-    on_grid = {}
-    for k in outputs:
-        dev = pos[k] - np.rint(pos[k])
-        on_grid[k] = bool(same_rate[k] and np.max(np.abs(dev)) <= SNAP_TOLERANCE
-                          and np.all(np.diff(np.rint(pos[k])) >= 1))
+    on_grid = {k: bool(same_rate[k] and _uniform(pos[k])) for k in outputs}
     j0 = max(math.ceil(pos[k][0] - SNAP_TOLERANCE) for k in outputs)
     j1 = min(math.floor(pos[k][-1] + SNAP_TOLERANCE) for k in outputs)
     n = j1 - j0 + 1 if j1 >= j0 else 0
@@ -315,7 +342,12 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         t, v = series[k]
         p = (t - a) / b
         if on_grid[k]:  # the samples as they are at their grid points; gaps interpolated
-            idx = np.rint(p).astype(np.int64)
+            r, keep, _ = _grid_points(p)
+            if not keep.all():
+                notes.append(f"{k}: {int(np.sum(~keep))} of {len(keep)} samples logged more than "
+                             f"{OFF_GRID:g} of a sample off their grid point or behind a later one (late, "
+                             "reordered): dropped, their grid points interpolated from the neighbours")
+            idx, v = r[keep].astype(np.int64), v[keep]
             out = np.interp(j, idx.astype(float), v)
             inside = (idx >= j0) & (idx < j0 + n)
             out[idx[inside] - j0] = v[inside]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 # The model's matrices are 4x4 to 7x7: BLAS worker threads only spin and take the second core
@@ -57,12 +58,21 @@ def build_parser(subcommands: Sequence[str] | None = None) -> argparse.ArgumentP
     return parser
 
 
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so the interpreter's final flush does not fail a second time."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(subcommands_for(argv))
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # `tire-start info BAG | head`: the reader stopped reading, not an error
+        _quiet_stdout()
+        return 128 + signal.SIGPIPE  # what a process killed by SIGPIPE reports, as `cat` does
     except (UserError, ParameterError, ValueError, OSError) as exc:
         print(f"tire-start {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -100,9 +100,11 @@ def parse_params_document(doc: Any, source: str = "<params>", node: str = DEFAUL
     keys = matching_sections(doc, node)
     if not keys:
         raise ParameterError(
-            f"{source}: no '{NODE_NAME}' section for node {node} (found: "
-            f"{', '.join(map(str, doc)) or 'nothing'}; a key applies when it matches the node's fully "
-            f"qualified name, e.g. '/**' or '{node}'; name another node as FILE:/ns/{NODE_NAME})"
+            f"{source}: no section of the file applies to node {node} (its sections: "
+            f"{', '.join(map(str, doc)) or 'none'}; a section applies when its key matches the node's "
+            f"fully qualified name, and a key without a namespace, such as '{NODE_NAME}', is the root "
+            f"namespace's /{NODE_NAME} only: use '/**' or '{node}' as the key, or read another node's "
+            f"section with FILE:/ns/{NODE_NAME})"
         )
     specs = all_specs()
     values: dict[str, Any] = {}
