@@ -23,7 +23,8 @@ Resumable: each result is appended to ``SWEEP_CACHE`` (default ``.sweep/results.
 by git) with a hash of the code it depends on; a rerun of the same code reuses it, so a sweep that
 is stopped goes on where it was. Records run round robin over the effects, so a stopped sweep has
 about as many of each. ``SWEEP_RENDER_ONLY=1`` writes the document from what is done (marked
-partial) without running anything.
+partial) without running anything; ``SWEEP_SHARD=k/n`` runs every n-th job from the k-th, so n runs
+(on one machine or several, sharing the cache file) split a sweep.
 
 The documented full run (issue 13: 60 records per effect give a 95 % lower bound of 95 % when all
 are named right):
@@ -252,6 +253,10 @@ def run_jobs(jobs: list[Job], processes: int, cache: Path | None = None,
     fingerprint = code_fingerprint()
     done = load_cache(cache, fingerprint)
     todo = interleaved([j for j in jobs if job_key(j) not in done]) if run_new else []
+    shard = os.environ.get("SWEEP_SHARD")  # "k/n": this run takes every n-th job from the k-th
+    if shard:
+        k, n = (int(x) for x in shard.split("/"))
+        todo = todo[k::n]
     if todo:
         with ProcessPoolExecutor(processes) as pool:
             futures = [pool.submit(_one, j) for j in todo]
