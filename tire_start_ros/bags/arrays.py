@@ -5,7 +5,8 @@ the sample stamps (``header.stamp`` where the type has one, else the log time: c
 times and the values. ``mcap``'s record objects cost about 15 µs a message, too slow for a
 10-minute 1 kHz bag of four topics, so intact indexed files are walked here chunk by chunk over the
 decompressed bytes (CRC checked), and equal-length messages of the contract's plain layouts are
-decoded in one numpy pass. Anything unusual (a recovered file, another compression, another layout)
+decoded in one numpy pass (per-message zstd data is decompressed first, as the reader's messages
+are). Anything unusual (a recovered file, another compression, another layout)
 falls back to the reader's general path, which gives the same arrays.
 """
 
@@ -46,7 +47,8 @@ RawTopics = dict[str, tuple[str, list[int], list[bytes]]]  # topic → (type, lo
 def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
     """topic → (type, log times, CDR bytes) of intact indexed MCAP files, without record objects.
 
-    ``files`` are the reader's files (``path``, ``recovered``, ``skip_chunk(index, reason)``). None
+    ``files`` are the reader's files (``path``, ``recovered``, ``skip_chunk(index, reason)``,
+    ``message_unpacker()``: the data of a message compressed on its own → CDR, or None). None
     when a file needs the reader's recovery or uses a compression other than zstd or none: the
     caller then reads through ``raw_messages``. A chunk failing its CRC is skipped with the reader's
     warning, as the general path does.
@@ -59,11 +61,13 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
     for f in files:
         if f.recovered is not None:
             return None
+        unpack = f.message_unpacker()
         with open(f.path, "rb") as fh:
             summary = SeekingReader(fh).get_summary()
             if summary is None:
                 return None
             wanted: dict[int, tuple[list[int], list[bytes]]] = {}
+            channels = summary.channels
             for cid, ch in summary.channels.items():
                 if ch.topic in topics:
                     schema = summary.schemas.get(ch.schema_id)
@@ -87,6 +91,8 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
                     continue
                 pos, end = 0, len(data)
                 unpack_len, unpack_head = _U64.unpack_from, _MESSAGE_HEAD.unpack_from
+                before = [(lists, len(lists[0])) for lists in wanted.values()]
+                stray = None
                 while pos < end:
                     op = data[pos]
                     (length,) = unpack_len(data, pos + 1)
@@ -97,7 +103,15 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
                         lists = wanted.get(cid)
                         if lists is not None:
                             lists[0].append(log)
-                            lists[1].append(data[body + _MESSAGE_DATA:pos])
+                            stored = data[body + _MESSAGE_DATA:pos]
+                            lists[1].append(stored if unpack is None else unpack(stored))
+                        elif cid not in channels:
+                            stray = cid
+                            break
+                if stray is not None:  # garbage in a chunk without a CRC: as the reader's path does
+                    for lists, n in before:
+                        del lists[0][n:], lists[1][n:]
+                    f.skip_chunk(index, f"a message on channel {stray}, which the file does not have")
     return out
 
 

@@ -166,6 +166,10 @@ class McapFile:
                     continue
                 msgs = [r for r in records if isinstance(r, Message)
                         and (wanted is None or r.channel_id in wanted)]
+                stray = next((m.channel_id for m in msgs if m.channel_id not in channels), None)
+                if stray is not None:  # garbage in a chunk without a CRC (rosbags writes none)
+                    self.skip_chunk(index, f"a message on channel {stray}, which the file does not have")
+                    continue
                 msgs.sort(key=lambda m: m.log_time)  # stable, O(n) when already in order
                 for m in msgs:
                     yield channels[m.channel_id], m.log_time, m.data

@@ -5,21 +5,30 @@ definition when the file has none), so the bag layer needs no ROS; :meth:`BagRea
 decodes the contract's one-float topics in bulk without any message object. A file
 without a valid summary (a recorder killed with SIGKILL, a full disk, a truncated copy) is read
 chunk by chunk: every complete chunk is kept and :attr:`BagReader.warnings` says what was lost.
+
+rosbag2's zstd compression is read in both modes: ``compression_mode: message`` (each message's data
+a zstd frame, decompressed as it is read) and ``file`` (``*.mcap.zstd``, stream-decompressed into a
+temporary ``.mcap`` that is removed with the reader). sqlite3 storage (``.db3``) and other
+compression formats are refused with a BagError that says so.
 """
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import os
+import tempfile
+import weakref
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import yaml
-from mcap.records import Schema
+import zstandard
+from mcap.records import Channel, Schema
 
 from tire_start_ros.bags import cdr
-from tire_start_ros.bags.mcap_file import BagError, McapFile
+from tire_start_ros.bags.mcap_file import ZSTD_MAGIC, BagError, McapFile
 from tire_start_ros.bags.schemas import SchemaError, full_type, schema_text
 from tire_start_ros.bags.topics import message_value, stamp_ns
 
@@ -27,6 +36,29 @@ if TYPE_CHECKING:
     import numpy as np
 
     from tire_start_ros.bags.arrays import TopicArrays
+
+
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+_ZSTD_SUFFIXES = (".mcap.zstd", ".mcap.zst")
+
+
+def _sqlite_error(bag: Path) -> BagError:
+    where: Path | str = bag if bag.is_dir() else "BAG_DIR"
+    if not bag.is_dir() and (bag.parent / "metadata.yaml").is_file():
+        where = bag.parent  # a .db3 of a bag directory: convert the directory
+    return BagError(f"{bag}: sqlite3 storage (.db3) is not supported, only MCAP; convert it first "
+                    f"(e.g. `rosbags-convert --src {where} --dst NEW_DIR --dst-storage mcap`, or "
+                    "`ros2 bag convert`)")
+
+
+def _remove(path: str) -> None:
+    with contextlib.suppress(OSError):
+        os.unlink(path)
+
+
+def _unpacked(it: Iterator[tuple[Channel, int, bytes]], unpack: Any) -> Iterator[tuple[str, int, bytes]]:
+    for ch, log, data in it:
+        yield ch.topic, log, unpack(data)
 
 
 class BagMessage(NamedTuple):
@@ -58,10 +90,13 @@ class BagReader:
         self.path = Path(path)
         self.warnings: list[str] = []
         self.metadata: dict[str, Any] | None = None
+        # per-message compression: "" none, "zstd", None not declared (no metadata.yaml): zstd frames
+        # are recognised by their magic
+        self._message_compression: str | None = None
         if not self.path.exists():
             raise BagError(f"{self.path}: no such bag (neither a directory nor an .mcap file)")
         files = self._files_of_directory() if self.path.is_dir() else [self.path]
-        self._files = [McapFile(f, self.warnings) for f in files]
+        self._files = [self._open(f) for f in files]
         self._types: dict[str, str] = {}
         self._counts: dict[str, int] = {}
         for f in self._files:
@@ -85,6 +120,8 @@ class BagReader:
                 self.warnings.append(f"{meta}: unreadable ({type(exc).__name__}); reading the .mcap "
                                      "files without it")
                 rel = []
+            if self.metadata is not None:
+                self._check_storage(self.metadata)
             if rel:
                 missing = [p.name for p in rel if not p.is_file()]
                 if missing:
@@ -98,8 +135,67 @@ class BagReader:
                 self.warnings.append(f"{self.path}: no metadata.yaml; reading "
                                      f"{', '.join(p.name for p in mcaps)} without it")
         if not mcaps:
+            mcaps = sorted(p for p in self.path.iterdir() if p.name.endswith(_ZSTD_SUFFIXES))
+        if not mcaps:
+            if any(self.path.glob("*.db3")):
+                raise _sqlite_error(self.path)
             raise BagError(f"{self.path}: a directory with no .mcap file, not a bag")
         return mcaps
+
+    def _check_storage(self, info: dict[str, Any]) -> None:
+        """Refuse what cannot be read (sqlite3, another storage or compression format) in one line;
+        note per-message zstd compression for the read paths."""
+        storage = str(info.get("storage_identifier") or "mcap").strip().lower()
+        if storage == "sqlite3":
+            raise _sqlite_error(self.path)
+        if storage != "mcap":
+            raise BagError(f"{self.path}: storage {storage!r} (metadata.yaml storage_identifier) is not "
+                           "supported, only MCAP")
+        mode = str(info.get("compression_mode") or "").strip().lower()
+        fmt = str(info.get("compression_format") or "").strip().lower()
+        if mode in ("", "none", "storage"):  # storage: the MCAP chunks' own compression
+            self._message_compression = ""
+        elif mode not in ("message", "file"):
+            raise BagError(f"{self.path}: compression_mode {mode!r} in metadata.yaml is not supported "
+                           "(only none, message or file)")
+        elif fmt != "zstd":
+            raise BagError(f"{self.path}: {mode} compression with {fmt or 'an unnamed format'!r} is not "
+                           "supported, only zstd; convert the bag first (e.g. `rosbags-convert --src "
+                           f"{self.path} --dst NEW_DIR --compress zstd --compress-mode {mode}`)")
+        else:
+            self._message_compression = "zstd" if mode == "message" else ""
+
+    def _open(self, path: Path) -> McapFile:
+        """One file of the bag: an .mcap, or a zstd-compressed one (rosbag2 ``compression_mode:
+        file``) read from a temporary decompressed copy; a sqlite3 file is refused."""
+        with open(path, "rb") as fh:
+            head = fh.read(len(_SQLITE_MAGIC))
+        if head.startswith(_SQLITE_MAGIC) or path.suffix == ".db3":
+            raise _sqlite_error(self.path)
+        f = self._decompressed(path) if head.startswith(ZSTD_MAGIC) else McapFile(path, self.warnings)
+        f.message_compression = self._message_compression
+        return f
+
+    def _decompressed(self, path: Path) -> McapFile:
+        """A zstd-compressed .mcap streamed into a temporary file (bounded memory; it takes the
+        uncompressed size on disk) that is removed when the McapFile is garbage (or at exit)."""
+        fd, name = tempfile.mkstemp(prefix="tire-start-", suffix=".mcap")
+        try:
+            with open(path, "rb") as src, os.fdopen(fd, "wb") as dst:
+                zstandard.ZstdDecompressor().copy_stream(src, dst)
+            f = McapFile(Path(name), self.warnings, shown=path)
+        except zstandard.ZstdError as exc:
+            _remove(name)
+            raise BagError(f"{path}: the zstd-compressed file does not decompress ({exc})") from None
+        except OSError as exc:
+            _remove(name)
+            raise BagError(f"{path}: cannot decompress it into a temporary file in "
+                           f"{tempfile.gettempdir()} ({exc.strerror or exc})") from None
+        except BaseException:
+            _remove(name)
+            raise
+        weakref.finalize(f, _remove, name)
+        return f
 
     def _check_metadata(self) -> None:
         if self.metadata is None:
@@ -168,11 +264,21 @@ class BagReader:
         selected = self._select(topics, namespace)
         if selected is not None and not selected:
             return
-        gens = [((ch.topic, log, data) for ch, log, data in f.iter_raw(selected)) for f in self._files]
-        it = gens[0] if len(gens) == 1 else heapq.merge(*gens, key=lambda m: m[1])
         types = self._types
-        for topic, log, data in it:
+        for topic, log, data in self._merged(selected, unpack=True):
             yield BagMessage(topic, types[topic], log, data)
+
+    def _merged(self, selected: set[str] | None, unpack: bool) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log time, data) of every file in log-time order; ``unpack``: per-message
+        compression undone (not needed for times and counts)."""
+        gens: list[Iterator[tuple[str, int, bytes]]] = []
+        for f in self._files:
+            fn = f.message_unpacker() if unpack else None
+            if fn is None:
+                gens.append((ch.topic, log, data) for ch, log, data in f.iter_raw(selected))
+            else:
+                gens.append(_unpacked(f.iter_raw(selected), fn))
+        return gens[0] if len(gens) == 1 else heapq.merge(*gens, key=lambda m: m[1])
 
     def messages(self, topics: Iterable[str] | None = None,
                  namespace: str | None = None) -> Iterator[BagMessage]:
@@ -289,10 +395,10 @@ class BagReader:
     def time_range_ns(self) -> tuple[int, int] | None:
         """(first, last) log time, or None for an empty bag."""
         first = last = None
-        for m in self.raw_messages():
+        for _, log, _ in self._merged(None, unpack=False):
             if first is None:
-                first = m.log_time_ns
-            last = m.log_time_ns
+                first = log
+            last = log
         return None if first is None else (first, last)  # type: ignore[return-value]
 
 
