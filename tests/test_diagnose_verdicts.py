@@ -140,6 +140,28 @@ def test_prior_penalty_is_zero_at_nominal_and_weighted_by_the_recalibration():
     assert len(prob.residual(recal, recal.x)) == 2 * syn.data.n + 6
 
 
+def test_an_effect_parameter_at_the_end_of_its_range_is_flagged_but_not_at_its_null():
+    """A cubic tire spring beyond the library's b3 <= 0.5 (an outside tester's 1.12) stops at the
+    limit: flagged, the value is a bound. At the null (0) or inside the range: not flagged."""
+    from tire_start_ros.analysis.effects.nonlinear import ProgressiveStiffnessEffect
+
+    syn = synth.generate("none", 0.0, 4, 5.0, 100.0, NORMAL)
+    prob = fit.Problem(NORMAL, syn.data, ["x1", "x2"])
+    eff = ProgressiveStiffnessEffect()
+    first = prob.first_effect_index
+
+    def model(quadratic: float, cubic: float) -> fit.Model:
+        return fit.Model(eff.id, eff, np.r_[np.zeros(first), quadratic, cubic], first + 2)
+
+    assert fit.effect_at_bound(prob, model(0.2, 0.5)) == ["cubic"]
+    assert fit.effect_at_bound(prob, model(1.0, -0.5)) == ["quadratic", "cubic"]
+    assert fit.effect_at_bound(prob, model(0.2, 0.3)) == []
+    assert fit.effect_at_bound(prob, model(0.0, 0.0)) == []  # the null: no effect, not a bound
+    m = model(0.2, 0.47)
+    m.cov = np.diag(np.r_[np.zeros(first), 1e-4, 0.04**2])  # 1σ 0.04: 0.47 is within 1σ of 0.5
+    assert fit.effect_at_bound(prob, m) == ["cubic"]
+
+
 # --- end to end, out of the library ----------------------------------------------------------------
 @pytest.fixture(scope="module")
 def clean_record():

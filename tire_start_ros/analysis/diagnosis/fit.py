@@ -309,6 +309,29 @@ def at_bound(prob: Problem, m: Model) -> list[str]:
     ]
 
 
+def effect_at_bound(prob: Problem, m: Model) -> list[str]:
+    """The effect parameters that stopped within 1σ (at least 1e-3 of the range) of a limit of
+    their range that is not the effect's null: the data would put them there or beyond, so the
+    value is a lower (upper) bound of the truth, not an estimate. Limits at the null are left out:
+    an effect fitted to its absence is not at a bound of its physics."""
+    if m.effect is None:
+        return []
+    data, first = prob.fit, prob.first_effect_index
+    try:
+        lo, hi = prob.effect_bounds(m.effect, m.ctx, data)
+        null = prob.effect_internal(m.effect, data, m.effect.null(data))
+    except (KeyError, ValueError, IndexError):  # bounds that need a context this model lacks
+        return []
+    out = []
+    for j, q in enumerate(m.effect.parameters(data)):
+        x, s = m.x[first + j], sd(m, first + j)
+        tol = max(1e-3 * (hi[j] - lo[j]), s if math.isfinite(s) else 0.0)
+        limits = [lim for lim in (lo[j], hi[j]) if abs(null[j] - lim) > 1e-9 * max(1.0, abs(lim))]
+        if any(abs(x - lim) <= tol for lim in limits):
+            out.append(q.name)
+    return out
+
+
 def fit_candidate(prob: Problem, eff: Effect, recal: Model, nominal: Model | None = None) -> Model:
     """The effect fitted jointly with the constants and offsets, from the recalibration and (when
     given) from the nominal constants with offsets (module docstring)."""

@@ -218,6 +218,7 @@ class Candidate:
     departure_z: float = float("nan")  # the effect's size over its 1σ (Effect.departure_z)
     describe: dict[str, Any] = field(default_factory=dict)  # the effect's own summary (detail)
     determined: bool = False  # departure_z above choose.DETERMINED_Z: distinguishable from neutral
+    params_at_bound: list[str] = field(default_factory=list)  # effect parameters at a range limit
 
     def to_json(self, label: Callable[[Signature], dict[str, Any]] | None = None) -> dict[str, Any]:
         return {
@@ -237,6 +238,7 @@ class Candidate:
             "departure_z": self.departure_z,
             "determined": self.determined,
             "describe": self.describe,
+            "params_at_bound": self.params_at_bound,
         }
 
 
@@ -385,10 +387,11 @@ class Extended:
     whiteness_p: PerOutput
     constants: QuarterCarParams | None = None
     at_bound: list[str] = field(default_factory=list)  # constants that stopped at their refit bound
+    effect_params_at_bound: list[str] = field(default_factory=list)  # fit.effect_at_bound
 
     def to_json(self) -> dict[str, Any]:
         out = {"effect": self.effect, "fit_percent": self.fit_percent, "whiteness_p": self.whiteness_p,
-               "at_bound": self.at_bound}
+               "at_bound": self.at_bound, "effect_params_at_bound": self.effect_params_at_bound}
         return {**out, "constants": self.constants.as_dict()} if self.constants is not None else out
 
 

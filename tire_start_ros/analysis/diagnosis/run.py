@@ -144,7 +144,12 @@ def _diagnose(
         whiteness_p=val.whiteness_p(e_ext),
         constants=prob.params(model.x) if model is not None else recal.params,
         at_bound=fit.at_bound(prob, model) if model is not None else recal.at_bound,
+        effect_params_at_bound=fit.effect_at_bound(prob, model) if model is not None else [],
     )
+    if extended.effect_params_at_bound:
+        notes.append("at the end of its range: " + ", ".join(extended.effect_params_at_bound)
+                     + " (the fit would go on past it; the value is a bound of the true one, not an "
+                     "estimate, and the effect may be stronger or of another shape than the library's)")
     remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     report("done", 1.0)

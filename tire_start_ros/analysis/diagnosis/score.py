@@ -20,6 +20,7 @@ from tire_start_ros.analysis.diagnosis.fit import (
     Model,
     Problem,
     at_bound,
+    effect_at_bound,
     effect_estimates,
     sd,
 )
@@ -239,6 +240,7 @@ def candidate(
         signature=signature(eff, val, constants, theta, y, e),
         departure_z=departure_z(eff, prob.fit, theta, unc),
         describe=describe(eff, prob.fit, theta),
+        params_at_bound=effect_at_bound(prob, m),
     )
 
 
