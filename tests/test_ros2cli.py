@@ -280,7 +280,8 @@ def test_param_set_refusals_say_why_and_change_nothing_and_dump_keeps_types(live
     refusals = (("tire_stiffness", "-5", "tire_stiffness: must be > 0 N/m, got -5.0"),
                 ("suspension_damping", "stiff", "suspension_damping: expected a number (N*s/m), got 'stiff'"),
                 ("output_decimation", "0", "output_decimation: must be >= 1, got 0"),
-                ("input_qos", "reliable", "read-only"))
+                ("input_qos", "reliable", "read-only"),
+                ("no_such_param", "1.0", "suspension_node has no parameter 'no_such_param'"))
     results = live.cli_all(*(("param", "set", *PARAMS, NODE, name, value) for name, value, _ in refusals))
     for (name, _, reason), out in zip(refusals, results, strict=True):
         assert out.returncode == 0, out.stderr  # 0 although refused: the text says so

@@ -33,7 +33,7 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
@@ -108,6 +108,14 @@ def _no_collection() -> None:
 def _change_key(params: list) -> tuple[tuple[str, str], ...]:
     """What a parameter change is, to match the post-set callback's list to the validated one."""
     return tuple((p.name, repr(p.value)) for p in params)
+
+
+class UndeclaredParameter(ParameterNotDeclaredException):
+    """A set of a parameter the node does not have; its text is the reason `ros2 param set` prints."""
+
+    def __init__(self, names: list[str]) -> None:
+        Exception.__init__(self, f"suspension_node has no parameter {', '.join(map(repr, names))} "
+                                 "(`ros2 param list` shows its parameters; the README lists them)")
 
 
 class SuspensionNode(Node):
@@ -204,6 +212,21 @@ class SuspensionNode(Node):
             self._pack_sample = SamplePacker(node.frame_id)
         except ValueError:  # an output the packer has no layout for: the table's own encoders
             self._pack_sample = functools.partial(sample_cdr, frame_id=node.frame_id)
+
+    def set_parameters(self, parameter_list: list) -> list:
+        self._refuse_undeclared(parameter_list)
+        return super().set_parameters(parameter_list)
+
+    def set_parameters_atomically(self, parameter_list: list) -> SetParametersResult:
+        self._refuse_undeclared(parameter_list)
+        return super().set_parameters_atomically(parameter_list)
+
+    def _refuse_undeclared(self, parameter_list: list) -> None:
+        """Name the parameter that does not exist (rclpy's own message lists none: it exhausts a
+        generator before printing it, "Invalid access to undeclared parameter(s): []")."""
+        unknown = [p.name for p in parameter_list if not self.has_parameter(p.name)]
+        if unknown:
+            raise UndeclaredParameter(unknown)
 
     def _before_set_parameters(self, params: list) -> list:
         """Each value in its parameter's declared type (1500000 or '1.6e6' for a double)."""
