@@ -245,3 +245,26 @@ def test_fast_chunk_path_agrees_with_the_reader(tmp_path, monkeypatch):
     for k in ("t", "force", "x1", "x2", "tire_temperature_c"):
         np.testing.assert_array_equal(getattr(fast, k), getattr(slow_path, k))
     assert fast.notes == slow_path.notes
+
+
+def test_validation_data_at_the_same_rate_estimated_a_few_ppm_apart_is_not_resampled():
+    """Two bags of one logger: stamp-line rates 200 Hz and 200.0004 Hz. The validation samples are
+    taken as they are (resampling held every input one sample late once the grids slipped)."""
+    from tire_start_ros.analysis.diagnosis.prepare import decimate, prepare, resample
+    from tire_start_ros.config.params_file import load_model_params
+    from tire_start_ros.testing import synth
+
+    p = load_model_params("normal")
+    fit = synth.generate("none", 0.0, 1, 20.0, 200.0, p).data
+    other = synth.generate("none", 0.0, 2, 20.0, 200.0, p).data
+    val = other.with_signals(t=other.t * (1 - 2e-6))  # 200.0004 Hz
+    prep = prepare(fit, p, val, lambda d, o: 0.0)
+    assert any("taken sample by sample at the fit data's 200 Hz (-2.0 ppm" in n for n in prep.notes)
+    assert not any("resampled" in n for n in prep.notes)
+    q = int(round(prep.fit.dt / fit.dt))  # the decimation prepare chose
+    np.testing.assert_array_equal(prep.record.x1, decimate(other, q).x1)
+    np.testing.assert_array_equal(prep.record.force, decimate(other, q).force)
+    # a real rate change is still resampled, and an input stamped a hair after a grid instant is
+    # held from that instant, not one sample later
+    half = resample(other.with_signals(t=other.t + 1e-9), other.dt * 2)
+    np.testing.assert_array_equal(half.force, other.force[::2][: half.n])

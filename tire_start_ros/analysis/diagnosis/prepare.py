@@ -116,10 +116,20 @@ def decimate(d: Dataset, q: int) -> Dataset:
     return d.with_signals(t=d.t[: n * q : q], **blocks)
 
 
+# Validation data whose rate agrees with the fit data's to this fraction is taken sample by sample
+# on the fit data's grid (the time scale then off by at most 0.1 %, a 38 Hz mode by 0.04 Hz):
+# stamp-line rates of two bags of one logger differ by ppm, and resampling them held every input
+# one sample late from the first instant the grids slipped (found from outside: a clean
+# validation bag at 200.0004 Hz gave x1 fit 39 % and `unexplained`).
+SAME_RATE = 1e-3
+# A grid instant within this fraction of a sample after an input's stamp counts as at it (ZOH).
+HOLD_TOLERANCE = 0.1
+
+
 def resample(d: Dataset, dt: float) -> Dataset:
     """The data on a uniform grid of step dt: inputs held (ZOH), outputs linearly interpolated."""
     t = np.arange(d.t[0], d.t[-1] + 1e-12, dt)
-    idx = np.clip(np.searchsorted(d.t, t, side="right") - 1, 0, d.n - 1)
+    idx = np.clip(np.searchsorted(d.t, t + HOLD_TOLERANCE * d.dt, side="right") - 1, 0, d.n - 1)
     arrays = {
         name: None if (a := getattr(d, name)) is None
         else np.interp(t, d.t, a) if name in OUTPUT_NAMES else np.asarray(a)[idx]
@@ -159,7 +169,13 @@ def prepare(
         outputs = measured_outputs(fit, validate)
         if not outputs:
             raise DiagnoseError("the fit and validation data have no measured output in common")
-        if abs(validate.dt - fit.dt) > 1e-6 * fit.dt:
+        if abs(validate.dt - fit.dt) <= SAME_RATE * fit.dt and validate.dt != fit.dt:
+            notes.append(
+                f"validation data at {1 / validate.dt:.6g} Hz taken sample by sample at the fit data's "
+                f"{1 / fit.dt:.6g} Hz ({1e6 * (validate.dt / fit.dt - 1):+.1f} ppm: one rate, two estimates)"
+            )
+            validate = validate.with_signals(t=validate.t[0] + fit.dt * np.arange(validate.n))
+        elif abs(validate.dt - fit.dt) > SAME_RATE * fit.dt:
             notes.append(
                 f"validation data resampled from {1 / validate.dt:.6g} Hz to the fit data's "
                 f"{1 / fit.dt:.6g} Hz (inputs held, outputs interpolated)"
