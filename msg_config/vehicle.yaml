@@ -19,6 +19,9 @@
     suspension_stiffness: 2.2e+4    # c2, N/m (Table 2)
     tire_damping: 12.0              # k1 (the seed's kappa1), N*s/m (Table 2)
     suspension_damping: 2.0e+3      # k2 (the seed's kappa2), N*s/m (Table 2)
+    # As in adverse.yaml: with warmup on, the constants above are the tire's at the cold-soaked
+    # adverse state, and the warm-up laws pass through them there.
+    tire_reference_state: adverse
 
 /front_left/suspension_node:
   ros__parameters:

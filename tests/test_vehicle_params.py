@@ -85,6 +85,10 @@ def test_vehicle_yaml_gives_each_corner_what_rclpy_gives_it(corner):
     assert ours["tire_stiffness"] == 1.7e6 and ours["wheel_mass"] == 25.0  # the shared /** values
     theirs = _rclpy_overrides(VEHICLE, fqn)
     assert {k: ours[k] for k in theirs} == theirs
+    # every corner's tire is the adverse preset's (found from outside: without the reference state
+    # a cold start gave c1 1.927e6 N/m instead of Table 2's 1.7e6)
+    adverse = load_params_file("adverse")
+    assert {k: v for k, v in ours.items() if k in adverse} == adverse
 
 
 def test_the_layered_rule_by_hand(tmp_path):
@@ -103,7 +107,7 @@ def test_vehicle_yaml_reads_the_same_in_yaml_1_1():
     """`ros2 param load` reads with PyYAML (YAML 1.1): every number must be a float there too."""
     doc = yaml.safe_load(VEHICLE.read_text(encoding="utf-8"))
     shared = doc["/**"]["ros__parameters"]
-    assert all(isinstance(v, float) for v in shared.values()), shared
+    assert all(isinstance(v, float) for k, v in shared.items() if k != "tire_reference_state"), shared
     assert load_params_file(VEHICLE) == shared  # the root node gets the shared section only
     assert load_model_params("vehicle").tire_stiffness == 1.7e6
 
