@@ -128,3 +128,22 @@ def test_bad_temperature_speed_and_held_inputs(h):
     h.forces([(T0 + k * MS, 1000.0) for k in range(10, 20)])
     h.settle_outputs(20, "tire/damping")
     assert all(math.isfinite(x.data) for x in h.got["suspension/x1"])
+
+
+def test_stamps_far_behind_the_node_clock_are_another_clock_not_overload(h):
+    """A bag played without --clock: every stamp 100 s old. More than the input queue could ever
+    hold, so it is a clock offset (WARN saying so), not "falling behind" overload."""
+    import time
+
+    h.temperature(-5.0)
+    old = time.time_ns() - 100 * 10**9
+    messages = []
+    for k in range(6):  # a batch in each diagnostics period
+        h.forces([(old + (40 * k + j) * 5 * MS, 500.0) for j in range(40)])
+        status, values = diag_values(h.next_diagnostics(), ": timing")
+        messages.append(status.message)
+        if "behind the node's clock" in status.message:
+            break
+    assert "behind the node's clock, more than its input queue holds" in status.message, messages
+    assert "another clock, not overload" in status.message and status.level == b"\x01"
+    assert values["overloaded"] == "no" and not any("falling behind" in m for m in messages)

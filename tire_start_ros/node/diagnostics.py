@@ -17,6 +17,7 @@ the node (``suspension_node.py``) only feeds it and publishes what it builds.
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 from collections import deque
@@ -59,6 +60,7 @@ PROBLEMS = tuple(c for c in COUNTERS if c != "no_temperature")
 # Overload in /diagnostics: wheel/force arriving faster than BURST_FACTOR x its usual rate (the median
 # of the last RATE_HISTORY periods, once MIN_RATE_HISTORY are known), callbacks busy more than
 # BUSY_LIMIT of the period (its CPU time), or even the shortest lag of the period above max_lag.
+QUEUE_MARGIN_S = 1.0  # s: beyond the input queue's length by this much, a lag is a clock offset
 BURST_FACTOR = 3.0
 NO_LAG = 2**63 - 1
 RATE_HISTORY = 60
@@ -118,7 +120,7 @@ class NodeStatistics:
 
     def build(self, name: str, model: RealtimeSuspension, stamp: Any, *, decimation: int,
               stale_timeout: float, max_lag_ns: int, sim_time: bool, recorder: Any = None,
-              last_output: SampleOutput | None = None) -> DiagnosticArray:
+              last_output: SampleOutput | None = None, input_depth: int = 1000) -> DiagnosticArray:
         """The /diagnostics message for the period since the last call (see the module docstring).
 
         Status names and hardware_id carry the fully qualified node name (``/front_left/
@@ -131,7 +133,7 @@ class NodeStatistics:
         inputs = self._inputs_status(name, model, now, period, stale_timeout)
         samples = self._samples_status(name, model, period, decimation)
         force_rate = (self.received["wheel/force"] - force_before) / period
-        timing = self._timing_status(name, force_rate, period, max_lag_ns, sim_time, recorder)
+        timing = self._timing_status(name, force_rate, period, max_lag_ns, sim_time, recorder, input_depth)
         tire = _tire_status(name, model, last_output)
         return array(stamp, [inputs, samples, timing, tire])
 
@@ -171,8 +173,8 @@ class NodeStatistics:
              *((k, counters[k]) for k in COUNTERS), ("last problem", model.last_problem or "none")])
 
     def _timing_status(self, name: str, force_rate: float, period: float, max_lag_ns: int,
-                       sim_time: bool, recorder: Any) -> DiagnosticStatus:
-        overload = self._overload(force_rate, period, max_lag_ns)
+                       sim_time: bool, recorder: Any, input_depth: int = 1000) -> DiagnosticStatus:
+        overload, offset_s = self._overload(force_rate, period, max_lag_ns, input_depth)
         proc_us = self._proc_s / self._proc_n * 1e6 if self._proc_n else 0.0
         self._proc_s, self._proc_n = 0.0, 0
         max_lag, min_lag = self._max_lag_ns, self._min_lag_ns
@@ -194,13 +196,23 @@ class NodeStatistics:
                                  f"(backlog full at {recorder.max_backlog})")
         elif overload:
             level, text = WARN, "overloaded: " + "; ".join(overload)
+        elif offset_s is not None:
+            level, text = WARN, (
+                f"stamps {offset_s:.6g} s behind the node's clock, more than its input queue holds "
+                f"({input_depth} samples at {force_rate:.0f} Hz): another clock, not overload (a bag "
+                "played without --clock? a sensor clock offset: raise max_lag)")
         else:
             level = OK
             text = f"lag {self.lag_ns / 1e6:.3f} ms" if self.accepted else "no samples yet"
         return status(f"{name}: timing", name, level, text, values)
 
-    def _overload(self, force_rate: float, period: float, max_lag_ns: int) -> list[str]:
-        """Why this diagnostics period counts as overload (empty: it does not).
+    def _overload(self, force_rate: float, period: float, max_lag_ns: int,
+                  input_depth: int = 1000) -> tuple[list[str], float | None]:
+        """Why this diagnostics period counts as overload (empty: it does not), and the offset of
+        the stamps from the node's clock when even the shortest lag is more than the input queue
+        can hold (``input_depth`` samples at this period's rate, plus QUEUE_MARGIN_S): that is
+        another clock, not a queue (found from outside: a bag played 5x without --clock was
+        reported "waited 29259538113 ms"), else None.
 
         Three signs, any one enough: a burst (wheel/force faster than BURST_FACTOR x its usual
         rate, the median over past periods, so recovery is seen when the burst ends); falling behind
@@ -216,9 +228,14 @@ class NodeStatistics:
                 reasons.append(f"wheel/force at {force_rate:.0f} Hz, {force_rate / usual:.1f}x its usual "
                                f"{usual:.0f} Hz")
         self._force_rates.append(force_rate)
+        offset_s = None
         if self._min_lag_ns != NO_LAG and self._min_lag_ns > max_lag_ns:
-            reasons.append(f"falling behind: every sample waited {self._min_lag_ns / 1e6:.0f} ms or more "
-                           f"(max_lag {max_lag_ns / 1e6:.0f} ms)")
+            queue_s = input_depth / force_rate if force_rate > 0 else math.inf
+            if self._min_lag_ns * 1e-9 > queue_s + QUEUE_MARGIN_S:
+                offset_s = self._min_lag_ns * 1e-9
+            else:
+                reasons.append(f"falling behind: every sample waited {self._min_lag_ns / 1e6:.0f} ms or "
+                               f"more (max_lag {max_lag_ns / 1e6:.0f} ms)")
         cpu = time.thread_time()  # the executor's thread: it runs every callback and this one
         self.busy = (cpu - self._thread_cpu_at_report) / period
         self._thread_cpu_at_report = cpu
@@ -226,7 +243,7 @@ class NodeStatistics:
             reasons.append(f"executor thread busy {100 * self.busy:.0f} % of the period")
         if reasons:
             self.overload_periods += 1
-        return reasons
+        return reasons, offset_s
 
 
 def _tire_status(name: str, m: RealtimeSuspension, out: SampleOutput | None) -> DiagnosticStatus:

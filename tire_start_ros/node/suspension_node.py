@@ -391,7 +391,7 @@ class SuspensionNode(Node):
             self.get_fully_qualified_name(), self.model, self.get_clock().now().to_msg(),
             decimation=self.decimation, stale_timeout=self.stale_timeout, max_lag_ns=self.max_lag_ns,
             sim_time=bool(self.get_parameter("use_sim_time").value), recorder=self.recorder,
-            last_output=self.last_output)
+            last_output=self.last_output, input_depth=self._settings.node.input_depth)
 
     def _on_diagnostics_timer(self) -> None:
         """The idle path (no forces arriving); while forces arrive, _on_force reports when due."""
