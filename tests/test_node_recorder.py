@@ -48,3 +48,15 @@ def test_a_full_backlog_drops_the_newest_and_keeps_everything_before_it(tmp_path
 def test_a_backlog_below_one_is_refused(tmp_path):
     with pytest.raises(ValueError, match="max_backlog must be at least 1"):
         Recorder(str(tmp_path / "bag"), max_backlog=0)
+
+
+def test_messages_at_log_time_zero_are_counted_not_recorded(tmp_path):
+    """Sim time before the first /clock reads 0: such messages would make the bag start in 1970."""
+    rec = Recorder(str(tmp_path / "bag"))
+    rec.add_topic("/diagnostics_like", "std_msgs/msg/Float64")
+    rec.write("/diagnostics_like", _float64(1.0), 0)
+    rec.write_many([("/diagnostics_like", _float64(2.0))], 0)
+    rec.write("/diagnostics_like", _float64(3.0), 1_700_000_000 * 10**9)
+    rec.close()
+    assert rec.before_clock == 2 and rec.written == 1
+    assert _read_values(tmp_path / "bag") == [("/diagnostics_like", 3.0)]

@@ -188,7 +188,9 @@ class NodeStatistics:
                   ("clock", "sim (/clock)" if sim_time else "ros")]
         if recorder is not None:
             values += [("record", recorder.path), ("record backlog", recorder.backlog),
-                       ("record dropped", recorder.dropped), ("record error", recorder.error or "none")]
+                       ("record dropped", recorder.dropped),
+                       ("record skipped before /clock", recorder.before_clock),
+                       ("record error", recorder.error or "none")]
         if recorder is not None and recorder.error:
             level, text = ERROR, f"recording failed: {recorder.error}"
         elif recorder is not None and recorder.dropped:

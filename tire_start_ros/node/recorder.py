@@ -39,6 +39,10 @@ class Recorder:
         self.error: str | None = None
         self.written = 0
         self.dropped = 0  # messages not recorded because the backlog was full
+        # Messages at log time 0: with use_sim_time the node's clock reads 0 until the first /clock.
+        # Written there they made a bag "56 years long" that a player then waits through (found from
+        # outside); they are counted instead.
+        self.before_clock = 0
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="suspension-recorder", daemon=True)
         self._thread.start()
@@ -49,6 +53,9 @@ class Recorder:
     def write(self, topic: str, data: bytes, log_time_ns: int) -> None:
         if self._closed:
             return
+        if log_time_ns == 0:  # sim time before the first /clock: no time to log it at
+            self.before_clock += 1
+            return
         if len(self._queue) >= self.max_backlog:
             self._drop(1)
         else:
@@ -57,6 +64,9 @@ class Recorder:
     def write_many(self, messages: list[tuple[str, bytes]], log_time_ns: int) -> None:
         """One sample's outputs (topic, CDR) sharing a log time, written under one writer lock."""
         if self._closed:
+            return
+        if log_time_ns == 0:
+            self.before_clock += len(messages)
             return
         if len(self._queue) >= self.max_backlog:
             self._drop(len(messages))
