@@ -118,6 +118,13 @@ def test_play_loop_topics_and_ctrl_c(tmp_path):
     bad = subprocess.run(cmd("play", str(src), "--topics", "no/such"), cwd=ROOT, env=ENV,
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "no topic" in bad.stderr
+    bad = subprocess.run(cmd("play", str(src), "--wait-for-subscribers", "-2"), cwd=ROOT, env=ENV,
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--wait-for-subscribers must be a non-negative number" in bad.stderr
+    bad = subprocess.run(cmd("record", str(tmp_path / "never"), "bad topic!", "--duration", "1"), cwd=ROOT,
+                         env=ENV, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "not a ROS topic name: 'bad topic!'" in bad.stderr
+    assert not (tmp_path / "never").exists()  # refused before anything is created
 
 
 def test_record_ten_topics_at_1khz_loses_nothing(tmp_path):

@@ -47,6 +47,9 @@ def run(args: argparse.Namespace) -> int:
     _positive("clock-rate", args.clock_rate)
     if not (args.delay >= 0 and math.isfinite(args.delay)):
         raise UserError(f"--delay must be a non-negative number, got {args.delay}")
+    if not (args.wait_for_subscribers >= 0 and math.isfinite(args.wait_for_subscribers)):
+        raise UserError(f"--wait-for-subscribers must be a non-negative number of seconds, got "
+                        f"{args.wait_for_subscribers}")
     from tire_start_ros.bags.reader import BagError
     from tire_start_ros.cli.bag_open import open_bag, print_warnings
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 import time
 
@@ -32,6 +33,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="close a chunk at least every S seconds (default 1)")
     p.add_argument("--json", action="store_true", help="print the counts as JSON on exit")
     p.set_defaults(func=run)
+
+
+# ROS 2 topic names (design article "Topic and Service name mapping"): tokens of [A-Za-z0-9_], not
+# starting with a digit, separated by single slashes, optionally absolute.
+_TOPIC = re.compile(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 
 
 def _resolve(namespace: str, topic: str) -> str:
@@ -96,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
     from tire_start_ros.bags.writer import BagWriteError, BagWriter
     from tire_start_ros.node.messages import message_class
 
+    bad = [t for t in args.topics if not _TOPIC.fullmatch(t)]
+    if bad:
+        raise UserError(f"not a ROS topic name: {', '.join(map(repr, bad))} (names are tokens of letters, "
+                        "digits and _, not starting with a digit, separated by /)")
     wanted = list(dict.fromkeys(_resolve(args.namespace, t) for t in args.topics))
     session = RosSession()
     context, stop = session.context, session.stop
