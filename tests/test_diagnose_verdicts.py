@@ -223,3 +223,17 @@ def test_two_hidden_effects_are_both_named():
     assert diag.cause == diag.causes[0] and diag.extended.effect == "+".join(diag.causes)
     assert [k.effect for k in diag.detail.causes] == diag.causes
     assert all(k.departure_z > choose.DETERMINED_Z for k in diag.detail.causes)
+
+
+def test_fit_and_validation_records_that_disagree_are_said_to_disagree():
+    """Fitted on a record with a 15 ms sensor delay, validated on one without: whatever is named,
+    the notes say the records disagree (the fitted model is far below the seed model there)."""
+    delayed = synth.generate("sensor_delay", 1.0, 21, DURATION, RATE, NORMAL,
+                             effect_params={"delay": 0.015}).data
+    clean = synth.generate("none", 0.0, 22, DURATION, RATE, NORMAL).data
+    d = diagnose(delayed, NORMAL, validate=clean)
+    note = next((n for n in d.notes if n.startswith("the data disagree")), None)
+    assert note is not None, d.notes
+    assert "does worse on the validation data than the seed model" in note
+    same = diagnose(clean, NORMAL, validate=synth.generate("none", 0.0, 23, DURATION, RATE, NORMAL).data)
+    assert not any(n.startswith("the data disagree") for n in same.notes)

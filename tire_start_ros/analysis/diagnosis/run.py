@@ -21,6 +21,12 @@ from tire_start_ros.tire.parameters import WarmupParams
 Progress = Callable[[str, float], None]
 
 
+# The final model this many points below the seed model on the validation data: the fit and
+# validation records disagree (found from outside: a delayed fit bag validated on an undelayed one
+# was called `none` beside a final x1 of -0.5 %, with no word that the two differ).
+DISAGREE_POINTS = 10.0
+
+
 @contextlib.contextmanager
 def single_thread_blas() -> Iterator[None]:
     """OpenBLAS on one thread while diagnosing, restored afterwards.
@@ -150,6 +156,13 @@ def _diagnose(
         notes.append("at the end of its range: " + ", ".join(extended.effect_params_at_bound)
                      + " (the fit would go on past it; the value is a bound of the true one, not an "
                      "estimate, and the effect may be stronger or of another shape than the library's)")
+    worse = {o: (b, extended.fit_percent[o]) for o, b in baseline.fit_percent.items()
+             if o in extended.fit_percent and extended.fit_percent[o] < b - DISAGREE_POINTS}
+    if worse:  # what was fitted does not carry over: the two records disagree
+        notes.append("the data disagree: the model fitted on the fit data does worse on the validation "
+                     "data than the seed model (" + ", ".join(f"{o} {e:.1f} % against {b:.1f} %"
+                                                               for o, (b, e) in worse.items())
+                     + "): another car or setup, or an effect present in one record only")
     remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     report("done", 1.0)
