@@ -37,8 +37,15 @@ def is_bag_dir(path: Path) -> bool:
         return False
     if (path / "metadata.yaml").is_file():
         return True
-    mcaps = [p.name for p in path.glob("*.mcap")]
+    mcaps = [p.name for p in path.iterdir() if is_mcap_name(p.name)]
     return bool(mcaps) and all(n.startswith(path.name + "_") for n in mcaps)
+
+
+MCAP_SUFFIXES = (".mcap", ".mcap.zstd", ".mcap.zst")  # rosbag2's file compression adds .zstd
+
+
+def is_mcap_name(name: str) -> bool:
+    return name.endswith(MCAP_SUFFIXES)
 
 
 def bag_files(path: Path) -> list[Path]:
@@ -59,7 +66,7 @@ def _search(folder: Path) -> Iterable[Path]:
             continue
         dirs.sort()
         for name in sorted(files):
-            if name.endswith(".mcap"):
+            if is_mcap_name(name):
                 yield here / name
 
 
@@ -85,7 +92,7 @@ def find_bags(args: Sequence[str | os.PathLike[str]]) -> tuple[list[BagPath], li
                     problems.append(f"{p}: a folder with no bag in it")
                 found.update((b.resolve(), None) for b in inside)
             elif p.is_file():
-                if p.suffix == ".mcap":
+                if is_mcap_name(p.name):
                     found[p.resolve()] = None
                 elif not glob.has_magic(text):
                     problems.append(f"{p}: neither a bag directory nor an .mcap file")
