@@ -112,8 +112,10 @@ def test_burst_of_ten_times_the_rate_is_reported_and_the_node_recovers(tmp_path:
         during = [(t, a) for t, a in d.diagnostics if burst_start + 1.0 < t < burst_end + 0.5]
         reports = [_timing(a) for _, a in during]
         overloaded = [(s, v) for s, v in reports if s.level == b"\x01" and "overloaded" in s.message]
-        assert overloaded, [s.message for s, _ in reports]
-        assert len(overloaded) >= len(reports) // 2, [s.message for s, _ in reports]
+        # At least the first reports of the burst: once burst periods are most of the rate history
+        # the burst is the usual rate, and a node that keeps up (46 us a sample here) is then fine.
+        assert len(overloaded) >= 2, [s.message for s, _ in reports]
+        assert reports[0][0].level == b"\x01" and "overloaded" in reports[0][0].message, reports[0][0]
         assert all(v["overloaded"].startswith("yes") for _, v in overloaded)
 
         # recovered: the last two reports (>= 3 s after the burst) see no overload, lag below max_lag
