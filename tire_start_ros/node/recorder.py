@@ -51,27 +51,25 @@ class Recorder:
         return self.writer.add_topic(name, type_name, qos)
 
     def write(self, topic: str, data: bytes, log_time_ns: int) -> None:
-        if self._closed:
-            return
-        if log_time_ns == 0:  # sim time before the first /clock: no time to log it at
-            self.before_clock += 1
-            return
-        if len(self._queue) >= self.max_backlog:
-            self._drop(1)
-        else:
+        if self._admit(1, log_time_ns):
             self._queue.append((topic, data, log_time_ns))
 
     def write_many(self, messages: list[tuple[str, bytes]], log_time_ns: int) -> None:
         """One sample's outputs (topic, CDR) sharing a log time, written under one writer lock."""
-        if self._closed:
-            return
-        if log_time_ns == 0:
-            self.before_clock += len(messages)
-            return
-        if len(self._queue) >= self.max_backlog:
-            self._drop(len(messages))
-        else:
+        if self._admit(len(messages), log_time_ns):
             self._queue.append((messages, log_time_ns))
+
+    def _admit(self, n: int, log_time_ns: int) -> bool:
+        """Whether n messages at this log time may be queued; the ones refused are counted."""
+        if self._closed:
+            return False
+        if log_time_ns == 0:  # sim time before the first /clock: no time to log them at
+            self.before_clock += n
+            return False
+        if len(self._queue) >= self.max_backlog:
+            self._drop(n)
+            return False
+        return True
 
     def _drop(self, n: int) -> None:
         if self.dropped == 0 and self._logger is not None:

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, SIGNALS, Dataset
+from tire_start_ros.analysis.load import SAME_RATE
+from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.state_space import state_matrices
 
@@ -116,20 +118,18 @@ def decimate(d: Dataset, q: int) -> Dataset:
     return d.with_signals(t=d.t[: n * q : q], **blocks)
 
 
-# Validation data whose rate agrees with the fit data's to this fraction is taken sample by sample
-# on the fit data's grid (the time scale then off by at most 0.1 %, a 38 Hz mode by 0.04 Hz):
-# stamp-line rates of two bags of one logger differ by ppm, and resampling them held every input
-# one sample late from the first instant the grids slipped (found from outside: a clean
-# validation bag at 200.0004 Hz gave x1 fit 39 % and `unexplained`).
-SAME_RATE = 1e-3
-# A grid instant within this fraction of a sample after an input's stamp counts as at it (ZOH).
-HOLD_TOLERANCE = 0.1
+# Validation data whose rate agrees with the fit data's to the loader's SAME_RATE (0.1 %) is taken
+# sample by sample on the fit data's grid (a 38 Hz mode then off by at most 0.04 Hz): stamp-line
+# rates of two bags of one logger differ by ppm, and resampling them held every input one sample
+# late from the first instant the grids slipped (found from outside: a clean validation bag at
+# 200.0004 Hz gave x1 fit 39 % and `unexplained`). Resampling holds an input from a grid instant
+# within the loader's SNAP_TOLERANCE of its stamp, as the loader does.
 
 
 def resample(d: Dataset, dt: float) -> Dataset:
     """The data on a uniform grid of step dt: inputs held (ZOH), outputs linearly interpolated."""
     t = np.arange(d.t[0], d.t[-1] + 1e-12, dt)
-    idx = np.clip(np.searchsorted(d.t, t + HOLD_TOLERANCE * d.dt, side="right") - 1, 0, d.n - 1)
+    idx = np.clip(np.searchsorted(d.t, t + SNAP_TOLERANCE * d.dt, side="right") - 1, 0, d.n - 1)
     arrays = {
         name: None if (a := getattr(d, name)) is None
         else np.interp(t, d.t, a) if name in OUTPUT_NAMES else np.asarray(a)[idx]
