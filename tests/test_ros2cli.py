@@ -45,6 +45,12 @@ EXTRA_ARGS = "-p max_lag:=1 -p input_qos:=reliable -p diagnostics_period:=0.5"
 # `ros2 param ...`: no daemon, a short discovery spin, then wait up to 10 s for the node
 PARAMS = ("--no-daemon", "--spin-time", "0.1", "--timeout", "10")
 DISCOVERY = ("--no-daemon", "--spin-time", "2")  # echo / info: no daemon, 2 s to discover the graph
+DISCOVERY_ATTEMPTS = 4  # a `param` command that missed the node in its 0.1 s spin runs again
+
+
+def _missed_the_node(args: tuple[str, ...], out: subprocess.CompletedProcess) -> bool:
+    """ros2cli's `param` verbs print exactly this when discovery had not yet seen the node."""
+    return args[0] == "param" and out.returncode != 0 and out.stderr.strip() == "Node not found"
 
 
 @pytest.fixture(scope="session")
@@ -122,8 +128,17 @@ class Live:
         return self.log.read_text(errors="replace")
 
     def cli(self, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-        return subprocess.run([str(self.ros2), *args], env=self.env, cwd=REPO, capture_output=True, text=True,
-                              timeout=timeout)
+        """One command; a `param` command that did not discover the node in its short spin runs again.
+
+        `--no-daemon --spin-time 0.1` gives ros2cli 0.1 s to see the graph; on a loaded machine that
+        is sometimes too short and the command fails with "Node not found" before doing anything.
+        """
+        for _ in range(DISCOVERY_ATTEMPTS):
+            out = subprocess.run([str(self.ros2), *args], env=self.env, cwd=REPO, capture_output=True,
+                                 text=True, timeout=timeout)
+            if not _missed_the_node(args, out):
+                break
+        return out
 
     def cli_all(self, *commands: tuple[str, ...], timeout: float = 60.0) -> list[subprocess.CompletedProcess]:
         """Independent commands at once (each mostly waits for discovery): their results in order."""
@@ -132,7 +147,8 @@ class Live:
         results = []
         for args, proc in zip(commands, procs, strict=True):
             out, err = proc.communicate(timeout=timeout)
-            results.append(subprocess.CompletedProcess([str(self.ros2), *args], proc.returncode, out, err))
+            done = subprocess.CompletedProcess([str(self.ros2), *args], proc.returncode, out, err)
+            results.append(self.cli(*args, timeout=timeout) if _missed_the_node(args, done) else done)
         return results
 
     def cli_until(self, args: tuple[str, ...], done, attempts: int = 4) -> subprocess.CompletedProcess:
