@@ -147,3 +147,37 @@ def test_stamps_far_behind_the_node_clock_are_another_clock_not_overload(h):
     assert "behind the node's clock, more than its input queue holds" in status.message, messages
     assert "another clock, not overload" in status.message and status.level == b"\x01"
     assert values["overloaded"] == "no" and not any("falling behind" in m for m in messages)
+
+
+def test_a_batch_split_across_periods_is_still_a_clock_offset():
+    """The queue's length is judged at the stamps' rate, not at what one period happened to catch:
+    a period that saw 5 samples of a 200 Hz stream (2.5 Hz over its 2 s) could 'hold' 2000 s of
+    lag at depth 5000, so 100 s old stamps used to read as "falling behind" (CI, loaded machine)."""
+    import time
+
+    from tire_start_ros.config.settings import settings_from_values
+    from tire_start_ros.node.diagnostics import NodeStatistics
+    from tire_start_ros.runtime.realtime import RealtimeSuspension
+
+    settings = settings_from_values(load_params_file("adverse"))
+    model = RealtimeSuspension(*settings.model)
+    model.on_ambient_temperature(-5.0)
+    stats = NodeStatistics(("wheel/force", "ambient/temperature"))
+    lag = 100 * 10**9
+    stamp = T0
+
+    def period(n: int, seconds: float):
+        nonlocal stamp
+        stats.last_report = time.monotonic() - seconds
+        for _ in range(n):
+            stats.message("wheel/force")
+            assert model.on_force(stamp, 500.0) is not None
+            stats.sample(lag)
+            stamp += 5 * MS
+        return diag_values(stats.build("/suspension_node", model, None, decimation=1, stale_timeout=1.0,
+                                       max_lag_ns=100 * MS, sim_time=False, input_depth=5000), ": timing")
+
+    period(40, 0.2)
+    status, values = period(5, 2.0)  # 2.5 Hz arriving, 200 Hz in stamp time
+    assert "another clock, not overload" in status.message and "at 200 Hz" in status.message, status.message
+    assert values["overloaded"] == "no"

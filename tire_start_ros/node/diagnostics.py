@@ -95,6 +95,8 @@ class NodeStatistics:
         self.busy = 0.0
         self._thread_cpu_at_report = time.thread_time()
         self.last_report = time.monotonic()
+        self._stamp_at_report: int | None = None  # the model's last stamp and the accepted count then
+        self._accepted_at_report = 0
 
     # --- fed by the callbacks -----------------------------------------------------------------
 
@@ -133,9 +135,23 @@ class NodeStatistics:
         inputs = self._inputs_status(name, model, now, period, stale_timeout)
         samples = self._samples_status(name, model, period, decimation)
         force_rate = (self.received["wheel/force"] - force_before) / period
-        timing = self._timing_status(name, force_rate, period, max_lag_ns, sim_time, recorder, input_depth)
+        stamp_rate = self._stamp_rate(model)
+        timing = self._timing_status(name, force_rate, period, max_lag_ns, sim_time, recorder, input_depth,
+                                     stamp_rate)
         tire = _tire_status(name, model, last_output)
         return array(stamp, [inputs, samples, timing, tire])
+
+    def _stamp_rate(self, model: RealtimeSuspension) -> float:
+        """Samples per second of stamp time accepted since the last report (0: not known).
+
+        The rate a queue of the node's inputs fills at, whatever the period caught of it: a batch
+        split across two periods arrives at a low rate per period but keeps its stamps' spacing."""
+        stamp, accepted = model.last_stamp_ns, self.accepted
+        before, self._stamp_at_report = self._stamp_at_report, stamp
+        n, self._accepted_at_report = accepted - self._accepted_at_report, accepted
+        if stamp is None or before is None or stamp <= before or n <= 0:
+            return 0.0
+        return n / ((stamp - before) * 1e-9)
 
     def _inputs_status(self, name: str, model: RealtimeSuspension, now: float, period: float,
                        stale_timeout: float) -> DiagnosticStatus:
@@ -173,8 +189,10 @@ class NodeStatistics:
              *((k, counters[k]) for k in COUNTERS), ("last problem", model.last_problem or "none")])
 
     def _timing_status(self, name: str, force_rate: float, period: float, max_lag_ns: int,
-                       sim_time: bool, recorder: Any, input_depth: int = 1000) -> DiagnosticStatus:
-        overload, offset_s = self._overload(force_rate, period, max_lag_ns, input_depth)
+                       sim_time: bool, recorder: Any, input_depth: int = 1000,
+                       stamp_rate: float = 0.0) -> DiagnosticStatus:
+        queue_rate = max(force_rate, stamp_rate)
+        overload, offset_s = self._overload(force_rate, period, max_lag_ns, input_depth, queue_rate)
         proc_us = self._proc_s / self._proc_n * 1e6 if self._proc_n else 0.0
         self._proc_s, self._proc_n = 0.0, 0
         max_lag, min_lag = self._max_lag_ns, self._min_lag_ns
@@ -201,7 +219,7 @@ class NodeStatistics:
         elif offset_s is not None:
             level, text = WARN, (
                 f"stamps {offset_s:.6g} s behind the node's clock, more than its input queue holds "
-                f"({input_depth} samples at {force_rate:.0f} Hz): another clock, not overload (a bag "
+                f"({input_depth} samples at {queue_rate:.0f} Hz): another clock, not overload (a bag "
                 "played without --clock? a sensor clock offset: raise max_lag)")
         else:
             level = OK
@@ -209,10 +227,11 @@ class NodeStatistics:
         return status(f"{name}: timing", name, level, text, values)
 
     def _overload(self, force_rate: float, period: float, max_lag_ns: int,
-                  input_depth: int = 1000) -> tuple[list[str], float | None]:
+                  input_depth: int = 1000, queue_rate: float = 0.0) -> tuple[list[str], float | None]:
         """Why this diagnostics period counts as overload (empty: it does not), and the offset of
         the stamps from the node's clock when even the shortest lag is more than the input queue
-        can hold (``input_depth`` samples at this period's rate, plus QUEUE_MARGIN_S): that is
+        can hold (``input_depth`` samples at ``queue_rate``, the higher of the period's arrival
+        rate and its stamps' rate, plus QUEUE_MARGIN_S): that is
         another clock, not a queue (found from outside: a bag played 5x without --clock was
         reported "waited 29259538113 ms"), else None.
 
@@ -232,7 +251,8 @@ class NodeStatistics:
         self._force_rates.append(force_rate)
         offset_s = None
         if self._min_lag_ns != NO_LAG and self._min_lag_ns > max_lag_ns:
-            queue_s = input_depth / force_rate if force_rate > 0 else math.inf
+            rate = max(force_rate, queue_rate)
+            queue_s = input_depth / rate if rate > 0 else math.inf
             if self._min_lag_ns * 1e-9 > queue_s + QUEUE_MARGIN_S:
                 offset_s = self._min_lag_ns * 1e-9
             else:
