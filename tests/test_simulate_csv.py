@@ -141,6 +141,30 @@ def test_plain_reader_returns_what_the_row_by_row_reader_returns(tmp_path):
         assert np.array_equal(fast, _read_cells_checked(path, cols)), name
 
 
+def test_arrow_and_loadtxt_read_every_plain_number_as_float_does(tmp_path):
+    """Both fast readers (pyarrow's where installed, np.loadtxt) give float()'s double for every
+    plain spelling: 17 digits, exponents either case, signs, a bare point, subnormals, -0."""
+    pytest.importorskip("pyarrow", reason="pyarrow (the fleet extra) is not installed")
+    from tire_start_ros.cli.simulate import _read_plain_with_arrow
+
+    rng = np.random.default_rng(12)
+    spellings = ["1.", ".5", "+3", "-0", "1E5", "2e+07", "-4.5e-3", "5e-324", "2.2250738585072014e-308",
+                 "1.7976931348623157e308", "9007199254740993", "0.1000000000000000055511151231257827"]
+    cells = spellings + [repr(v) for v in (10.0 ** rng.uniform(-300, 300, 4000)
+                                           * rng.choice([-1, 1], 4000)).tolist()]
+    text = "t,force\n" + "".join(f"{k},{c}\n" for k, c in enumerate(cells))
+    path = _write(tmp_path / "spellings.csv", text)
+    careful = _read_cells_checked(path, {"t": 0, "force": 1})
+    assert np.array_equal(careful[:, 1], [float(c) for c in cells])
+    arrow = _read_plain_with_arrow(path.read_bytes(), [0, 1])
+    assert arrow is not None and np.array_equal(arrow, careful)
+    assert np.array_equal(np.signbit(arrow[:, 1]), np.signbit(careful[:, 1]))  # -0 stays -0
+    assert np.array_equal(_read_plain_numbers(path, [0, 1]), careful)
+    # a row arrow cannot read is not guessed at: None, and the careful reader names it
+    assert _read_plain_with_arrow(b"t,force\n0,1\n0.001,\n", [0, 1]) is None
+    assert _read_plain_with_arrow(b"t,force\n0,1\n0.001\n", [0, 1]) is None
+
+
 @pytest.mark.parametrize(
     "text",
     [

@@ -3,9 +3,9 @@
 Writing the CSV used to take three quarters of the command's time (``f"{v:.17g}"`` per cell and
 ``csv.writer`` per row: ~3.5 s per 10^6 rows). :func:`format_csv_rows` builds the same text with
 numpy, byte for byte, in about a tenth of that; :func:`read_input_csv` parses a plain numeric
-input CSV with ``np.loadtxt`` and keeps the row-by-row reader for everything else, so every
-message about a bad cell is the one it always was. numpy and the model are imported in
-:func:`run`, so ``tire-start simulate --help`` does not pay for them.
+input CSV with pyarrow where installed, else ``np.loadtxt``, and keeps the row-by-row reader for
+everything else, so every message about a bad cell is the one it always was. numpy and the model
+are imported in :func:`run`, so ``tire-start simulate --help`` does not pay for them.
 
 (Just over 400 lines: the fast CSV reader and writer sit beside the careful reader whose messages
 they must match; a shared CSV module is the next step if another command writes CSVs.)
@@ -127,6 +127,9 @@ def _read_plain_numbers(path: Path, indices: list[int]) -> np.ndarray | None:
     if cr and cr != body.count(b"\r\n"):
         return None
     rows = body.count(b"\n") + (0 if body.endswith(b"\n") or not body else 1)
+    data = _read_plain_with_arrow(raw, indices)
+    if data is not None and data.shape == (rows, len(indices)) and np.isfinite(data).all():
+        return data
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "input contained no data": counted below
@@ -137,6 +140,38 @@ def _read_plain_numbers(path: Path, indices: list[int]) -> np.ndarray | None:
     if data.shape != (rows, len(indices)) or not np.isfinite(data).all():
         return None
     return data
+
+
+def _read_plain_with_arrow(raw: bytes, indices: list[int]) -> np.ndarray | None:
+    """The same columns by pyarrow's CSV reader where it is installed (the ``fleet`` extra), else None.
+
+    About 5x faster than ``np.loadtxt`` on 10^6 rows (0.1-0.15 s against 0.66-0.75 s, plus 0.2 s to
+    import it; issue 15). Its float parser rounds correctly, as ``float()`` does, so the values are
+    the same doubles (tests/test_simulate_csv.py). Only for a body that passed the plain check; a
+    row it cannot read (a short row, an empty cell) returns None and ``np.loadtxt`` decides."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pa_csv
+    except ImportError:
+        return None
+    import numpy as np
+
+    names = [f"c{i}" for i in range(max(indices) + 1)]
+    wanted = [names[i] for i in indices]
+    try:
+        table = pa_csv.read_csv(
+            pa.BufferReader(raw),
+            read_options=pa_csv.ReadOptions(skip_rows=1, column_names=names),
+            parse_options=pa_csv.ParseOptions(delimiter=","),
+            convert_options=pa_csv.ConvertOptions(column_types=dict.fromkeys(wanted, pa.float64()),
+                                                  include_columns=wanted, strings_can_be_null=False,
+                                                  quoted_strings_can_be_null=False))
+    except (pa.ArrowInvalid, pa.ArrowTypeError):
+        return None
+    columns = [table.column(name) for name in wanted]
+    if any(c.null_count for c in columns):
+        return None
+    return np.column_stack([c.to_numpy() for c in columns]) if columns else None
 
 
 def _read_cells_checked(path: Path, cols: dict[str, int]) -> np.ndarray:
