@@ -225,6 +225,19 @@ def test_two_hidden_effects_are_both_named():
     assert all(k.departure_z > choose.DETERMINED_Z for k in diag.detail.causes)
 
 
+def test_an_effect_masked_by_a_stronger_one_is_found_on_top_of_it():
+    """A progressive tire under an asymmetric damper: alone the progressive fit is not significant
+    (the damper's residual swamps it), on top of the damper it removes most of what is left, so
+    forward selection must try it there (select.py: any sign alone, then MASKED_RATIO on top)."""
+    syn = synth.generate(effects=[("progressive_stiffness", 1.0), ("damper_asymmetry", 1.0)], seed=12,
+                         duration=DURATION, rate=RATE, params=NORMAL)
+    diag = diagnose(syn.data, NORMAL)
+    alone = {c.effect: c for c in diag.candidates}
+    assert alone["damper_asymmetry"].significant and not alone["progressive_stiffness"].significant
+    assert diag.causes == ["damper_asymmetry", "progressive_stiffness"], (diag.causes, diag.cause)
+    assert all(k.departure_z > choose.DETERMINED_Z for k in diag.detail.causes)
+
+
 def test_fit_and_validation_records_that_disagree_are_said_to_disagree():
     """Fitted on a record with a 15 ms sensor delay, validated on one without: whatever is named,
     the notes say the records disagree (the fitted model is far below the seed model there)."""

@@ -1,11 +1,20 @@
 """Step 4a of the diagnosis: forward selection of several causes at once.
 
 The best candidate that is significant and determined against the recalibration is kept. Every
-other candidate that alone was significant is then fitted *on top of* the kept ones (all jointly,
-:func:`fit.fit_addition`) and scored against the model with the kept ones only; the best that is
-significant and whose own size is determined joins them. This repeats until none passes or
-``choose.MAX_CAUSES`` are kept. Effects that alone did not beat the recalibration are not tried on
-top (they would rarely pass, and each trial costs a joint fit).
+other candidate that alone showed any sign of itself is then fitted *on top of* the kept ones (all
+jointly, :func:`fit.fit_addition`) and scored against the model with the kept ones only; the best
+that passes joins them. This repeats until none passes or ``choose.MAX_CAUSES`` are kept.
+
+A sign of itself: significant alone, or alone it lowered the criterion at all, or the residual
+power by ``MIN_IMPROVEMENT``. Effects with none of these are not tried on top (each trial costs a
+joint fit). The test on top is the single effects' test (significant, size determined), and for a
+candidate that was *not* significant alone also ``MASKED_RATIO``: it must remove at least a fifth
+of the residual power the kept effects leave. Why: a weaker effect hidden under a stronger one
+(a tire warm-up under a 15 ms sensor delay, a progressive tire under an asymmetric damper) is
+there all along and shows once the stronger one is modelled (it then removed 35-85 % of what was
+left in the pairs of the sweep), whereas an effect that could not stand alone and only trims the
+kept model's misfit by a few percent is more likely absorbing that misfit (a sensor delay on top
+of a bump stop removed 13 % where the truth had speed-dependent damping; it is not named).
 """
 
 from __future__ import annotations
@@ -17,6 +26,10 @@ import numpy as np
 from tire_start_ros.analysis.diagnosis import choose, fit, score
 from tire_start_ros.analysis.diagnosis.result import Candidate, Kept, Recalibration
 from tire_start_ros.analysis.effects import Combination, Effect
+
+# A candidate that was not significant alone joins on top only if it leaves at most this share of
+# the kept model's residual power (module docstring).
+MASKED_RATIO = 0.8
 
 
 def forward(
@@ -37,7 +50,8 @@ def forward(
     _, model, y = fitted[first.effect]
     crit, power = first.criterion, val.power(val.residuals(y))
     deltas = {first.effect: first.delta_criterion}
-    pool = [c.effect for c in candidates if c.significant and c.effect != first.effect and c.effect in fitted]
+    alone = {c.effect: c.significant for c in candidates}
+    pool = [c.effect for c in candidates if c.effect != first.effect and c.effect in fitted and _shows(c)]
     while pool and len(deltas) < choose.MAX_CAUSES:
         best = None
         for k, eff_id in enumerate(pool):
@@ -52,7 +66,8 @@ def forward(
             c_m = val.criterion(e_m, m.k, m.x)
             delta, ratio = c_m - crit, val.power(e_m) / max(power, 1e-300)
             z = _parts(prob, m)[-1].departure_z
-            passes = choose.significant(delta, ratio) and choose.determined(z)
+            passes = (choose.significant(delta, ratio) and choose.determined(z)
+                      and (alone[eff_id] or ratio <= MASKED_RATIO))
             if passes and (best is None or delta < best[0]):
                 best = (delta, eff_id, m, y_m, c_m, val.power(e_m))
         if best is None:
@@ -65,6 +80,12 @@ def forward(
     for k in kept:
         k.delta_criterion = deltas[k.effect]
     return kept, model, y
+
+
+def _shows(c: Candidate) -> bool:
+    """Any sign of the effect alone: significant, or a lower criterion, or less residual power."""
+    return bool(c.significant or c.delta_criterion < 0
+                or c.residual_power_ratio <= 1.0 - choose.MIN_IMPROVEMENT)
 
 
 def _parts(prob: fit.Problem, m: fit.Model) -> list[Kept]:
