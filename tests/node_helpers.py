@@ -7,6 +7,7 @@ lost) and collects every output. Waits are event-driven with timeouts, never fix
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -62,7 +63,14 @@ def diag_values(array_msg: Any, suffix: str) -> tuple[Any, dict[str, str]]:
 
 
 class Harness:
-    """SuspensionNode + a test node in one executor."""
+    """SuspensionNode + a test node in one executor, both in a namespace of their own.
+
+    The namespace keeps every other node of the test session's DDS domain out: a `ros2 run` node of
+    another test still shutting down, or any node on wheel/force, would otherwise feed this one, and
+    its /diagnostics (an absolute topic) would be read as this node's (seen once under load: a sim-time
+    test read "clock: ros"). /diagnostics is therefore kept only for this node's own status names."""
+
+    _count = itertools.count()
 
     def __init__(self, overrides: dict[str, Any] | None = None, sim_time: bool = False) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
@@ -82,10 +90,12 @@ class Harness:
         params = [Parameter(k, value=v) for k, v in values.items()]
         if sim_time:
             params.append(Parameter("use_sim_time", value=True))
-        self.node = SuspensionNode(parameter_overrides=params)
+        namespace = f"/harness_{os.getpid()}_{next(Harness._count)}"
+        self.node = SuspensionNode(parameter_overrides=params, namespace=namespace)
         import rclpy
 
-        self.test = rclpy.create_node(f"node_test_{os.getpid()}_{id(self)}")
+        self.test = rclpy.create_node(f"node_test_{os.getpid()}_{id(self)}", namespace=namespace)
+        own = self.node.get_fully_qualified_name() + ":"
         qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         t = self.test
         self.pub = {
@@ -106,8 +116,12 @@ class Harness:
             self.got[topic] = []
             self.subs.append(t.create_subscription(cls, topic, self.got[topic].append, qos))
         self.got["diagnostics"] = []
-        self.subs.append(t.create_subscription(DiagnosticArray, "/diagnostics",
-                                               self.got["diagnostics"].append, 100))
+
+        def diagnostics(msg: DiagnosticArray) -> None:
+            if msg.status and all(st.name.startswith(own) for st in msg.status):
+                self.got["diagnostics"].append(msg)
+
+        self.subs.append(t.create_subscription(DiagnosticArray, "/diagnostics", diagnostics, 100))
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.executor.add_node(t)
