@@ -48,6 +48,20 @@ DISCOVERY = ("--no-daemon", "--spin-time", "2")  # echo / info: no daemon, 2 s t
 DISCOVERY_ATTEMPTS = 4  # a `param` command that missed the node in its 0.1 s spin runs again
 
 
+def _without_dds_log(out: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
+    """stdout without Fast DDS's own log lines, moved to stderr.
+
+    Fast DDS prints its errors in colour to the process's *stdout* ("\x1b[31;1m... [RTPS_TRANSPORT_SHM
+    Error] Failed init_port ...", when many processes open shared-memory ports at once); a
+    `ros2 param dump` under load then is not YAML (seen once: "unacceptable character #x001b")."""
+    lines = out.stdout.splitlines(keepends=True)
+    dds = [line for line in lines if "\x1b[" in line]  # ros2cli itself prints no colour
+    if dds:
+        out.stdout = "".join(line for line in lines if line not in dds)
+        out.stderr = "".join(dds) + out.stderr
+    return out
+
+
 def _missed_the_node(args: tuple[str, ...], out: subprocess.CompletedProcess) -> bool:
     """ros2cli's `param` verbs print exactly this when discovery had not yet seen the node."""
     return args[0] == "param" and out.returncode != 0 and out.stderr.strip() == "Node not found"
@@ -134,8 +148,8 @@ class Live:
         is sometimes too short and the command fails with "Node not found" before doing anything.
         """
         for _ in range(DISCOVERY_ATTEMPTS):
-            out = subprocess.run([str(self.ros2), *args], env=self.env, cwd=REPO, capture_output=True,
-                                 text=True, timeout=timeout)
+            out = _without_dds_log(subprocess.run([str(self.ros2), *args], env=self.env, cwd=REPO,
+                                                  capture_output=True, text=True, timeout=timeout))
             if not _missed_the_node(args, out):
                 break
         return out
@@ -147,7 +161,8 @@ class Live:
         results = []
         for args, proc in zip(commands, procs, strict=True):
             out, err = proc.communicate(timeout=timeout)
-            done = subprocess.CompletedProcess([str(self.ros2), *args], proc.returncode, out, err)
+            done = _without_dds_log(subprocess.CompletedProcess([str(self.ros2), *args], proc.returncode,
+                                                                out, err))
             results.append(self.cli(*args, timeout=timeout) if _missed_the_node(args, done) else done)
         return results
 
