@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -74,14 +75,16 @@ def test_with_no_node_it_says_nothing_is_received_on_which_topics_and_for_how_lo
     assert plain.returncode == 0, err
     print(text)
     lines = text.splitlines()
-    assert lines[1].startswith("NOTHING RECEIVED in 1.")
+    # the time it listened: at least the --duration; under load the last spin may overrun it
+    waited = re.match(r"NOTHING RECEIVED in ([0-9.]+) s ", lines[1])
+    assert waited and 1.5 <= float(waited.group(1)) < 10.0, lines[1]
     assert "on any of the 11 topics" in lines[1]
     assert "suspension_node running in namespace /front_left" in lines[1]
     for topic in (*FIELD_TOPICS, "wheel/force", "ambient/temperature"):
         assert f"/front_left/{topic}" in lines[1]
     assert "/diagnostics" in lines[1]
     assert sum(line.endswith("not received") for line in lines) == len(FIELD_TOPICS)
-    assert "diagnostics: nothing received on /diagnostics in 1." in text
+    assert re.search(r"diagnostics: nothing received on /diagnostics in [0-9.]+ s", text), text
     assert "no warnings" not in text and " - " not in text
     assert "x1  (no data)" in text
 

@@ -277,3 +277,31 @@ def test_diagnostics_carry_the_fully_qualified_node_name():
         for node in nodes:
             node.close()
             node.destroy_node()
+
+
+def test_a_callback_whose_context_shuts_down_midway_ends_quietly():
+    """rclpy's signal handler shuts the context down from its own thread: a wheel-force callback that
+    found the context ok can fail to publish a moment later. Registered callbacks are guarded: that
+    RCLError ends the callback quietly (it was fatal under the EventsExecutor), any other propagates."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    from tire_start_ros.bags import cdr
+    from tire_start_ros.node.suspension_node import SuspensionNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = SuspensionNode(context=context, namespace="/shutdown_midway")
+    try:
+        on_force = node._guarded(node._on_force)  # noqa: SLF001 - the wrapper the subscriptions get
+        on_force(cdr.wrench_stamped(T0, 500.0))
+        on_force(cdr.wrench_stamped(T0 + MS, 500.0))
+        assert node.stats.published == 2
+        context.shutdown()
+        node._context_ok = lambda: True  # the callback's own check passed just before the shutdown
+        with pytest.raises(RCLError):
+            node._on_force(cdr.wrench_stamped(T0 + 2 * MS, 500.0))  # unguarded: what used to escape
+        assert on_force(cdr.wrench_stamped(T0 + 3 * MS, 500.0)) is None  # guarded: quiet
+    finally:
+        node.close()
+        node.destroy_node()
+        context.try_shutdown()

@@ -36,6 +36,7 @@ from tire_start_ros.cli.monitor_view import (
 
 WINDOW_S = 2.0  # message rates over the last WINDOW_S seconds
 STALE_S = 1.0  # a value older than this is shown with its age
+MONITOR_DEPTH = 1000  # keep-last depth of its best-effort subscriptions: 1 s at 1 kHz, 5 s at 200 Hz
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 NODE_NAME = "suspension_node"
 GRAPH_LOOK_S = (0.5, 5.0)  # how often to look the node's (remapped) topic names up: until found, then
@@ -287,7 +288,7 @@ def run(args: Any) -> int:
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import WrenchStamped
         from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.qos import QoSProfile, qos_profile_sensor_data
         from rclpy.serialization import deserialize_message
         from rclpy.signals import SignalHandlerOptions
         from sensor_msgs.msg import FluidPressure, Temperature
@@ -307,7 +308,11 @@ def run(args: Any) -> int:
     stop = _StopRequest()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"tire_start_monitor_{os.getpid()}")
-    qos = qos_profile_sensor_data
+    # best effort (matches either output reliability and never slows the node), but a deep keep-last
+    # queue: with the sensor-data depth of 5 a starved monitor lost 45 % of a 200 Hz stream in one
+    # 25 ms stall, and its counts and rates read low (seen under load)
+    qos = QoSProfile(depth=MONITOR_DEPTH, reliability=qos_profile_sensor_data.reliability,
+                     durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)
     extract = {Float64: lambda m: m.data, WrenchStamped: lambda m: m.wrench.force.z,
                Temperature: lambda m: m.temperature, FluidPressure: lambda m: m.fluid_pressure}
     types = {"suspension/x1": Float64, "suspension/x2": Float64, "suspension/tire_wrench": WrenchStamped,

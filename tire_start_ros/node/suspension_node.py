@@ -153,7 +153,8 @@ class SuspensionNode(Node):
         callbacks = {"wheel/force": self._on_force, "ambient/temperature": self._on_temperature,
                      "vehicle/speed": self._on_speed, "road/height": self._on_road_height,
                      "suspension/actuator_force": self._on_actuator_force}
-        self._sub = {t: self.create_subscription(INPUT_TYPES[t], t, callbacks[t], in_qos, raw=True)
+        self._sub = {t: self.create_subscription(INPUT_TYPES[t], t, self._guarded(callbacks[t]), in_qos,
+                                                 raw=True)
                      for t in INPUTS}
         self._topic_name = {t: s.topic_name for t, s in self._sub.items()}
         self._topic_name.update({t: p.topic_name for t, p in self._pub.items()})
@@ -172,7 +173,7 @@ class SuspensionNode(Node):
             self.get_logger().info(f"recording to {n.record}")
 
         self._diag_period = n.diagnostics_period
-        self._diag_timer = self.create_timer(self._diag_period, self._on_diagnostics_timer,
+        self._diag_timer = self.create_timer(self._diag_period, self._guarded(self._on_diagnostics_timer),
                                              clock=self._steady)
         self.add_pre_set_parameters_callback(self._before_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -301,6 +302,23 @@ class SuspensionNode(Node):
 
     def _counter_text(self) -> str:
         return ", ".join(f"{k}={v}" for k, v in self.model.counters.items() if v)
+
+    def _guarded(self, callback: Any) -> Any:
+        """``callback``, but an RCLError because a signal shut the context down *during* it ends it
+        quietly. rclpy's signal handler shuts the context down from its own thread, so a callback
+        that found the context ok can still fail to publish; under the EventsExecutor that error
+        was fatal ("Exception in callback", exit code not 0: seen once on SIGINT while overloaded)."""
+        context_ok = self._context_ok
+
+        def guarded(*args: Any) -> Any:
+            try:
+                return callback(*args)
+            except RCLError:
+                if context_ok():
+                    raise
+                return None
+
+        return guarded
 
     def _on_force(self, data: bytes) -> None:
         if not self._context_ok():
