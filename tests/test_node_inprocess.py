@@ -305,3 +305,31 @@ def test_a_callback_whose_context_shuts_down_midway_ends_quietly():
         node.close()
         node.destroy_node()
         context.try_shutdown()
+
+
+def test_an_exception_in_a_callback_is_logged_counted_and_the_node_goes_on():
+    """An input no check foresaw (found from outside: a tire_size the node accepted and could not
+    parse at the next temperature) must not kill the node: the guarded callback logs and counts it,
+    /diagnostics shows it as an ERROR of the samples status, and the next messages are processed."""
+    h = Harness({**load_params_file("adverse")})
+    try:
+        model = h.node.model
+        real = model.on_ambient_temperature
+
+        def broken(value: float) -> bool:
+            raise ValueError("a value no check foresaw")
+
+        model.on_ambient_temperature = broken  # the node's callback calls this for every temperature
+        h.temperature(-30.0)
+        h.wait(lambda: h.node.stats.callback_errors == 1, what="the failed callback to be counted")
+        status, values = diag_values(h.next_diagnostics(), ": samples")
+        assert status.level == b"\x02" and "callbacks failed" in status.message, status.message
+        assert "a value no check foresaw" in status.message and values["callback errors"] == "1"
+        model.on_ambient_temperature = real
+        h.temperature(-30.0)
+        h.wait(lambda: model.ambient_c == -30.0, what="the next temperature")
+        h.forces([(T0 + k * MS, 500.0) for k in range(20)])
+        h.settle_outputs(20)
+        assert h.node.stats.callback_errors == 1
+    finally:
+        h.close()

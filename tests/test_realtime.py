@@ -188,11 +188,14 @@ def test_invalid_parameters_are_refused_and_change_nothing():
     with pytest.raises(ParameterError, match="wheel_mass"):
         settings_from_values({"wheel_mass": -1.0})
     # Typed objects that are each valid, but whose warm-up laws cannot pass through k1 = 0:
-    # configure refuses them before it changes anything.
+    # configure refuses them (naming tire_damping) before it changes anything.
     zero_damping = replace(rt.base, tire_damping=0.0, wheel_mass=30.0)
-    with pytest.raises(ParameterError, match="tire_damping"):
-        rt.configure(zero_damping, WarmupParams.from_values(), RealtimeSettings(warmup=False))
+    with pytest.raises(ParameterError, match="^tire_damping: 0 N"):
+        rt.configure(zero_damping, WarmupParams.from_values(), RealtimeSettings(warmup=True))
     assert rt.base.wheel_mass == 25.0 and rt.use_warmup
+    # with warm-up off no law runs: k1 = 0 is the seed's constant model, accepted
+    rt.configure(zero_damping, WarmupParams.from_values(), RealtimeSettings(warmup=False))
+    assert rt.base.tire_damping == 0.0 and not rt.use_warmup
 
 
 def test_same_inputs_give_identical_outputs():

@@ -312,7 +312,11 @@ def test_param_set_refusals_say_why_and_change_nothing_and_dump_keeps_types(live
                 ("suspension_damping", "stiff", "suspension_damping: expected a number (N*s/m), got 'stiff'"),
                 ("output_decimation", "0", "output_decimation: must be >= 1, got 0"),
                 ("input_qos", "reliable", "read-only"),
-                ("no_such_param", "1.0", "suspension_node has no parameter 'no_such_param'"))
+                ("no_such_param", "1.0", "suspension_node has no parameter 'no_such_param'"),
+                # found from outside: accepted, then fatal at the next temperature
+                ("tire_size", "garbage", "tire_size: expected a metric radial size like 265/70R16"),
+                # refused before, but in the name of normal_tire_damping, which nobody had set
+                ("tire_damping", "0", "tire_damping: 0 N*s/m cannot set the level of the warm-up"))
     results = live.cli_all(*(("param", "set", *PARAMS, NODE, name, value) for name, value, _ in refusals))
     for (name, _, reason), out in zip(refusals, results, strict=True):
         assert out.returncode == 0, out.stderr  # 0 although refused: the text says so

@@ -91,3 +91,22 @@ def test_the_node_validates_once_then_applies_without_a_throwaway_model(monkeypa
         h.close()
         if owned:
             rclpy.try_shutdown()
+
+
+def test_tire_size_and_a_zero_tire_damping_are_judged_when_set():
+    """Found from outside: a bad tire_size passed every check and failed when the first tire was
+    built; tire_damping 0 was refused in the name of normal_tire_damping, even with warm-up off."""
+    from tire_start_ros.config.params_file import load_params_file
+
+    values = load_params_file("normal")
+    for size in ("garbage", "", "0/0R0"):
+        with pytest.raises(ParameterError, match="^tire_size: expected a metric radial size"):
+            settings_from_values({**values, "tire_size": size})
+    assert settings_from_values({**values, "tire_size": "205/55R16"}).warmup.tire_size == "205/55R16"
+    with pytest.raises(ParameterError, match="^tire_damping: 0 N\\*s/m cannot set the level"):
+        settings_from_values({**values, "tire_damping": 0.0})
+    off = settings_from_values({**values, "tire_damping": 0.0, "warmup": False})  # the seed's model, k1 = 0
+    assert off.params.k1 == 0.0 and off.warmup.normal_tire_damping > 0.0  # the unused law unscaled
+    model = RealtimeSuspension(*off.model)
+    model.on_ambient_temperature(-30.0)
+    assert [model.on_force(10**9 + k * 10**6, 1000.0).tire_damping for k in range(3)] == [0.0] * 3

@@ -107,11 +107,20 @@ def settings_from_values(values: Mapping[str, Any] | None = None) -> Settings:
     warmup = WarmupParams(**{n: checked[n] for n in WARMUP_PARAMETER_NAMES})
     return Settings(
         params=params,
-        warmup=warmup.scaled_to(params.c1, params.k1),
+        warmup=scaled_warmup(warmup, params, bool(checked["warmup"])),
         realtime=RealtimeSettings(**{n: checked[n] for n in REALTIME_SETTING_NAMES}),
         node=NodeSettings(**{n: checked[n] for n in NODE_SETTING_NAMES}),
         values=checked,
     )
+
+
+def scaled_warmup(warmup: WarmupParams, params: QuarterCarParams, on: bool) -> WarmupParams:
+    """The warm-up laws scaled through c1 and k1 (:meth:`WarmupParams.scaled_to`); with warm-up off
+    and k1 = 0 (a tire without damping, the seed's constant model) unscaled: no law runs then, and
+    none can be scaled to zero."""
+    if not on and params.k1 == 0.0:
+        return warmup
+    return warmup.scaled_to(params.c1, params.k1)
 
 
 def _checked(cls: type, values: Mapping[str, Any] | None) -> Any:

@@ -90,6 +90,9 @@ class NodeStatistics:
         self._proc_s = 0.0
         self._proc_n = 0
         self._problems_at_report = 0
+        self.callback_errors = 0  # exceptions a guarded callback caught (suspension_node._guarded)
+        self.last_callback_error = ""
+        self._callback_errors_at_report = 0
         self._force_rates: deque[float] = deque(maxlen=RATE_HISTORY)
         self.overload_periods = 0
         self.busy = 0.0
@@ -179,12 +182,21 @@ class NodeStatistics:
         problems = problem_count(model)
         new = problems - self._problems_at_report
         self._problems_at_report = problems
+        errors = self.callback_errors - self._callback_errors_at_report
+        self._callback_errors_at_report = self.callback_errors
         rejected = [f"{k} {counters[k]}" for k in PROBLEMS if counters[k]]
+        if errors:
+            level, text = ERROR, (f"{errors} callbacks failed in the last {period:.1f} s (the node went on): "
+                                  f"{self.last_callback_error}")
+        elif new:
+            level, text = WARN, f"{new} bad samples in the last {period:.1f} s: {model.last_problem}"
+        else:
+            since = f" (since start: {', '.join(rejected)})" if rejected else ""
+            level, text = OK, "no bad samples" + since
         return status(
-            f"{name}: samples", name, WARN if new else OK,
-            (f"{new} bad samples in the last {period:.1f} s: {model.last_problem}" if new
-             else "no bad samples" + (f" (since start: {', '.join(rejected)})" if rejected else "")),
+            f"{name}: samples", name, level, text,
             [("accepted", self.accepted), ("published", self.published),
+             ("callback errors", self.callback_errors),
              ("output_decimation", decimation), ("unstamped (node clock used)", self.unstamped),
              *((k, counters[k]) for k in COUNTERS), ("last problem", model.last_problem or "none")])
 

@@ -26,6 +26,7 @@ import gc
 import signal
 import sys
 import time
+import traceback
 from typing import Any
 
 import rclpy
@@ -304,11 +305,18 @@ class SuspensionNode(Node):
         return ", ".join(f"{k}={v}" for k, v in self.model.counters.items() if v)
 
     def _guarded(self, callback: Any) -> Any:
-        """``callback``, but an RCLError because a signal shut the context down *during* it ends it
-        quietly. rclpy's signal handler shuts the context down from its own thread, so a callback
-        that found the context ok can still fail to publish; under the EventsExecutor that error
-        was fatal ("Exception in callback", exit code not 0: seen once on SIGINT while overloaded)."""
+        """``callback`` as the executor should run it: never fatal to the node.
+
+        An RCLError because a signal shut the context down *during* the callback ends it quietly
+        (rclpy's signal handler shuts the context down from its own thread, so a callback that found
+        the context ok can still fail to publish; under the EventsExecutor that was fatal: exit code
+        not 0, seen once on SIGINT while overloaded). Any other exception is a bug or an input no
+        check foresaw (a bad tire_size was accepted and killed the node at the next temperature,
+        found from outside): logged with its traceback (throttled), counted as ``callback errors``
+        on /diagnostics, and the node goes on with the next message."""
         context_ok = self._context_ok
+        logger = self.get_logger().get_child("callback")
+        stats = self.stats
 
         def guarded(*args: Any) -> Any:
             try:
@@ -316,6 +324,12 @@ class SuspensionNode(Node):
             except RCLError:
                 if context_ok():
                     raise
+                return None
+            except Exception as exc:  # noqa: BLE001 - the node must outlive one bad callback
+                stats.callback_errors += 1
+                stats.last_callback_error = f"{callback.__name__}: {type(exc).__name__}: {exc}"
+                logger.error(f"{stats.last_callback_error} (the node goes on; {stats.callback_errors} "
+                             f"so far)\n{traceback.format_exc()}", throttle_duration_sec=LOG_THROTTLE_S)
                 return None
 
         return guarded

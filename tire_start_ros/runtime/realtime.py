@@ -46,7 +46,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from tire_start_ros.config.settings import RealtimeSettings, settings_from_values
+from tire_start_ros.config.settings import RealtimeSettings, scaled_warmup, settings_from_values
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.state_space import strut_force, tire_force
 from tire_start_ros.model.stepper import StateSpaceStepper
@@ -129,7 +129,7 @@ class RealtimeSuspension:
         from settings_from_values); if that refuses it, ParameterError and nothing changes."""
         # With warm-up on, tire_stiffness and tire_damping are c1, k1 at tire_reference_state: the
         # laws are scaled through them (README, parameter table), so a set value always matters.
-        warm_params = warmup.scaled_to(params.c1, params.k1)
+        warm_params = scaled_warmup(warmup, params, bool(settings.warmup))
         self.base = params
         self.warm_params = warm_params
         self.settings = settings

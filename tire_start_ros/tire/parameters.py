@@ -142,6 +142,11 @@ class WarmupParams:
         return cls(**checked)
 
     def __post_init__(self) -> None:
+        # the size code is read only when a tire is built (the first ambient temperature of a node):
+        # checked here so that a bad one is refused when it is set, not fatal later (found from outside)
+        from tire_start_ros.tire.flat_spot import parse_tire_size
+
+        parse_tire_size(self.tire_size)
         if self.normal_tire_temperature == self.adverse_tire_temperature:
             raise ParameterError(
                 "adverse_tire_temperature: must differ from normal_tire_temperature"
@@ -178,6 +183,10 @@ class WarmupParams:
         c_ref = self.adverse_tire_stiffness if adverse else self.normal_tire_stiffness
         k_ref = self.adverse_tire_damping if adverse else self.normal_tire_damping
         c_scale = float(tire_stiffness) / c_ref
+        if float(tire_damping) == 0.0 and k_ref > 0.0:
+            raise ParameterError(
+                "tire_damping: 0 N*s/m cannot set the level of the warm-up damping law (its anchors "
+                "must stay > 0); set warmup false for a tire without damping, or give a small k1 > 0")
         k_scale = float(tire_damping) / k_ref if k_ref > 0.0 else 1.0
         if c_scale == 1.0 and k_scale == 1.0:
             return self
