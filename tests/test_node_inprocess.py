@@ -333,3 +333,20 @@ def test_an_exception_in_a_callback_is_logged_counted_and_the_node_goes_on():
         assert h.node.stats.callback_errors == 1
     finally:
         h.close()
+
+
+def test_unstamped_samples_under_a_stopped_sim_clock_say_why_they_are_dropped():
+    """use_sim_time, /clock not advancing, header.stamp 0 (found from outside): each sample takes the
+    same node time, so all but the first are stamp_repeated; the reason names the clock."""
+    h = Harness({**load_params_file("adverse")}, sim_time=True)
+    try:
+        h.clock(T0)
+        h.temperature(-30.0, T0)
+        h.wait(lambda: h.node.model.ambient_c == -30.0 and h.node._now_ns() == T0,  # noqa: SLF001
+               what="the sim clock")
+        h.forces([(0, 500.0) for _ in range(5)])
+        assert h.node.stats.unstamped == 5 and h.node.model.counters["stamp_repeated"] == 4
+        assert "took the node clock, which has not advanced" in h.node.model.last_problem
+        assert "/clock is slower than the samples or stopped" in h.node.model.last_problem
+    finally:
+        h.close()

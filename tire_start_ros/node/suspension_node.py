@@ -348,13 +348,22 @@ class SuspensionNode(Node):
                 return
             parsed = (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, msg.wrench.force.z)
         stamp, force = parsed
+        frozen = False
         if stamp == 0:
             self.stats.unstamped += 1
             stamp = now
+            frozen = stamp == self.model.last_stamp_ns  # the node clock has not moved since the last
         counters = self.model.counters
         problems = sum(counters.values())
         out = self.model.on_force(stamp, force)
         if sum(counters.values()) != problems:
+            if frozen:  # say why: "repeats the previous one" alone read as a logger fault (from outside)
+                sim = bool(self.get_parameter("use_sim_time").value)
+                self.model.last_problem = (
+                    "an unstamped wheel force (header.stamp 0) took the node clock, which has not "
+                    "advanced since the previous sample"
+                    + (" (use_sim_time: /clock is slower than the samples or stopped)" if sim else "")
+                    + ": dropped as stamp_repeated; stamp the samples, or publish /clock at least as fast")
             self._report()
         if out is None:
             self._record_input("wheel/force", data, now)
