@@ -9,6 +9,7 @@ No speed is asserted here (see bench/bench_cli.py).
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -216,3 +217,28 @@ def test_top_level_help_still_lists_every_subcommand(capsys):
         main(["simulat"])
     err = capsys.readouterr().err
     assert done.value.code == 2 and "invalid choice" in err and "import-csv" in err
+
+
+def test_a_coarse_dt_for_the_midpoint_methods_is_warned_about(capsys):
+    """Found from outside: the seed's midpoint sum at dt = 10 ms settled x1 34 % off without a word.
+    The warning's estimate (|s| dt)^2/24 is checked against the real error here."""
+    from tire_start_ros.cli.main import main
+    from tire_start_ros.config.params_file import load_model_params
+    from tire_start_ros.model.simulate import input_matrix, simulate
+
+    assert main(["simulate", "--params", "adverse", "--method", "convolution", "--dt", "0.005",
+                 "--duration", "1", "--json"]) == 0
+    out = capsys.readouterr()
+    doc = json.loads(out.out)
+    assert len(doc["warnings"]) == 1 and "coarse for the midpoint rule" in doc["warnings"][0]
+    assert "warning: dt = 0.005 s is coarse" in out.err
+    estimate = float(doc["warnings"][0].split("error of the order of ")[1].split(" %")[0]) / 100
+    p = load_model_params("adverse")
+    u = input_matrix(201, force=1000.0)
+    a, b = simulate(p, 0.005, u, "convolution"), simulate(p, 0.005, u, "state-space")
+    real = np.max(np.abs(a[:, 0] - b[:, 0])) / np.max(np.abs(b[:, 0]))
+    assert 0.5 * real <= estimate <= 1.5 * real, (estimate, real)
+    for argv in (["--method", "state-space", "--dt", "0.01"], ["--method", "convolution", "--dt", "1e-4"]):
+        assert main(["simulate", "--params", "adverse", *argv, "--duration", "0.5", "--json"]) == 0
+        out = capsys.readouterr()
+        assert json.loads(out.out)["warnings"] == [] and "warning" not in out.err

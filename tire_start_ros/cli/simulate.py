@@ -35,6 +35,9 @@ METHODS = ("state-space", "convolution", "toeplitz")
 CSV_HEADER = ("t", "x1", "x2")
 CSV_LINE_END = b"\r\n"  # csv.writer's default, which the command always wrote
 CSV_CHUNK_ROWS = 16384  # rows formatted per numpy pass: small enough to stay in cache
+# The seed's midpoint rectangles are off by about (|s|max dt)^2 / 24 of the response (measured against
+# the exact ZOH state space: 1.2 % at |s| dt = 0.52, 8 % at 1.31, 38 % at 2.62); warn beyond this.
+MIDPOINT_ERROR_WARN = 0.01
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -409,6 +412,25 @@ def _top_byte(x: np.ndarray) -> np.ndarray:
 # ----------------------------------------------------------------------------- the command
 
 
+def _coarse_step_warnings(params: object, dt: float, method: str) -> list[str]:
+    """A warning when the seed's midpoint sum (convolution, toeplitz) is far from exact at this dt.
+
+    Found from outside: ``--method convolution --dt 0.01`` settled x1 34 % off, silently. The
+    state-space method is exact for held inputs at any dt."""
+    if method == "state-space":
+        return []
+    from tire_start_ros.model.laplace import poles
+
+    fastest = float(max(abs(poles(params))))
+    error = (fastest * dt) ** 2 / 24.0
+    if error <= MIDPOINT_ERROR_WARN:
+        return []
+    return [f"dt = {dt:g} s is coarse for the midpoint rule of --method {method}: the fastest mode "
+            f"|s| = {fastest:.0f} rad/s gives |s| dt = {fastest * dt:.2f}, an error of the order of "
+            f"{100 * error:.0f} % of the response ((|s| dt)^2/24); use --method state-space (exact for "
+            f"held inputs) or dt <= {math.sqrt(24 * MIDPOINT_ERROR_WARN) / fastest:.2g} s"]
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -428,11 +450,15 @@ def run(args: argparse.Namespace) -> int:
     else:
         t, u = read_input_csv(Path(args.input))
         dt = float(np.mean(np.diff(t)))
+    warnings = _coarse_step_warnings(params, dt, args.method)
+    for w in warnings:
+        print(f"tire-start simulate: warning: {w}", file=sys.stderr)
     y = simulate(params, dt, u, args.method)
     if args.json:
         print_json(
             {
                 "method": args.method,
+                "warnings": warnings,
                 "samples": int(len(t)),
                 "dt": dt,
                 "x1": {"peak": float(np.max(np.abs(y[:, 0]))), "final": float(y[-1, 0])},

@@ -23,7 +23,7 @@ def register(subparsers: Any) -> None:
         help="write a measured-style bag from a ground truth with one hidden effect",
         description="Quarter car on a cold-start drive (-30 degC, speed changes), ISO 8608 road and wheel "
         "force, with one effect (or none) at a dimensionless strength (1 = moderate, see "
-        "tire_start_ros/testing/synth.py), plus 1 %% white sensor noise on x1 and x2.",
+        "tire_start_ros/testing/synth.py), plus 1 % white sensor noise on x1 and x2.",
     )
     parser.add_argument(
         "--effect", default="none", choices=GENERATOR_EFFECTS,
