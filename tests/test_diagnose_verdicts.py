@@ -250,3 +250,28 @@ def test_fit_and_validation_records_that_disagree_are_said_to_disagree():
     assert "does worse on the validation data than the seed model" in note
     same = diagnose(clean, NORMAL, validate=synth.generate("none", 0.0, 23, DURATION, RATE, NORMAL).data)
     assert not any(n.startswith("the data disagree") for n in same.notes)
+
+
+def test_an_input_without_signal_gets_no_gain_and_a_near_tie_is_said():
+    """Found from outside: a road height of ~1e-12 m got a 'determined' gain of 3.0 ± 4e-13 (the
+    input carries nothing to fit a gain to), and a reversed force and reversed sensors, which fit
+    within 3.6 of each other, were told apart without a word."""
+    from types import SimpleNamespace
+
+    from tire_start_ros.analysis.diagnosis.run import _close_runner_up
+    from tire_start_ros.analysis.effects.calibration import InputGainEffect
+
+    syn = synth.generate("none", 0.0, 5, DURATION, RATE, NORMAL)
+    data = syn.data
+    assert [q.name for q in InputGainEffect().parameters(data)] == ["force_gain", "road_height_gain"]
+    flat = replace(data, road_height=1e-12 * np.sin(np.arange(len(data.t))))
+    assert [q.name for q in InputGainEffect().parameters(flat)] == ["force_gain"]
+
+    def cand(effect, delta):
+        return SimpleNamespace(effect=effect, delta_criterion=delta, significant=True, determined=True)
+
+    kept = [SimpleNamespace(effect="input_gain")]
+    note = _close_runner_up([cand("input_gain", -356.2), cand("sensor_gain", -352.6)], kept)
+    assert note and note.startswith("sensor_gain explains the data almost as well as input_gain")
+    assert _close_runner_up([cand("input_gain", -356.2), cand("sensor_gain", -300.0)], kept) is None
+    assert _close_runner_up([cand("input_gain", -356.2)], []) is None

@@ -17,6 +17,8 @@ grid therefore follows the stamps rather than any one interval:
   already placed (logged late) is dropped and its point interpolated, with a note. Stamps further
   off the line: the outputs are resampled onto the fitted grid (linear interpolation) and inputs
   held from their stamps (zero-order hold).
+* **Zero stamps** (``header.stamp`` 0, unstamped): the log time is used, as the live node uses its
+  clock for them; noted.
 * **Repeated stamps:** the repeat is dropped (the first kept). **Missing samples** (gaps): outputs
   are interpolated across them; inputs placed on the grid are interpolated across gaps of up to
   :data:`SHORT_GAP` samples (the input went on while its messages were lost) and hold the previous
@@ -85,14 +87,19 @@ def _hz(dt: float) -> str:
     return f"{1.0 / dt:.4g} Hz"
 
 
-def _read(reader: BagReader, names: dict[str, str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Topic key → (sample times ns, values), sorted by time. ``names``: key → the bag's name."""
+def _read(reader: BagReader, names: dict[str, str],
+          notes: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Topic key → (sample times ns, values), sorted by time. ``names``: key → the bag's name.
+    A header.stamp of 0 is unstamped: the bag layer gives its log time (the node's rule), noted."""
     arrays = reader.read_arrays(names.values())
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for key, name in names.items():
         a = arrays.get(name)
         if a is None:
             continue
+        if a.unstamped:
+            notes.append(f"{key}: {a.unstamped} of {len(a)} messages had header.stamp 0 (unstamped): their "
+                         "log time is used, as the node uses its clock for them")
         t, v = a.stamps_ns, a.values
         if len(t) > 1 and np.any(np.diff(t) < 0):
             order = np.argsort(t, kind="stable")
@@ -283,11 +290,13 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     names = {k: n for k in ALL_TOPICS if (n := reader.resolve(k, namespace)) is not None}
     available = ", ".join(sorted(reader.topics())) or "no topics at all"
     where = f" under namespace {namespace!r}" if namespace else ""
+    stamp_notes: list[str] = []
     try:
-        series = _read(reader, names)
+        series = _read(reader, names, stamp_notes)
     except BagError as exc:
         raise LoadError(f"cannot read the bag: {exc}") from None
     notes: list[str] = [f"{path.name}: {w}" for w in reader.warnings]  # after reading: skipped chunks too
+    notes += stamp_notes
 
     # A topic can be missing because the file was cut before it (the reader's warnings say so).
     why = "".join(f"; {w}" for w in reader.warnings if "truncated" in w or "corrupt" in w)

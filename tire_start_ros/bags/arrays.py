@@ -8,6 +8,11 @@ decompressed bytes (CRC checked), and equal-length messages of the contract's pl
 decoded in one numpy pass (per-message zstd data is decompressed first, as the reader's messages
 are). Anything unusual (a recovered file, another compression, another layout)
 falls back to the reader's general path, which gives the same arrays.
+
+A header.stamp of 0 means "unstamped": the live node replaces it by its own clock, so here the log
+time (when the recorder received the message) takes its place, counted in ``TopicArrays.unstamped``.
+Payloads that cannot be messages of the channel's declared type (a Float64 written under a
+WrenchStamped channel, or the other way round) raise BagError naming topic, type and size.
 """
 
 from __future__ import annotations
@@ -21,11 +26,21 @@ from typing import Any
 import numpy as np
 
 from tire_start_ros.bags.cdr import STAMPED_VALUE_SKIP
+from tire_start_ros.bags.mcap_file import BagError
 
 _MESSAGE_OPCODE = 0x05
 _MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
 _U64 = struct.Struct("<Q")
 _MESSAGE_DATA = 22  # bytes of the message record before its data (2 + 4 + 8 + 8)
+_FLOAT64 = "std_msgs/msg/Float64"
+_FLOAT64_SIZE = 12  # encapsulation + one double
+# Bytes after the 8-aligned end of the header: WrenchStamped's six doubles, Temperature's and
+# FluidPressure's value and variance.
+_STAMPED_BODY = {"geometry_msgs/msg/WrenchStamped": 48, "sensor_msgs/msg/Temperature": 16,
+                 "sensor_msgs/msg/FluidPressure": 16}
+_HEAD_FIXED = 16  # encapsulation, stamp sec and nanosec, frame_id length
+# A serialiser may pad the payload's end to 4 bytes (the encapsulation options say by how much).
+_END_PADDING = 3
 
 
 @dataclass(frozen=True)
@@ -36,6 +51,7 @@ class TopicArrays:
     log_ns: np.ndarray
     values: np.ndarray
     type_name: str
+    unstamped: int = 0  # messages whose header.stamp was 0: their log time is in stamps_ns
 
     def __len__(self) -> int:
         return len(self.values)
@@ -115,38 +131,92 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
     return out
 
 
-def decode_batch(type_name: str, datas: list[bytes]) -> tuple[np.ndarray, np.ndarray | None] | None:
-    """Vectorised decode of equal-length one-float CDR messages: (values, stamps ns or None).
+def cdr_size(type_name: str, data: bytes) -> int | None:
+    """The size a little-endian CDR message of a one-float contract type has with ``data``'s
+    frame_id (None: another type or encoding, for the schema decoder to judge; -1: too short to
+    hold a header)."""
+    if len(data) < 4 or data[0] != 0 or data[1] != 1:
+        return None
+    if type_name == _FLOAT64:
+        return _FLOAT64_SIZE
+    body = _STAMPED_BODY.get(type_name)
+    if body is None:
+        return None
+    if len(data) < _HEAD_FIXED:
+        return -1
+    pos = _HEAD_FIXED + int.from_bytes(data[12:16], "little")
+    return pos + (-(pos - 4) % 8) + body
+
+
+def payload_misfit(topic: str, type_name: str, data: bytes) -> str | None:
+    """Why ``data`` cannot be a message of ``type_name`` (a one-line BagError text), or None when it
+    fits or is not a layout checked here (big-endian CDR, other types)."""
+    want = cdr_size(type_name, data)
+    if want is None or 0 <= want <= len(data) <= want + _END_PADDING:
+        return None
+    if want < 0:
+        need = f"shorter than the {_HEAD_FIXED} bytes of a header's stamp and frame_id length"
+    else:
+        need = f"a {type_name} with its frame_id is {want} bytes"
+    return (f"{topic}: a {len(data)}-byte payload cannot be a {type_name} ({need}): the messages are "
+            "not of the type the bag declares for the topic (written under another type?)")
+
+
+def decode_batch(type_name: str, datas: list[bytes],
+                 topic: str = "") -> tuple[np.ndarray, np.ndarray | None] | None:
+    """Vectorised decode of equal-length one-float CDR messages: (values, header stamps ns or None).
 
     None when the messages differ in length or are not the contract's little-endian layout of a
-    Float64, WrenchStamped, Temperature or FluidPressure (then decode them one by one).
+    Float64, WrenchStamped, Temperature or FluidPressure (then decode them one by one). Raises
+    BagError when a payload cannot be of ``type_name`` at all (``topic`` names it in the message):
+    a wrong type would otherwise be read as garbage, or fail deep in numpy.
     """
     n = len(datas)
     size = len(datas[0])
-    if any(len(d) != size for d in datas) or size < 12:
+    if any(len(d) != size for d in datas):
+        for d in datas:
+            why = payload_misfit(topic, type_name, d)
+            if why is not None:
+                raise BagError(why)
+        return None
+    why = payload_misfit(topic, type_name, datas[0])
+    if why is not None:
+        raise BagError(why)
+    if size < _FLOAT64_SIZE:
         return None
     a = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(n, size)
     if not (np.all(a[:, 0] == 0) and np.all(a[:, 1] == 1)):
         return None
-    if type_name == "std_msgs/msg/Float64":
-        if size != 12:
+    if type_name == _FLOAT64:
+        if size != _FLOAT64_SIZE:
             return None
         return np.ascontiguousarray(a[:, 4:12]).view("<f8").ravel().copy(), None
     skip = STAMPED_VALUE_SKIP.get(type_name)
-    if skip is None:
+    body = _STAMPED_BODY.get(type_name)
+    if skip is None or body is None:
         return None
     flen = np.ascontiguousarray(a[:, 12:16]).view("<u4").ravel()
-    if not np.all(flen == flen[0]):
+    if not np.all(flen == flen[0]):  # equal sizes, other frame_ids: each checked on its own
+        for d in datas:
+            why = payload_misfit(topic, type_name, d)
+            if why is not None:
+                raise BagError(why)
         return None
-    pos = 16 + int(flen[0])
+    pos = _HEAD_FIXED + int(flen[0])
     pos += -(pos - 4) % 8
     pos += skip
-    if pos + 8 > size:
-        return None
     sec = np.ascontiguousarray(a[:, 4:8]).view("<i4").ravel().astype(np.int64)
     nsec = np.ascontiguousarray(a[:, 8:12]).view("<u4").ravel().astype(np.int64)
     values = np.ascontiguousarray(a[:, pos:pos + 8]).view("<f8").ravel().copy()
     return values, sec * 1_000_000_000 + nsec
+
+
+def with_log_times_for_zero_stamps(stamps: np.ndarray, log: np.ndarray) -> tuple[np.ndarray, int]:
+    """(sample times, how many were unstamped): a header.stamp of 0 replaced by the log time, the
+    node's rule (it uses its own clock, which the recorder's log time stands for)."""
+    zero = stamps == 0
+    unstamped = int(np.count_nonzero(zero))
+    return (np.where(zero, log, stamps) if unstamped else stamps), unstamped
 
 
 def in_log_order(arrays: TopicArrays) -> TopicArrays:
@@ -155,4 +225,5 @@ def in_log_order(arrays: TopicArrays) -> TopicArrays:
     if len(log) < 2 or not np.any(np.diff(log) < 0):
         return arrays
     order = np.argsort(log, kind="stable")
-    return TopicArrays(arrays.stamps_ns[order], log[order], arrays.values[order], arrays.type_name)
+    return TopicArrays(arrays.stamps_ns[order], log[order], arrays.values[order], arrays.type_name,
+                       arrays.unstamped)

@@ -69,9 +69,10 @@ class BagMessage(NamedTuple):
 
 
 def sample_time_ns(msg: Any, log_time_ns: int) -> int:
-    """Time of a sample (contract §2): header.stamp where the type has one, else the log time."""
+    """Time of a sample (contract §2): header.stamp where the type has one, else the log time; a
+    stamp of 0 is unstamped and gives the log time too (the node uses its clock for it)."""
     t = stamp_ns(msg)
-    return log_time_ns if t is None else t
+    return t or log_time_ns
 
 
 def relative_topic(topic: str, namespace: str | None = None) -> str:
@@ -288,11 +289,18 @@ class BagReader:
 
     def read_arrays(self, topics: Iterable[str]) -> dict[str, TopicArrays]:
         """Topic (as stored) → its messages as arrays (:mod:`tire_start_ros.bags.arrays`), in log-time
-        order; absent or empty topics are left out. For the contract's one-float topics: another
-        type raises ValueError naming the topic, a message that does not decode raises BagError."""
+        order; absent or empty topics are left out. A header.stamp of 0 is unstamped: the log time
+        is used (the node's rule), counted in ``unstamped``. Payloads that cannot be of the topic's
+        declared type, or a message that does not decode, raise BagError."""
         import numpy as np  # here: the live tools read bags without paying for numpy
 
-        from tire_start_ros.bags.arrays import TopicArrays, decode_batch, in_log_order, walk_chunks
+        from tire_start_ros.bags.arrays import (
+            TopicArrays,
+            decode_batch,
+            in_log_order,
+            walk_chunks,
+            with_log_times_for_zero_stamps,
+        )
 
         wanted = set(topics)
         try:
@@ -312,32 +320,40 @@ class BagReader:
             if not datas:
                 continue
             log = np.asarray(logs, dtype=np.int64)
-            batch = decode_batch(ty, datas)
+            batch = decode_batch(ty, datas, topic)
             if batch is None:
                 stamps, values = self._decode_each(topic, ty, log, datas)
             else:
                 values, stamps = batch
-            out[topic] = in_log_order(TopicArrays(log if stamps is None else stamps, log, values, ty))
+            unstamped = 0
+            if stamps is None:
+                stamps = log
+            else:
+                stamps, unstamped = with_log_times_for_zero_stamps(stamps, log)
+            out[topic] = in_log_order(TopicArrays(stamps, log, values, ty, unstamped))
         return out
 
     def _decode_each(self, topic: str, type_name: str, log: np.ndarray,
-                     datas: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
-        """(stamps, values) message by message: the plain layouts directly, anything else through
-        the schema decoder (:meth:`decode`)."""
+                     datas: list[bytes]) -> tuple[np.ndarray | None, np.ndarray]:
+        """(header stamps or None for a type without a header, values) message by message: the
+        plain layouts directly, anything else through the schema decoder (:meth:`decode`)."""
         import numpy as np
 
         values = np.empty(len(log))
-        stamps = np.empty(len(log), dtype=np.int64)
+        stamps = np.array(log, dtype=np.int64)
+        stamped = False
         for i, data in enumerate(datas):
             fast = cdr.decode_value(type_name, data)
             if fast is None:
                 msg = self.decode(topic, type_name, data)
                 values[i] = message_value(topic, msg)
-                stamps[i] = sample_time_ns(msg, int(log[i]))
+                stamp = stamp_ns(msg)
             else:
-                values[i] = fast[0]
-                stamps[i] = log[i] if fast[1] is None else fast[1]
-        return stamps, values
+                values[i], stamp = fast
+            if stamp is not None:
+                stamps[i] = stamp
+                stamped = True
+        return (stamps if stamped else None), values
 
     def decode(self, topic: str, type_name: str, data: bytes) -> Any:
         """One message of ``topic`` (as stored) from its CDR bytes; BagError when they do not decode."""

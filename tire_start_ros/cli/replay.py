@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
         "output_samples": result.outputs, "rejected": {k: v for k, v in result.counters.items() if v},
         "bag_duration_s": result.bag_duration_s, "wall_s": result.wall_s,
         "realtime_factor": result.realtime_factor, "plot": plot,
+        "unstamped": result.unstamped, "wrong_type": result.wrong_type,
     }
     if args.json:
         print_json(summary)
@@ -61,6 +62,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {result.outputs} output samples to {args.out}" + (f"; plot {plot}" if plot else ""))
         if summary["rejected"]:
             print(f"rejected or handled inputs: {summary['rejected']}")
+        if result.unstamped:
+            print(f"unstamped (header.stamp 0, log time used): {result.unstamped}")
+        if result.wrong_type:
+            print(f"left out, stored with another type than the contract's: {result.wrong_type}")
     return 0
 
 

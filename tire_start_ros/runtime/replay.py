@@ -5,6 +5,12 @@ same :class:`~tire_start_ros.runtime.realtime.RealtimeSuspension` the node uses;
 sample's outputs are written with log time = the sample stamp. The input messages are copied to
 the output bag unchanged, so it holds what the live node would record. Output payloads come
 from :mod:`tire_start_ros.bags.cdr` (zero padding), so the same bag twice gives identical bytes.
+
+As in the node: a header.stamp of 0 is unstamped and the message's log time (when the recorder
+received it, what the node's clock would have read) takes its place, counted in
+``ReplayResult.unstamped``; an input topic stored with another type than the contract's is one the
+node's subscription would never receive, so it is left out of the model and of the output bag,
+with a warning.
 """
 
 from __future__ import annotations
@@ -17,8 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from tire_start_ros.bags import cdr
-from tire_start_ros.bags.reader import BagReader, relative_topic, sample_time_ns
-from tire_start_ros.bags.topics import INPUT_TOPICS, message_value
+from tire_start_ros.bags.arrays import payload_misfit
+from tire_start_ros.bags.reader import BagError, BagReader, relative_topic
+from tire_start_ros.bags.schemas import SchemaError, full_type
+from tire_start_ros.bags.topics import INPUT_TOPICS, message_value, stamp_ns
 from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.config.settings import Settings
 from tire_start_ros.runtime.outputs import OUTPUTS, OutputSchedule, sample_cdr, tire_cdr
@@ -39,6 +47,10 @@ class ReplayResult:
     wall_s: float
     warnings: list[str]
     trace: dict[str, list[float]] = field(default_factory=dict)
+    # input topic → messages whose header.stamp was 0, given their log time instead (the node's rule)
+    unstamped: dict[str, int] = field(default_factory=dict)
+    # input topic → its stored type, where that is not the contract's (left out of model and output)
+    wrong_type: dict[str, str] = field(default_factory=dict)
 
     @property
     def realtime_factor(self) -> float:
@@ -59,14 +71,20 @@ def replay(
     ``settings`` as the node has them (:func:`~tire_start_ros.config.settings.settings_from_values`):
     the model's, the output schedule's and the node's ``frame_id`` (unless ``frame_id`` is given).
     ``progress(done, total)`` is called every 10 000 input messages.
-    Raises BagError for an unreadable bag and ValueError when it has no wheel force.
+    Raises BagError for an unreadable bag or payloads that cannot be of their topic's type, and
+    ValueError when it has no wheel force of the contract's type.
     """
     t_wall = time.perf_counter()
     reader = BagReader(bag)
     present = {relative_topic(t, namespace): t for t in reader.topics()}
-    inputs = [t for t in INPUT_TOPICS if t in present]
+    wrong_type = _wrong_types(reader, present)
+    warnings = [f"{_stored_as(present, wrong_type, t)}: left out of the model and of the output bag (the "
+                "node's subscription would not receive it)" for t in wrong_type]
+    inputs = [t for t in INPUT_TOPICS if t in present and t not in wrong_type]
     if "wheel/force" not in inputs:
-        raise ValueError(f"{bag}: no wheel/force topic to integrate (topics: {', '.join(present) or 'none'})")
+        why = f": {_stored_as(present, wrong_type, 'wheel/force')}" if "wheel/force" in wrong_type else ""
+        raise ValueError(f"{bag}: no wheel/force topic to integrate{why} "
+                         f"(topics: {', '.join(present) or 'none'})")
     model = RealtimeSuspension(*settings.model)
     schedule = OutputSchedule.for_settings(settings.realtime)
     frame_id = settings.node.frame_id if frame_id is None else frame_id
@@ -77,6 +95,8 @@ def replay(
         "suspension/actuator_force": model.on_actuator_force,
     }
     counts = dict.fromkeys(inputs, 0)
+    unstamped = dict.fromkeys(inputs, 0)
+    fits: dict[str, int] = {}  # topic → the last payload size found to fit its type
     trace: dict[str, list[float]] = {k: [] for k in ("t", "x1", "x2", "tire_stiffness", "tire_temperature_c")}
     every = max(1, reader.topics()[present["wheel/force"]][1] // PLOT_POINTS)
     n_out = 0
@@ -94,8 +114,17 @@ def replay(
             done += 1
             if progress is not None and done % 10_000 == 0:
                 progress(done, total)
+            if fits.get(name) != len(data):
+                why = payload_misfit(topic, type_name, data)
+                if why is not None:
+                    raise BagError(f"{bag}: {why}")
+                fits[name] = len(data)
             writer.write(name, data, log_ns)
-            value, stamp = _decode(reader, topic, name, type_name, data, log_ns)
+            value, stamp = _decode(reader, topic, name, type_name, data)
+            if not stamp:  # None: the type has no header; 0: unstamped, the node uses its clock
+                if stamp == 0:
+                    unstamped[name] += 1
+                stamp = log_ns
             if name != "wheel/force":
                 handlers[name](value)
                 continue
@@ -118,22 +147,46 @@ def replay(
                 trace["tire_stiffness"].append(sample.tire_stiffness)
                 trace["tire_temperature_c"].append(sample.tire_temperature_c)
     duration = 0.0 if t_first is None else (t_last - t_first) * 1e-9
+    unstamped = {t: n for t, n in unstamped.items() if n}
+    warnings += [f"{present[t]}: {n} of {counts[t]} messages had header.stamp 0 (unstamped): their log time "
+                 "is used as their time, as the node uses its clock" for t, n in unstamped.items()]
     return ReplayResult(counts, n_out, dict(model.counters), duration, time.perf_counter() - t_wall,
-                        list(reader.warnings), trace)
+                        list(reader.warnings) + warnings, trace, unstamped, wrong_type)
 
 
-def _decode(reader: BagReader, stored: str, topic: str, type_name: str, data: bytes,
-            log_ns: int) -> tuple[float, int]:
-    """(value, sample time): header.stamp where the type has one, else the log time (§2).
+def _wrong_types(reader: BagReader, present: dict[str, str]) -> dict[str, str]:
+    """Input topic → its stored type, for the inputs stored with another type than the contract's."""
+    out: dict[str, str] = {}
+    types = reader.topics()
+    for t, want in INPUT_TOPICS.items():
+        if t not in present:
+            continue
+        stored = types[present[t]][0]
+        try:
+            same = full_type(stored) == want
+        except (SchemaError, ValueError):  # no type, or not pkg/Name
+            same = False
+        if not same:
+            out[t] = stored
+    return out
+
+
+def _stored_as(present: dict[str, str], wrong_type: dict[str, str], topic: str) -> str:
+    return (f"{present[topic]} is stored as {wrong_type[topic] or 'a channel without a type'}, not the "
+            f"contract's {INPUT_TOPICS[topic]}")
+
+
+def _decode(reader: BagReader, stored: str, topic: str, type_name: str,
+            data: bytes) -> tuple[float, int | None]:
+    """(value, header.stamp in ns, None for a type without a header).
 
     Anything but the contract's plain little-endian layout goes through the reader's decoder
-    (rclpy where installed, else the bag's schema), so a ROS-free install replays it too."""
+    (the bag's schema, else the installed definition), so a ROS-free install replays it too."""
     fast = cdr.decode_value(type_name, data)
     if fast is not None:
-        value, stamp = fast
-        return value, log_ns if stamp is None else stamp
+        return fast
     msg = reader.decode(stored, type_name, data)
-    return message_value(topic, msg), sample_time_ns(msg, log_ns)
+    return message_value(topic, msg), stamp_ns(msg)
 
 
 def plot_replay(result: ReplayResult, path: Path, title: str = "") -> Path:

@@ -83,6 +83,25 @@ def diagnose(
         return _diagnose(fit_data, params, validate, progress or (lambda stage, fraction: None))
 
 
+def _close_runner_up(candidates: list[Candidate], kept: list) -> str | None:
+    """A note when the next candidate explains the data almost as well as the first cause: its
+    criterion within choose.SIGNIFICANCE of it (found from outside: a force with its sign reversed
+    and both sensors reversed fit within 3.6 of each other, and one was named without a word)."""
+    if not kept:
+        return None
+    first = next((c for c in candidates if c.effect == kept[0].effect), None)
+    others = [c for c in candidates if c.effect != kept[0].effect and c.significant and c.determined]
+    if first is None or not others:
+        return None
+    runner = min(others, key=lambda c: c.delta_criterion)
+    gap = runner.delta_criterion - first.delta_criterion
+    if gap >= choose.SIGNIFICANCE:
+        return None
+    return (f"{runner.effect} explains the data almost as well as {first.effect} (criterion only "
+            f"{gap:.1f} higher, less than the {choose.SIGNIFICANCE:g} that counts as evidence): the data "
+            f"barely tell them apart; {first.effect} is named as the better, not as the certain one")
+
+
 def _with_settings(d: Dataset, warmup: WarmupParams | None, soak_hours: float | None) -> Dataset:
     return replace(d, notes=list(d.notes), warmup=d.warmup if warmup is None else warmup,
                    soak_hours=d.soak_hours if soak_hours is None else float(soak_hours))
@@ -163,6 +182,9 @@ def _diagnose(
                      "data than the seed model (" + ", ".join(f"{o} {e:.1f} % against {b:.1f} %"
                                                                for o, (b, e) in worse.items())
                      + "): another car or setup, or an effect present in one record only")
+    close = _close_runner_up(candidates, kept)
+    if close:
+        notes.append(close)
     remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     report("done", 1.0)

@@ -24,9 +24,17 @@ OUTPUTS = (("x1", 0), ("x2", 1))
 GAIN_BOUNDS = (-3.0, 3.0)
 
 
+# Below these standard deviations an input carries no signal a gain could be fitted to: 1 µm of road
+# (road profiles are millimetres, ISO 8608; a logger's rounding noise on a flat rig is less) and
+# 1 mN of force (wheel loads are kN). Assumptions; found from outside: a road of ~1e-12 m got a
+# "determined" gain of 3.0 ± 4e-13 at its bound.
+SIGNAL_FLOOR = {"force": 1e-3, "road_height": 1e-6, "actuator_force": 1e-3}
+
+
 def _present_inputs(data: Dataset) -> list[tuple[str, int]]:
+    """The inputs that vary by more than their SIGNAL_FLOOR (a constant input's gain is the offset's)."""
     u = data.inputs
-    return [(name, ch) for name, ch in INPUTS if np.any(u[:, ch] != 0.0)]
+    return [(name, ch) for name, ch in INPUTS if float(np.std(u[:, ch])) > SIGNAL_FLOOR[name]]
 
 
 def _present_outputs(data: Dataset) -> list[tuple[str, int]]:
@@ -56,11 +64,12 @@ def _largest(names: list[str], theta: np.ndarray) -> int:
 class InputGainEffect(Effect):
     """``input_gain``: a measured input enters with another gain or sign than assumed.
 
-    u_j → g_j·u_j for every input present in the data (all-zero inputs have no parameter), as an
-    extra input (g_j − 1)·u_j on its channel. Parameters g_j (dimensionless, −3 .. 3, 1: as
-    assumed, −1: the sign convention reversed). Where the wheel force is the only input, its gain
-    trades with the masses and stiffnesses (all of them scaled by 1/g give the same outputs): the
-    constants' plausibility decides then; a road height or two inputs make it identifiable.
+    u_j → g_j·u_j for every input present in the data (inputs that do not vary beyond SIGNAL_FLOOR
+    have no parameter), as an extra input (g_j − 1)·u_j on its channel. Parameters g_j
+    (dimensionless, −3 .. 3, 1: as assumed, −1: the sign convention reversed). Where the wheel
+    force is the only input, its gain trades with the masses and stiffnesses (all of them scaled by
+    1/g give the same outputs): the constants' plausibility decides then; a road height or two
+    inputs make it identifiable.
     """
 
     id = "input_gain"
