@@ -280,3 +280,28 @@ def child_pids(pid: int) -> list[int]:
     except OSError:
         return []
     return [int(p) for p in text.split()]
+
+
+def fed_like_the_node(bag: Path, values: dict) -> list:
+    """The test oracle of a replay: RealtimeSuspension fed a bag's inputs in arrival (log) order,
+    as the live node takes them, a zero wheel-force stamp replaced by the node clock at arrival (the
+    log time); the outputs of the accepted samples."""
+    from tire_start_ros.bags.reader import BagReader
+    from tire_start_ros.runtime.realtime import RealtimeSuspension
+
+    model = RealtimeSuspension.from_values(values)
+    out = []
+    for m in BagReader(bag).messages():
+        topic = m.topic.strip("/")
+        if topic == "ambient/temperature":
+            model.on_ambient_temperature(m.message.temperature)
+        elif topic == "vehicle/speed":
+            model.on_speed(m.message.data)
+        elif topic == "road/height":
+            model.on_road_height(m.message.data)
+        elif topic == "wheel/force":
+            stamp = m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec
+            sample = model.on_force(stamp or m.log_time_ns, m.message.wrench.force.z)
+            if sample is not None:
+                out.append(sample)
+    return out

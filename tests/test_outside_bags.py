@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from node_helpers import fed_like_the_node
 from rosbags import rosbag2, typesys
 from rosbags.highlevel import AnyReader
 
@@ -31,7 +32,6 @@ from tire_start_ros.bags.topics import FLOAT64, TEMPERATURE, WRENCH, message_val
 from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.cli.main import main as cli_main
 from tire_start_ros.config.settings import settings_from_values
-from tire_start_ros.runtime.realtime import RealtimeSuspension
 from tire_start_ros.runtime.replay import replay
 
 TS = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
@@ -94,27 +94,6 @@ def unstamped_drive(n: int, rate_hz: float, seed: int = 5, frame_ids: tuple[str,
     return events, force
 
 
-def node_rule(bag: Path, values: dict) -> list:
-    """What the live node computes: the messages in arrival (log) order, a zero wheel-force stamp
-    replaced by the node clock at arrival (the log time)."""
-    model = RealtimeSuspension.from_values(values)
-    out = []
-    for m in BagReader(bag).messages():
-        topic = m.topic.strip("/")
-        if topic == "ambient/temperature":
-            model.on_ambient_temperature(m.message.temperature)
-        elif topic == "vehicle/speed":
-            model.on_speed(m.message.data)
-        elif topic == "road/height":
-            model.on_road_height(m.message.data)
-        elif topic == "wheel/force":
-            stamp = m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec
-            sample = model.on_force(stamp or m.log_time_ns, m.message.wrench.force.z)
-            if sample is not None:
-                out.append(sample)
-    return out
-
-
 def values_of(bag: Path, topic: str) -> np.ndarray:
     return np.array([message_value(topic, m.message) for m in BagReader(bag).messages([topic])])
 
@@ -139,7 +118,7 @@ def test_replay_of_zero_stamps_gives_what_the_node_gives(tmp_path, capsys):
     events, force = unstamped_drive(n, 1000.0)
     bag = write_rosbags(tmp_path / "in", events)
     result = replay(bag, settings_from_values(VALUES), tmp_path / "out")
-    expected = node_rule(bag, VALUES)
+    expected = fed_like_the_node(bag, VALUES)
     assert len(expected) == n  # the node's rule loses nothing
     assert result.outputs == n and result.counters["stamp_repeated"] == 0
     assert np.array_equal(values_of(tmp_path / "out", "suspension/x1"), [s.x1 for s in expected])
@@ -161,7 +140,7 @@ def test_replay_mixes_stamped_and_unstamped_samples_as_the_node_does(tmp_path):
     events, _ = unstamped_drive(n, 1000.0, force_stamp=lambda log: 0 if (log // 1000) % 2 else log - 200_000)
     bag = write_rosbags(tmp_path / "in", events)
     result = replay(bag, settings_from_values(VALUES), tmp_path / "out")
-    expected = node_rule(bag, VALUES)
+    expected = fed_like_the_node(bag, VALUES)
     zeros = sum(1 for m in BagReader(bag).messages(["wheel/force"]) if m.message.header.stamp.sec == 0)
     assert 0 < zeros < n and result.unstamped["wheel/force"] == zeros
     assert result.outputs == len(expected) > n // 2

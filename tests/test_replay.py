@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from node_helpers import fed_like_the_node
 from rosbags.highlevel import AnyReader
 
 from tire_start_ros.bags import cdr
@@ -17,7 +18,6 @@ from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.config.params_file import load_params_file, model_params
 from tire_start_ros.config.settings import settings_from_values
 from tire_start_ros.model.simulate import input_matrix, simulate
-from tire_start_ros.runtime.realtime import RealtimeSuspension
 from tire_start_ros.runtime.replay import replay
 from tire_start_ros.testing.input_bags import START_NS as T0
 from tire_start_ros.testing.input_bags import write_input_bag as make_input_bag
@@ -49,19 +49,7 @@ def test_warm_up_replay_equals_the_model_fed_by_hand(tmp_path):
     force, road = make_input_bag(tmp_path / "in", seconds=3.0)
     values = {"warmup": True, "tire_state_rate": 0.0}  # the tire topics with every sample
     replay(tmp_path / "in", settings_from_values(values), tmp_path / "out")
-    model = RealtimeSuspension.from_values(values)
-    expected = []
-    for m in BagReader(tmp_path / "in").messages():
-        topic = m.topic.strip("/")
-        if topic == "ambient/temperature":
-            model.on_ambient_temperature(m.message.temperature)
-        elif topic == "vehicle/speed":
-            model.on_speed(m.message.data)
-        elif topic == "road/height":
-            model.on_road_height(m.message.data)
-        else:
-            stamp = m.message.header.stamp.sec * 10**9 + m.message.header.stamp.nanosec
-            expected.append(model.on_force(stamp, m.message.wrench.force.z))
+    expected = fed_like_the_node(tmp_path / "in", values)
     c1 = outputs(tmp_path / "out", "tire/stiffness")
     assert np.array_equal(c1, [o.tire_stiffness for o in expected])
     assert np.array_equal(outputs(tmp_path / "out", "suspension/x1"), [o.x1 for o in expected])
