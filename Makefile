@@ -37,10 +37,11 @@ demo: $(STAMP)
 	    --predictions demo_out/diagnose/predictions.csv
 
 # Both cores: one pytest-xdist worker each, with its own DDS domain; the modules whose fixtures must
-# be built once (tests/conftest.py, ONE_WORKER_MODULES) stay on one worker (--dist loadgroup).
+# be built once (tests/conftest.py, ONE_WORKER_MODULES) stay on one worker (--dist loadgroup). The
+# 15 slowest tests are listed at the end (issue 15: the developer loop; keep an eye on them).
 test: $(STAMP)
 	$(VENV)/bin/ruff check tire_start_ros tests bench
-	$(PY) -m pytest -q -m "not slow" -n 2 --dist loadgroup
+	$(PY) -m pytest -q -m "not slow" -n 2 --dist loadgroup --durations=15
 
 test-sweep: $(STAMP)
 	$(PY) -m pytest -q -m slow
