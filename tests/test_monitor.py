@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tire_start_ros.cli.monitor import remapped_topics
+from tire_start_ros.cli.monitor import remapped_by_type, remapped_topics
 from tire_start_ros.cli.monitor_view import SPARK, SPARK_RESOLUTION, scale_text, spark_scale, sparkline
 
 MS = 1_000_000
@@ -53,6 +53,18 @@ def test_remapped_topics_follow_the_node_into_the_shared_vehicle_inputs():
     # ambiguous (two candidates) or absent: left alone
     assert remapped_topics(topics, [*node, "/other/ambient/temperature"]) == {}
     assert remapped_topics(topics, []) == {}
+
+
+def test_a_force_remapped_to_any_name_is_found_by_its_type():
+    """`-r wheel/force:=/my/force` (found from outside): no name ends in wheel/force, but the node
+    has exactly one WrenchStamped subscription; the Float64s stay ambiguous, so they are left alone."""
+    wrench, f64 = "geometry_msgs/msg/WrenchStamped", "std_msgs/msg/Float64"
+    subs = [("/my/force", [wrench]), ("/front_left/ambient/temperature", ["sensor_msgs/msg/Temperature"]),
+            ("/front_left/vehicle/speed", [f64]), ("/front_left/road/height", [f64])]
+    taken = {"/front_left/ambient/temperature"}
+    assert remapped_by_type({"wheel/force": wrench}, subs, taken) == {"wheel/force": "/my/force"}
+    assert remapped_by_type({"suspension/x1": f64}, subs, taken) == {}  # two Float64s: ambiguous
+    assert remapped_by_type({"wheel/force": wrench}, subs, {"/my/force"}) == {}  # already someone's
 
 
 def _other_domain() -> str:

@@ -39,6 +39,7 @@ STALE_S = 1.0  # a value older than this is shown with its age
 MONITOR_DEPTH = 1000  # keep-last depth of its best-effort subscriptions: 1 s at 1 kHz, 5 s at 200 Hz
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 NODE_NAME = "suspension_node"
+INPUT_NAMES = ("wheel/force", "ambient/temperature")  # monitored topics the node subscribes to
 GRAPH_LOOK_S = (0.5, 5.0)  # how often to look the node's (remapped) topic names up: until found, then
 
 DIAGNOSTICS = "/diagnostics"
@@ -81,6 +82,21 @@ def remapped_topics(topics: dict[str, str], node_topics: list[str]) -> dict[str,
         if current in node_topics or rel.startswith("/"):
             continue
         candidates = [n for n in node_topics if n.endswith("/" + rel)]
+        if len(candidates) == 1:
+            out[rel] = candidates[0]
+    return out
+
+
+def remapped_by_type(wanted: dict[str, str], node_topics: list[tuple[str, list[str]]],
+                     taken: set[str]) -> dict[str, str]:
+    """``{relative: name}`` for the monitored topics ``wanted`` (relative → type) that no name
+    matched, where the node has exactly one topic of that type not ``taken`` by another: a force
+    remapped to any name (``-r wheel/force:=/my/force``; found from outside, the monitor said it was
+    never received while the node's /diagnostics showed it live). Ambiguous types (the Float64s,
+    the two wrenches) are left alone."""
+    out = {}
+    for rel, type_name in wanted.items():
+        candidates = [n for n, types in node_topics if type_name in types and n not in taken]
         if len(candidates) == 1:
             out[rel] = candidates[0]
     return out
@@ -333,6 +349,9 @@ def run(args: Any) -> int:
     callbacks: dict[str, tuple[Any, Any]] = {
         topic: (types[topic], lambda m, k=key, t=topic, g=extract[types[topic]]: state.value(k, t, g(m)))
         for key, topic, _, _ in FIELDS}
+    def type_name(cls: Any) -> str:
+        return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+
     callbacks["wheel/force"] = (WrenchStamped, lambda m: state.arrived("wheel/force"))
     callbacks["ambient/temperature"] = (Temperature, lambda m: state.arrived("ambient/temperature"))
 
@@ -349,12 +368,21 @@ def run(args: Any) -> int:
     def follow_remaps() -> bool:
         """Subscribe where the node really has its topics (remaps); True once the node was found."""
         try:
-            names = [n for get in (node.get_subscriber_names_and_types_by_node,
-                                   node.get_publisher_names_and_types_by_node)
-                     for n, _ in get(NODE_NAME, ns or "/")]
+            node_subs = node.get_subscriber_names_and_types_by_node(NODE_NAME, ns or "/")
+            node_pubs = node.get_publisher_names_and_types_by_node(NODE_NAME, ns or "/")
         except RuntimeError:  # NodeNameNonExistentError: the node is not (yet) in the graph
             return False
-        for rel, name in remapped_topics({t: state.topics[t] for t in subs}, names).items():
+        names = [n for n, _ in (*node_subs, *node_pubs)]
+        moved = remapped_topics({t: state.topics[t] for t in subs}, names)
+        current = {t: moved.get(t, state.topics[t]) for t in subs}
+        unmatched = {t for t in subs if current[t] not in names}
+        taken = set(current.values())
+        for kind in (node_subs, node_pubs):
+            mine = {n for n, _ in kind}
+            wanted = {t: type_name(types[t] if t in types else callbacks[t][0]) for t in unmatched
+                      if (t in INPUT_NAMES) == (kind is node_subs)}
+            moved.update(remapped_by_type(wanted, [(n, ts) for n, ts in kind if n in mine], taken))
+        for rel, name in moved.items():
             # The old subscription is kept, not destroyed: the executor may hold it in its ready
             # list, and taking from a destroyed handle raises inside spin_once (seen under load).
             # Nothing publishes under the old name, so it costs nothing.
