@@ -350,3 +350,21 @@ def test_unstamped_samples_under_a_stopped_sim_clock_say_why_they_are_dropped():
         assert "/clock is slower than the samples or stopped" in h.node.model.last_problem
     finally:
         h.close()
+
+
+def test_an_unknown_parameter_is_refused_in_the_nodes_own_name():
+    """Found from outside: a corner named /front_left/corner_fl was told "suspension_node has no
+    parameter 'preset'"; the reason now carries the node's fully qualified name."""
+    from rclpy.exceptions import ParameterNotDeclaredException
+    from rclpy.parameter import Parameter
+
+    from tire_start_ros.node.suspension_node import SuspensionNode
+
+    node = SuspensionNode(namespace="/front_left")
+    try:
+        with pytest.raises(ParameterNotDeclaredException,
+                           match="^/front_left/suspension_node has no parameter 'preset'"):
+            node.set_parameters([Parameter("preset", value="normal")])
+    finally:
+        node.close()
+        node.destroy_node()

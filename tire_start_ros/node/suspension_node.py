@@ -114,8 +114,10 @@ def _change_key(params: list) -> tuple[tuple[str, str], ...]:
 class UndeclaredParameter(ParameterNotDeclaredException):
     """A set of a parameter the node does not have; its text is the reason `ros2 param set` prints."""
 
-    def __init__(self, names: list[str]) -> None:
-        Exception.__init__(self, f"suspension_node has no parameter {', '.join(map(repr, names))} "
+    def __init__(self, node: str, names: list[str]) -> None:
+        # the node's own (fully qualified, remapped) name: found from outside, /front_left/corner_fl
+        # was told "suspension_node has no parameter"
+        Exception.__init__(self, f"{node} has no parameter {', '.join(map(repr, names))} "
                                  "(`ros2 param list` shows its parameters; the README lists them)")
 
 
@@ -228,7 +230,7 @@ class SuspensionNode(Node):
         generator before printing it, "Invalid access to undeclared parameter(s): []")."""
         unknown = [p.name for p in parameter_list if not self.has_parameter(p.name)]
         if unknown:
-            raise UndeclaredParameter(unknown)
+            raise UndeclaredParameter(self.get_fully_qualified_name(), unknown)
 
     def _before_set_parameters(self, params: list) -> list:
         """Each value in its parameter's declared type (1500000 or '1.6e6' for a double)."""
