@@ -39,7 +39,7 @@ if TYPE_CHECKING:
 
 
 _SQLITE_MAGIC = b"SQLite format 3\x00"
-_ZSTD_SUFFIXES = (".mcap.zstd", ".mcap.zst")
+ZSTD_MCAP_SUFFIXES = (".mcap.zstd", ".mcap.zst")  # rosbag2's file compression adds .zstd
 
 
 def _sqlite_error(bag: Path) -> BagError:
@@ -136,7 +136,7 @@ class BagReader:
                 self.warnings.append(f"{self.path}: no metadata.yaml; reading "
                                      f"{', '.join(p.name for p in mcaps)} without it")
         if not mcaps:
-            mcaps = sorted(p for p in self.path.iterdir() if p.name.endswith(_ZSTD_SUFFIXES))
+            mcaps = sorted(p for p in self.path.iterdir() if p.name.endswith(ZSTD_MCAP_SUFFIXES))
         if not mcaps:
             if any(self.path.glob("*.db3")):
                 raise _sqlite_error(self.path)

@@ -377,11 +377,10 @@ def run(args: Any) -> int:
         current = {t: moved.get(t, state.topics[t]) for t in subs}
         unmatched = {t for t in subs if current[t] not in names}
         taken = set(current.values())
-        for kind in (node_subs, node_pubs):
-            mine = {n for n, _ in kind}
-            wanted = {t: type_name(types[t] if t in types else callbacks[t][0]) for t in unmatched
+        for kind in (node_subs, node_pubs):  # inputs among the node's subscriptions, outputs its publishers
+            wanted = {t: type_name(callbacks[t][0]) for t in unmatched
                       if (t in INPUT_NAMES) == (kind is node_subs)}
-            moved.update(remapped_by_type(wanted, [(n, ts) for n, ts in kind if n in mine], taken))
+            moved.update(remapped_by_type(wanted, kind, taken))
         for rel, name in moved.items():
             # The old subscription is kept, not destroyed: the executor may hold it in its ready
             # list, and taking from a destroyed handle raises inside spin_once (seen under load).

@@ -130,8 +130,12 @@ def _read_plain_numbers(path: Path, indices: list[int]) -> np.ndarray | None:
     if cr and cr != body.count(b"\r\n"):
         return None
     rows = body.count(b"\n") + (0 if body.endswith(b"\n") or not body else 1)
+
+    def complete(data: np.ndarray | None) -> bool:
+        return data is not None and data.shape == (rows, len(indices)) and bool(np.isfinite(data).all())
+
     data = _read_plain_with_arrow(raw, indices)
-    if data is not None and data.shape == (rows, len(indices)) and np.isfinite(data).all():
+    if complete(data):
         return data
     try:
         with warnings.catch_warnings():
@@ -140,9 +144,7 @@ def _read_plain_numbers(path: Path, indices: list[int]) -> np.ndarray | None:
                               ndmin=2, dtype=np.float64, encoding="utf-8")
     except ValueError:
         return None
-    if data.shape != (rows, len(indices)) or not np.isfinite(data).all():
-        return None
-    return data
+    return data if complete(data) else None
 
 
 def _read_plain_with_arrow(raw: bytes, indices: list[int]) -> np.ndarray | None:

@@ -16,6 +16,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from tire_start_ros.bags.reader import ZSTD_MCAP_SUFFIXES
 from tire_start_ros.bags.topics import TOPIC_TYPES
 
 READ_BLOCK = 1 << 20
@@ -41,7 +42,7 @@ def is_bag_dir(path: Path) -> bool:
     return bool(mcaps) and all(n.startswith(path.name + "_") for n in mcaps)
 
 
-MCAP_SUFFIXES = (".mcap", ".mcap.zstd", ".mcap.zst")  # rosbag2's file compression adds .zstd
+MCAP_SUFFIXES = (".mcap", *ZSTD_MCAP_SUFFIXES)
 
 
 def is_mcap_name(name: str) -> bool:

@@ -203,7 +203,7 @@ class NodeStatistics:
     def _timing_status(self, name: str, force_rate: float, period: float, max_lag_ns: int,
                        sim_time: bool, recorder: Any, input_depth: int = 1000,
                        stamp_rate: float = 0.0) -> DiagnosticStatus:
-        queue_rate = max(force_rate, stamp_rate)
+        queue_rate = max(force_rate, stamp_rate)  # the rate a queue of the inputs fills at
         overload, offset_s = self._overload(force_rate, period, max_lag_ns, input_depth, queue_rate)
         proc_us = self._proc_s / self._proc_n * 1e6 if self._proc_n else 0.0
         self._proc_s, self._proc_n = 0.0, 0
@@ -239,7 +239,7 @@ class NodeStatistics:
         return status(f"{name}: timing", name, level, text, values)
 
     def _overload(self, force_rate: float, period: float, max_lag_ns: int,
-                  input_depth: int = 1000, queue_rate: float = 0.0) -> tuple[list[str], float | None]:
+                  input_depth: int, queue_rate: float) -> tuple[list[str], float | None]:
         """Why this diagnostics period counts as overload (empty: it does not), and the offset of
         the stamps from the node's clock when even the shortest lag is more than the input queue
         can hold (``input_depth`` samples at ``queue_rate``, the higher of the period's arrival
@@ -263,8 +263,7 @@ class NodeStatistics:
         self._force_rates.append(force_rate)
         offset_s = None
         if self._min_lag_ns != NO_LAG and self._min_lag_ns > max_lag_ns:
-            rate = max(force_rate, queue_rate)
-            queue_s = input_depth / rate if rate > 0 else math.inf
+            queue_s = input_depth / queue_rate if queue_rate > 0 else math.inf
             if self._min_lag_ns * 1e-9 > queue_s + QUEUE_MARGIN_S:
                 offset_s = self._min_lag_ns * 1e-9
             else:
