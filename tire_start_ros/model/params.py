@@ -7,7 +7,7 @@ kappa1, kappa2) damping coefficients.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 
 from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.core.specs import ParamSpec
@@ -16,6 +16,9 @@ from tire_start_ros.core.specs import ParamSpec
 MAX_RATE = 2.5e7
 # Largest constant accepted, SI units (kg, N/m, N*s/m): products of four stay far from overflow.
 MAX_MAGNITUDE = 1e15
+# The fields of QuarterCarParams in order (checked below the class).
+_FIELD_NAMES = ("wheel_mass", "body_mass", "tire_stiffness", "suspension_stiffness", "tire_damping",
+                "suspension_damping")
 
 
 @dataclass(frozen=True)
@@ -34,23 +37,23 @@ class QuarterCarParams:
     suspension_damping: float
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
+        for name in _FIELD_NAMES:  # (a fit builds tens of thousands: no dataclasses.fields() here)
+            value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f"{f.name}: expected a number, got {value!r}")
+                raise ParameterError(f"{name}: expected a number, got {value!r}")
             value = float(value)
-            object.__setattr__(self, f.name, value)
+            object.__setattr__(self, name, value)
             if not math.isfinite(value):
-                raise ParameterError(f"{f.name}: must be finite, got {value}")
+                raise ParameterError(f"{name}: must be finite, got {value}")
         for name in ("wheel_mass", "body_mass", "tire_stiffness", "suspension_stiffness"):
             if getattr(self, name) <= 0.0:
                 raise ParameterError(f"{name}: must be > 0, got {getattr(self, name)}")
         for name in ("tire_damping", "suspension_damping"):
             if getattr(self, name) < 0.0:
                 raise ParameterError(f"{name}: must be >= 0, got {getattr(self, name)}")
-        for f in fields(self):
-            if getattr(self, f.name) > MAX_MAGNITUDE:
-                raise ParameterError(f"{f.name}: {getattr(self, f.name):g} is beyond {MAX_MAGNITUDE:g} in SI "
+        for name in _FIELD_NAMES:
+            if getattr(self, name) > MAX_MAGNITUDE:
+                raise ParameterError(f"{name}: {getattr(self, name):g} is beyond {MAX_MAGNITUDE:g} in SI "
                                      "units: not a physical suspension; check the units")
         self._check_time_scales()
 
@@ -105,10 +108,12 @@ class QuarterCarParams:
 
     def with_tire(self, tire_stiffness: float, tire_damping: float) -> QuarterCarParams:
         """The same car with other tire coefficients (what the warm-up model changes)."""
-        return replace(self, tire_stiffness=tire_stiffness, tire_damping=tire_damping)
+        return QuarterCarParams(self.wheel_mass, self.body_mass, tire_stiffness, self.suspension_stiffness,
+                                tire_damping, self.suspension_damping)
 
 
 MODEL_PARAMETER_NAMES: tuple[str, ...] = tuple(f.name for f in fields(QuarterCarParams))
+assert MODEL_PARAMETER_NAMES == _FIELD_NAMES
 
 # The six constants' outside (contract §1); defaults are the normal (warm) preset,
 # msg_config/normal.yaml. config.schema.all_specs collects this list.

@@ -27,7 +27,14 @@ import numpy as np
 
 from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.recursion import modal_recursion, simulate_recursion
-from tire_start_ros.model.state_space import W, continuous, discretize, strut_force, tire_force
+from tire_start_ros.model.state_space import (
+    W,
+    continuous,
+    discretize,
+    prefetch_continuous,
+    strut_force,
+    tire_force,
+)
 from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Coefficients, OutputScale, StateForce, Terms
 
 C_OUT = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
@@ -58,6 +65,8 @@ def _linear(segments: list[Segment], dt: float, u: np.ndarray, C: np.ndarray) ->
     out = np.empty((len(u), C.shape[0]))
     s = np.zeros(4)
     r_prev = None
+    if len(segments) > 2:
+        prefetch_continuous([q for _, _, q in segments])
     for a, b, q in segments:
         r = q.k1 / q.m1
         if r_prev is not None:
@@ -180,6 +189,8 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Seg
     flight = params.with_tire(1e-9, 0.0)
     models = [q for _, _, q in segments] + ([flight] if contact is not None else [])
     rows = np.zeros((len(segments) + 1, K + 2, 4, 7))
+    if len(models) > 2:
+        prefetch_continuous(models)
     for m, q in enumerate(models):
         for k in range(1, K + 1) if contact is not None else (K,):
             rows[m, k] = np.hstack(discretize(q, h * k / K))

@@ -128,6 +128,52 @@ def continuous(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, Modal | Non
     return hit
 
 
+def prefetch_continuous(params: list[QuarterCarParams]) -> None:
+    """Put the modal forms of many constants into :func:`continuous`'s cache at once.
+
+    One batched LAPACK call for all of them instead of one call per set (a coefficient segment
+    each: the analysis asks for tens of thousands). Each matrix is still decomposed alone by the
+    same routine, so the numbers are those of :func:`modal_form`; matrices with only real
+    eigenvalues (which :func:`numpy.linalg.eig` returns as real arrays) are finished as real ones.
+    Anything unusual (a failed decomposition) is left to :func:`continuous`.
+    """
+    todo: dict[tuple[float, ...], QuarterCarParams] = {}
+    for q in params:
+        key = params_key(q)
+        if key not in _modal_cache and key not in todo:
+            todo[key] = q
+    if len(todo) < 2 or len(todo) > _CACHE_SIZE // 2:
+        return
+    AB = [state_matrices(q)[:2] for q in todo.values()]
+    try:
+        lam, V = np.linalg.eig(np.stack([a for a, _ in AB]))
+    except np.linalg.LinAlgError:
+        return
+    real = np.all(lam.imag == 0.0, axis=1) & np.all(V.imag == 0.0, axis=(1, 2))
+    forms: dict[int, Modal | None] = {}
+    for is_real in (True, False):
+        group = np.flatnonzero(real == is_real)
+        if len(group) == 0:
+            continue
+        lam_g, V_g = (lam[group].real, V[group].real) if is_real else (lam[group], V[group])
+        absl = np.abs(lam_g)
+        tiny = np.min(absl, axis=1) < 1e-9 * np.maximum(1.0, np.max(absl, axis=1))
+        try:
+            safe = ~tiny & ~(np.linalg.cond(V_g) > MODAL_CONDITION_LIMIT)
+            V_s, lam_s = V_g[safe], lam_g[safe]
+            Vinv = np.linalg.inv(V_s) if len(V_s) else V_s
+            VinvB = Vinv @ np.stack([AB[i][1] for i in group[safe]]) if len(V_s) else V_s
+        except np.linalg.LinAlgError:
+            continue
+        forms.update((int(i), None) for i in group[~safe])
+        forms.update((int(i), (V_s[j], lam_s[j], Vinv[j], VinvB[j])) for j, i in enumerate(group[safe]))
+    for i, key in enumerate(todo):
+        if i in forms:
+            if len(_modal_cache) >= _CACHE_SIZE:
+                _modal_cache.pop(next(iter(_modal_cache)))
+            _modal_cache[key] = (AB[i][0], AB[i][1], forms[i])
+
+
 def discretize(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """(Phi, Gamma) of the exact zero-order-hold step of length dt (cached; do not modify them).
 

@@ -70,13 +70,16 @@ class Coefficients:
     def segments(self, params: QuarterCarParams, n: int) -> list[tuple[int, int, QuarterCarParams]]:
         """(start, stop, constants) of every non-empty segment of an n-sample record."""
         bounds = [s for s in self.starts if s < n] or [0]
+        # each segment's mean of c1·factor (add.reduce / length: np.mean's own sum, without its overhead)
+        c1s = None if self.c1_factor is None else params.c1 * self.c1_factor
+        k1s = None if self.k1_factor is None else params.k1 * self.k1_factor
         out = []
         for a, b in zip(bounds, [*bounds[1:], n], strict=True):
             c1, k1 = params.c1, params.k1
-            if self.c1_factor is not None:
-                c1 = float(max(np.mean(params.c1 * self.c1_factor[a:b]), 1.0))
-            if self.k1_factor is not None:
-                k1 = float(max(np.mean(params.k1 * self.k1_factor[a:b]), 0.0))
+            if c1s is not None:
+                c1 = float(max(float(np.add.reduce(c1s[a:b])) / (b - a), 1.0))
+            if k1s is not None:
+                k1 = float(max(float(np.add.reduce(k1s[a:b])) / (b - a), 0.0))
             out.append((a, b, params.with_tire(c1, k1)))
         return out
 

@@ -69,6 +69,9 @@ GRID_STARTS = {"tire_warmup": 3, "flat_spot": 3}
 MAX_NFEV_JOINT = 80
 MAX_NFEV_LOOP = 10
 FAILED_RESIDUAL = 1e3  # the residual of a simulation that fails or diverges
+# Simulations kept for reuse: a Jacobian evaluates the base point, then N_CONSTANTS columns, then the
+# offsets' columns (which reuse the base point's simulation).
+SIM_MEMO_SIZE = N_CONSTANTS + 4
 
 
 @dataclass
@@ -115,6 +118,11 @@ class Problem:
         self.scale = {o: float(np.std(self.y[o])) or 1.0 for o in outputs}
         self.prior_sd = np.array([PRIOR_LOG_SD[n] for n in MODEL_PARAMETER_NAMES])
         self.prior_weight = 0.0  # set by :func:`recalibrate` (0: no prior rows)
+        # A finite-difference Jacobian moves one entry of x at a time: while only the constants move,
+        # an effect whose terms do not read them (Effect.terms_use_params) has the same terms; while
+        # only an offset moves, the simulation is the same. Both are reused (exactly the same numbers).
+        self._terms_memo: tuple[Any, Any, bytes, Any] | None = None
+        self._sim_memo: dict[tuple[int, int, bytes], tuple[Any, Any, np.ndarray]] = {}
 
     def prior_penalty(self, x: np.ndarray) -> float:
         """Σ (ln factor / σ)² of the six constants: −2 ln of the prior, up to a constant."""
@@ -173,21 +181,43 @@ class Problem:
     def predict_fit(self, m: Model, x: np.ndarray) -> np.ndarray:
         """(n_rows, 2) outputs of m at x on the fit windows, each window simulated alone from rest
         after its burn-in (and a tail after it, for a sensor that leads); offsets added."""
-        if len(self.windows) == 1 and self.windows[0] == (0, 0, self.fit.n):
-            return self.predict(m, self.fit, x)
+        xe = x[self.first_effect_index :]
+        key = (id(m.effect), id(m.ctx), np.asarray(x[:N_CONSTANTS], float).tobytes() + xe.tobytes())
+        hit = self._sim_memo.get(key)
+        if hit is not None and hit[0] is m.effect and hit[1] is m.ctx:
+            return self._offset(hit[2].copy(), x)
+        y = self._simulate_windows(m, x, xe)
+        if len(self._sim_memo) >= SIM_MEMO_SIZE:
+            self._sim_memo.pop(next(iter(self._sim_memo)))
+        self._sim_memo[key] = (m.effect, m.ctx, y)
+        return self._offset(y.copy(), x)
+
+    def _simulate_windows(self, m: Model, x: np.ndarray, xe: np.ndarray) -> np.ndarray:
+        """(n_rows, 2) outputs of m at x on the fit windows, before the offsets."""
         p = self.params(x)
         data, n = self.fit, self.fit.n
-        if m.effect is None:
-            terms = NO_TERMS
-        else:
-            theta = self.effect_theta(m.effect, data, x[self.first_effect_index :])
-            terms = m.effect.terms(p, data, theta, m.ctx)
+        terms = NO_TERMS if m.effect is None else self._terms(m, p, xe)
+        if len(self.windows) == 1 and self.windows[0] == (0, 0, n):  # the whole fit part, as predict()
+            if m.effect is None:
+                return np.array(linear_outputs(p, data.dt, self.u), float)
+            return np.array(simulate_record(p, data.dt, self.u, terms), float)
         parts = []
         for a0, a, b in self.windows:
             b1 = min(n, b + self.tail)
             y = simulate_record(p, data.dt, self.u[a0:b1], terms.window(a0, b1))
             parts.append(y[a - a0 : b - a0])
-        return self._offset(np.concatenate(parts), x)
+        return np.concatenate(parts)
+
+    def _terms(self, m: Model, p: QuarterCarParams, xe: np.ndarray) -> Any:
+        """m's effect terms on the fit data; the last ones again when only the constants moved."""
+        memo, key = self._terms_memo, xe.tobytes()
+        reusable = not m.effect.terms_use_params
+        if reusable and memo is not None and memo[0] is m.effect and memo[1] is m.ctx and memo[2] == key:
+            return memo[3]
+        terms = m.effect.terms(p, self.fit, self.effect_theta(m.effect, self.fit, xe), m.ctx)
+        if reusable:
+            self._terms_memo = (m.effect, m.ctx, key, terms)
+        return terms
 
     def residual(self, m: Model, x: np.ndarray) -> np.ndarray:
         """Scaled simulation errors of every output, then the prior's rows (when weighted)."""

@@ -50,6 +50,9 @@ class Effect:
     # Whether the effect's terms need the simulator's per-sample loop (a force of the state or a
     # contact): a fit evaluates such an effect ~10x slower than one on the linear fast path.
     per_sample = False
+    # Whether :meth:`terms` reads the six constants (``params``). False lets a fit reuse the terms
+    # while only the constants move (the columns of a finite-difference Jacobian).
+    terms_use_params = True
 
     def unavailable(self, data: Dataset) -> str | None:
         """Why the effect cannot be tested on this data (None: it can)."""
@@ -154,6 +157,7 @@ class Combination(Effect):
         self.summary = "; ".join(e.summary for e in self.effects)
         self.params = tuple(replace(q, name=f"{e.id}.{q.name}") for e in self.effects for q in e.params)
         self.per_sample = any(e.per_sample for e in self.effects)
+        self.terms_use_params = any(e.terms_use_params for e in self.effects)
 
     def _split(self, data: Dataset, theta: np.ndarray) -> list[np.ndarray]:
         theta = np.asarray(theta, dtype=float)

@@ -73,6 +73,7 @@ class InputGainEffect(Effect):
     """
 
     id = "input_gain"
+    terms_use_params = False
     summary = "a measured input enters with another gain or sign than assumed"
 
     def unavailable(self, data):
@@ -132,6 +133,7 @@ class SensorGainEffect(Effect):
     """
 
     id = "sensor_gain"
+    terms_use_params = False
     summary = "a measured output is scaled (and offset) against the truth"
 
     def unavailable(self, data):

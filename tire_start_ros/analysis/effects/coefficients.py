@@ -85,6 +85,7 @@ class TireWarmupEffect(Effect):
     """
 
     id = "tire_warmup"
+    terms_use_params = False
     summary = "c1 and k1 follow the tire temperature/pressure"
     params = (Param("scale", "", -1.0, 3.0, magnitude=True),
               Param("heat_capacity_factor", "", 0.005, 20.0, log=True))
@@ -240,6 +241,7 @@ class SpeedDampingEffect(Effect):
     """
 
     id = "speed_damping"
+    terms_use_params = False
     summary = "k1 depends on speed (formula (1))"
     params = (Param("exponent_scale", "", -3.0, 3.0, magnitude=True),)
 

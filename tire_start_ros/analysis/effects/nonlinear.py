@@ -129,6 +129,7 @@ class ProgressiveStiffnessEffect(Effect):
     """
 
     id = "progressive_stiffness"
+    terms_use_params = False
     summary = "tire force grows faster than linearly with deflection"
     params = (Param("quadratic", "", -0.5, 1.0, magnitude=True),
               Param("cubic", "", -0.5, 0.5, magnitude=True))
@@ -171,6 +172,7 @@ class TireLiftoffEffect(Effect):
     """
 
     id = "tire_liftoff"
+    terms_use_params = False
     summary = "the tire leaves the road: contact force cannot pull"
     params = (Param("static_load", "N", 1.0, 1e7, log=True, magnitude=True),)
     per_sample = True

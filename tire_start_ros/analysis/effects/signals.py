@@ -57,6 +57,7 @@ class FlatSpotEffect(Effect):
     """
 
     id = "flat_spot"
+    terms_use_params = False
     summary = "once-per-revolution disturbance fading as the tire warms"
     params = (
         Param("amplitude", "m", 0.0, 5e-3, magnitude=True),
@@ -168,6 +169,7 @@ class SensorDelayEffect(Effect):
     """
 
     id = "sensor_delay"
+    terms_use_params = False
     summary = "the measurements lag the inputs"
     params = (Param("delay", "s", -0.1, 0.1, magnitude=True),)
     MAX_DELAY_S = 0.1

@@ -92,6 +92,7 @@ class DamperAsymmetryEffect(Effect):
     """
 
     id = "damper_asymmetry"
+    terms_use_params = False
     summary = "the strut damps rebound and compression differently"
     params = (Param("rebound_compression_ratio", "", 0.125, 8.0, log=True, magnitude=True),)
     per_sample = True
@@ -130,6 +131,7 @@ class BumpStopEffect(Effect):
     """
 
     id = "bump_stop"
+    terms_use_params = False
     summary = "the suspension travel meets a stop: stiffness rises beyond a travel"
     params = (
         Param("compression_clearance", "m", 0.0, 1.0),

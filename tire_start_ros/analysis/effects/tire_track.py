@@ -15,7 +15,9 @@ warm-up settings (:attr:`Dataset.warmup`, None: the defaults) and soak (:attr:`D
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import Any
 
 import numpy as np
 
@@ -29,9 +31,15 @@ AMBIENT_RANGE_C = (-60.0, 60.0)
 SPEED_RANGE_MPS = (0.0, 100.0)
 
 
+@functools.cache
+def _default_settings() -> WarmupParams:
+    """The schema's defaults, checked once (immutable; a fit asks for them thousands of times)."""
+    return WarmupParams.from_values()
+
+
 def warmup_settings(data: Dataset, heat_capacity_factor: float = 1.0) -> WarmupParams:
     """The record's warm-up settings, the heat capacity scaled by ``heat_capacity_factor``."""
-    wp = data.warmup if data.warmup is not None else WarmupParams.from_values()
+    wp = data.warmup if data.warmup is not None else _default_settings()
     if heat_capacity_factor != 1.0:
         wp = wp.replace(tire_heat_capacity=wp.tire_heat_capacity * float(heat_capacity_factor))
     return wp
@@ -62,20 +70,18 @@ def warmup_trajectory(data: Dataset, heat_capacity_factor: float = 1.0) -> dict[
         pressure = np.asarray(data.tire_pressure_pa, float)
     else:
         wp = warmup_settings(data, heat_capacity_factor)
-        amb, spd = _drive(data)
-        step = max(1, int(round(WARMUP_STEP_S / data.dt)))
-        warm = TireWarmup.cold_start(float(amb[0]), data.soak_hours, wp)
-        n = data.n
-        idx = np.arange(0, n, step)
-        tt = np.empty(len(idx) + 1)
-        pp = np.empty(len(idx) + 1)
+        amb0, blocks = _warmup_blocks(data)
+        warm = TireWarmup.cold_start(amb0, data.soak_hours, wp)
+        tt = np.empty(len(blocks) + 1)
+        pp = np.empty(len(blocks) + 1)
         st = warm.state
         tt[0], pp[0] = st.temperature_c, st.pressure_pa
-        for j, a in enumerate(idx):
-            b = min(n, a + step)
-            st = warm.step(float(np.mean(amb[a:b])), float(np.mean(spd[a:b])), float((b - a) * data.dt))
+        for j, (ambient, speed, seconds) in enumerate(blocks):
+            st = warm.step(ambient, speed, seconds)
             tt[j + 1], pp[j + 1] = st.temperature_c, st.pressure_pa
-        grid = np.append(idx, n).astype(float)
+        n = data.n
+        step = max(1, int(round(WARMUP_STEP_S / data.dt)))
+        grid = np.append(np.arange(0, n, step), n).astype(float)
         k = np.arange(n, dtype=float)
         temperature = np.interp(k, grid, tt)
         pressure = np.interp(k, grid, pp)
@@ -89,6 +95,28 @@ def warmup_trajectory(data: Dataset, heat_capacity_factor: float = 1.0) -> dict[
         "dk1": k1 / k_ref - 1.0 if k_ref > 0.0 else np.zeros_like(k1),
         "rise": np.maximum.accumulate(temperature - temperature[0]),
     }
+
+
+_last_blocks: tuple[Dataset, float, list[tuple[float, float, float]]] | None = None
+
+
+def _warmup_blocks(data: Dataset) -> tuple[float, list[tuple[float, float, float]]]:
+    """The first ambient reading and (mean ambient, mean speed, seconds) of each ``WARMUP_STEP_S``
+    block of the record: the warm-up's inputs, the same for every trial heat capacity (kept for
+    the last record asked)."""
+    global _last_blocks
+    last = _last_blocks
+    if last is not None and last[0] is data:
+        return last[1], last[2]
+    amb, spd = _drive(data)
+    step = max(1, int(round(WARMUP_STEP_S / data.dt)))
+    n = data.n
+    blocks = []
+    for a in range(0, n, step):
+        b = min(n, a + step)
+        blocks.append((float(np.mean(amb[a:b])), float(np.mean(spd[a:b])), float((b - a) * data.dt)))
+    _last_blocks = (data, float(amb[0]), blocks)
+    return float(amb[0]), blocks
 
 
 def record_stamps_ns(data: Dataset) -> np.ndarray:
@@ -126,25 +154,36 @@ def flat_spot_profile(
     """
     if data.speed is None:
         raise ValueError("the flat spot needs vehicle speed")
+    rise = np.asarray(rise, float)
+    if rows is not None:
+        out = np.zeros(data.n)
+        out[rows] = _dip(_shape(data, phase, width_factor, oversample, rows), rise[rows],
+                         amplitude, recovery_rise, fade_exponent)
+        return out
+    return _dip(_shape(data, phase, width_factor, oversample, None), rise, amplitude,
+                recovery_rise, fade_exponent)
+
+
+# The last dip shape computed: a fit's Jacobian moves the amplitude and the fade more often than
+# the phase and the width, and only those two change the shape.
+_last_shape: tuple[Dataset, Any, tuple[float, float, int], np.ndarray] | None = None
+
+
+def _shape(data: Dataset, phase: float, width_factor: float, oversample: int,
+           rows: np.ndarray | None) -> np.ndarray:
+    """(F1) averaged over ``oversample`` points inside each sample (of ``rows``, or all)."""
+    global _last_shape
+    key = (float(phase), float(width_factor), int(oversample))
+    last = _last_shape
+    if last is not None and last[0] is data and last[1] is rows and last[2] == key:
+        return last[3]
     warm = TireWarmup(warmup_settings(data))
     dphi = np.clip(np.asarray(data.speed, float), *SPEED_RANGE_MPS) * data.dt / warm.rolling_radius
     phi0 = np.concatenate([[0.0], np.cumsum(dphi)[:-1]])
     if phase != 0.0:
         phi0 = phi0 + float(phase)
-    rise = np.asarray(rise, float)
     if rows is not None:
-        out = np.zeros(data.n)
-        out[rows] = _dip(warm, data, phi0[rows], dphi[rows], rise[rows], amplitude, recovery_rise,
-                         oversample, width_factor, fade_exponent)
-        return out
-    return _dip(warm, data, phi0, dphi, rise, amplitude, recovery_rise, oversample, width_factor,
-                fade_exponent)
-
-
-def _dip(warm: TireWarmup, data: Dataset, phi0: np.ndarray, dphi: np.ndarray, rise: np.ndarray,
-         amplitude: float, recovery_rise: float, oversample: int, width_factor: float,
-         fade_exponent: float) -> np.ndarray:
-    """(F1)·(F2) at the given phases (see :func:`flat_spot_profile`)."""
+        phi0, dphi = phi0[rows], dphi[rows]
     frac = (np.arange(oversample) + 0.5) / oversample
     phi = phi0[:, None] + dphi[:, None] * frac[None, :]
     if width_factor == 1.0:
@@ -154,6 +193,13 @@ def _dip(warm: TireWarmup, data: Dataset, phi0: np.ndarray, dphi: np.ndarray, ri
         half = min(max(half, 1e-6), math.pi)
         psi = np.remainder(phi + math.pi, 2.0 * math.pi) - math.pi
         dip = np.where(np.abs(psi) < half, 0.5 * (1.0 + np.cos(psi * (math.pi / half))), 0.0).mean(axis=1)
+    _last_shape = (data, rows, key, dip)
+    return dip
+
+
+def _dip(dip: np.ndarray, rise: np.ndarray, amplitude: float, recovery_rise: float,
+         fade_exponent: float) -> np.ndarray:
+    """(F1)·(F2): the shape ``dip`` faded (see :func:`flat_spot_profile`)."""
     fade = np.clip(1.0 - rise / max(recovery_rise, 1e-9), 0.0, 1.0)
     if fade_exponent != 1.0:
         fade = fade ** float(fade_exponent)
