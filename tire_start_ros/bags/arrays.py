@@ -162,6 +162,14 @@ def payload_misfit(topic: str, type_name: str, data: bytes) -> str | None:
             "not of the type the bag declares for the topic (written under another type?)")
 
 
+def _refuse_misfits(topic: str, type_name: str, datas: list[bytes]) -> None:
+    """BagError for the first payload that cannot be of ``type_name``."""
+    for d in datas:
+        why = payload_misfit(topic, type_name, d)
+        if why is not None:
+            raise BagError(why)
+
+
 def decode_batch(type_name: str, datas: list[bytes],
                  topic: str = "") -> tuple[np.ndarray, np.ndarray | None] | None:
     """Vectorised decode of equal-length one-float CDR messages: (values, header stamps ns or None).
@@ -174,14 +182,9 @@ def decode_batch(type_name: str, datas: list[bytes],
     n = len(datas)
     size = len(datas[0])
     if any(len(d) != size for d in datas):
-        for d in datas:
-            why = payload_misfit(topic, type_name, d)
-            if why is not None:
-                raise BagError(why)
+        _refuse_misfits(topic, type_name, datas)
         return None
-    why = payload_misfit(topic, type_name, datas[0])
-    if why is not None:
-        raise BagError(why)
+    _refuse_misfits(topic, type_name, datas[:1])
     if size < _FLOAT64_SIZE:
         return None
     a = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(n, size)
@@ -197,10 +200,7 @@ def decode_batch(type_name: str, datas: list[bytes],
         return None
     flen = np.ascontiguousarray(a[:, 12:16]).view("<u4").ravel()
     if not np.all(flen == flen[0]):  # equal sizes, other frame_ids: each checked on its own
-        for d in datas:
-            why = payload_misfit(topic, type_name, d)
-            if why is not None:
-                raise BagError(why)
+        _refuse_misfits(topic, type_name, datas)
         return None
     pos = _HEAD_FIXED + int(flen[0])
     pos += -(pos - 4) % 8
