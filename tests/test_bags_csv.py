@@ -104,6 +104,10 @@ def test_stamped_types_and_scale(tmp_path):
     ("t,a\n", ["--map", "a=road/height"], "no data rows"),
     ("t,a\n0,1\n", ["--map", "a=road/height", "--map", "2=road/height"], "mapped twice"),
     ("t,a\n0,1\n", ["--map", "a=road/height", "--scale", "a=k"], "not a number"),
+    # found by the fuzz below: finite seconds whose nanoseconds are not (was an OverflowError)
+    ("t,a\n1.797693134862316e+299,1\n", ["--map", "a=road/height"], "times out of range for a bag"),
+    ("t,a\n1e10,1\n", ["--map", "a=road/height"], "times out of range for a bag"),
+    ("t,a\n0,1\n", ["--map", "a=road/height", "--epoch", "1e300"], "times out of range for a bag"),
 ])
 def test_bad_csv_names_row_and_column(tmp_path, text, args, needle):
     f = _csv(tmp_path, text)

@@ -60,6 +60,10 @@ PRESET, DURATION, RATE = "normal", 60.0, 200.0
 OTHER_CONFIGS = (("adverse", 90.0, 500.0), ("normal", 120.0, 100.0))
 HONEST_OOL = {"unexplained"}  # what an out-of-library record may be called besides these below
 NEAR_CAUSES = {"sensor_gain_drift": {"sensor_gain"}}  # a drifting gain is close to a constant one
+# Out-of-library variants besides synth's defaults: (case id, physical values). The default third
+# mass (10 % of the body at 10 Hz) is below the noise of this car (the seed model and the black-box
+# reference both fit 98.9 %: nothing can see it); at 3 Hz (a cab or seat mode) it leaves structure.
+OOL_VARIANTS = {"third_mass_3hz": ("third_mass", {"frequency_hz": 3.0})}
 
 
 # --- confidence bounds ------------------------------------------------------------------------------
@@ -168,8 +172,9 @@ def sweep_jobs(seeds: int, strengths: list[float], seed_base: int, parts: list[s
                 jobs += [Job("edge", name, ((eid, 1.0, prm),), 1.0, seed_base + 40000 + 17 * k)
                          for k in range(edge_seeds)]
     if "ool" in parts:
-        for name in synth.OUT_OF_LIBRARY:
-            jobs += [Job("ool", name, ((name, 1.0, {}),), 1.0, seed_base + 30000 + 17 * k)
+        cases = {name: (name, {}) for name in synth.OUT_OF_LIBRARY} | OOL_VARIANTS
+        for name, (case, prm) in cases.items():
+            jobs += [Job("ool", name, ((case, 1.0, prm),), 1.0, seed_base + 30000 + 17 * k)
                      for k in range(ool_seeds)]
     return jobs
 
@@ -530,7 +535,7 @@ def test_jobs_read_the_library_at_run_time(monkeypatch):
     jobs = sweep_jobs(1, [1.0], 1000, ["single", "pairs", "edges", "ool"], 1, 1, 1)
     singles = {j.label for j in jobs if j.part == "single"}
     assert singles == {c for c in ALL_CAUSES if c in synth.LIBRARY_EFFECTS}
-    assert {j.label for j in jobs if j.part == "ool"} == set(synth.OUT_OF_LIBRARY)
+    assert {j.label for j in jobs if j.part == "ool"} == set(synth.OUT_OF_LIBRARY) | set(OOL_VARIANTS)
     for j in jobs:
         if j.part == "pair":
             assert all(i[0] in ALL_CAUSES for i in j.items)

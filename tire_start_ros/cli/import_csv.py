@@ -13,6 +13,8 @@ from tire_start_ros.cli.common import UserError, print_json
 # Relative CSV times (below 1e9 s) are placed after this epoch: 2000-01-01T00:00:00Z.
 DEFAULT_EPOCH_S = 946_684_800
 _ABSOLUTE_S = 1e9
+# A bag stamps in signed 64-bit nanoseconds: times (s) beyond this cannot be stored (the year 2262).
+BAG_TIME_LIMIT_S = 2**63 / 1e9
 
 HELP = """\
 Each CSV file forms a group with the options that follow it: FILE.csv is the first group, and
@@ -200,15 +202,20 @@ def run(args: argparse.Namespace) -> int:
     epoch = args.epoch if args.epoch is not None else (0.0 if first >= _ABSOLUTE_S else DEFAULT_EPOCH_S)
     if not math.isfinite(epoch):
         raise UserError("--epoch must be finite")
+    out_of_range = UserError("times out of range for a bag (before 1970 or after 2262)")
+    if not abs(epoch) < BAG_TIME_LIMIT_S:
+        raise out_of_range
     epoch_ns = int(round(epoch * 1e9))
     events = []
     for ts, vals in loaded:
+        if ts and not (abs(ts[0]) < BAG_TIME_LIMIT_S and abs(ts[-1]) < BAG_TIME_LIMIT_S):
+            raise out_of_range  # checked before converting: 1e299 s is finite, its nanoseconds are not
         ns = [epoch_ns + int(round(t * 1e9)) for t in ts]
         for topic, vs in vals.items():
             events += [(n, topic, v) for n, v in zip(ns, vs, strict=True)]
     events.sort(key=lambda e: e[0])  # stable: equal times keep file and column order
     if events and (events[0][0] < 0 or events[-1][0] >= 2**63):
-        raise UserError("times out of range for a bag (before 1970 or after 2262)")
+        raise out_of_range
     try:
         with BagWriter(args.out, compression=args.compression, wall_clock=False) as w:
             for topic in seen:

@@ -59,6 +59,8 @@ INPUT_TYPES = {"wheel/force": WrenchStamped, "ambient/temperature": Temperature,
                "road/height": Float64, "suspension/actuator_force": Float64}
 LOG_THROTTLE_S = 2.0
 GIL_SWITCH_INTERVAL_S = 0.0005
+# How long the node waits for its executor to stop on exit (s); it then goes on exiting.
+EXECUTOR_SHUTDOWN_S = 2.0
 GC_PERIOD_S = 1.0  # ScheduledCollector: one pass over the young generations per second
 
 
@@ -492,6 +494,7 @@ def main(args: list[str] | None = None) -> int:
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     rclpy.init(args=args)
     node = None
+    executor = None
     code = 0
     try:
         node = SuspensionNode()
@@ -514,10 +517,23 @@ def main(args: list[str] | None = None) -> int:
         code = 2
     finally:
         if node is not None:
-            node.close()
+            node.close()  # the bag first: what is recorded is safe whatever follows
+            if executor is not None:
+                _stop_executor(executor, node)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _stop_executor(executor: Any, node: Node) -> None:
+    """Take the node out of the executor and stop it before the node's entities are destroyed (as
+    rclpy.spin does): the C++ EventsExecutor still holds callbacks on them otherwise. A corner of
+    the four-corner test once finalised its bag and then did not exit (a candidate cause)."""
+    try:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
+    except Exception as exc:  # noqa: BLE001 - the node is exiting; say why, never hang on it
+        print(f"{NODE_NAME}: warning: executor did not stop cleanly: {exc}", file=sys.stderr)
 
 
 if __name__ == "__main__":

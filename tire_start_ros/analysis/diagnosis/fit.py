@@ -68,6 +68,10 @@ GRID_STARTS = {"tire_warmup": 3, "flat_spot": 3}
 # Function evaluations of the joint fit: effects simulated by a per-sample loop get fewer.
 MAX_NFEV_JOINT = 80
 MAX_NFEV_LOOP = 10
+# Starts refined per fit on top of another model (fit_addition), and the levels of a scan of a
+# barely determined constant (level_scan: 9 over 0.01..100x, a factor √10 apart).
+ADDITION_STARTS = 2
+LEVEL_SCAN_POINTS = 9
 FAILED_RESIDUAL = 1e3  # the residual of a simulation that fails or diverges
 # Simulations kept for reuse: a Jacobian evaluates the base point, then N_CONSTANTS columns, then the
 # offsets' columns (which reuse the base point's simulation).
@@ -390,6 +394,11 @@ def fit_candidate(prob: Problem, eff: Effect, recal: Model, nominal: Model | Non
         best_0 = next((c for c in scored if c[1] == 0), None)
         if best_b is not None and best_b not in picks and best_0 is not None and best_b[0] < best_0[0]:
             picks.append(best_b)
+    if eff.level_constant is not None:  # and from the level scan, when it beats the recalibration's
+        x = level_scan(prob, m, eff.level_constant, [np.concatenate([recal.x[:first], xe]) for xe in thetas])
+        c = prob.cost(m, x)
+        if c < scored[0][0] and not any(np.array_equal(x, p[3]) for p in picks):
+            picks.append((c, len(bases), len(scored), x))
     clo, chi = prob.constant_bounds()
     lo, hi = np.concatenate([clo, elo]), np.concatenate([chi, ehi])
     return _best_of(prob, m, [c[3] for c in picks], lo, hi, _max_nfev(eff))
@@ -417,11 +426,45 @@ def _best_of(prob: Problem, m: Model, starts: list[np.ndarray], lo: np.ndarray, 
     return best
 
 
+def refine(prob: Problem, m: Model) -> Model:
+    """m refit from itself (all entries free) with the prior weighed against m's own residual, as
+    :func:`fit_addition` weighs it: the model a trial on top is compared with (forward selection),
+    so that what a trial gains is its effect's, not the extra iterations' or the lighter prior's."""
+    saved = prob.prior_weight
+    if saved:
+        prob.prior_weight = prior_weight(prob, m)
+    try:
+        clo, chi = prob.constant_bounds()
+        elo, ehi = prob.effect_bounds(m.effect, m.ctx, prob.fit)
+        lo, hi = np.concatenate([clo, elo]), np.concatenate([chi, ehi])
+        return _best_of(prob, m, [m.x.copy()], lo, hi, _max_nfev(m.effect))
+    finally:
+        prob.prior_weight = saved
+
+
 def fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> Model:
     """``current``'s effects plus ``eff``, jointly refit (forward selection).
 
-    Starts: current's constants, offsets and effect parameters with ``eff``'s from its own fit
-    (``single``), and the same with ``single``'s constants."""
+    Starts: current itself with ``eff`` neutral (so the result never fits worse than current),
+    current's constants, offsets and effect parameters with ``eff``'s from its own fit
+    (``single``), and the same with ``single``'s constants.
+
+    The prior's weight is that of current's residual, as :func:`recalibrate` sets it from the
+    recalibration's: the kept effects are the best description of the data so far, so what they
+    leave is the noise the prior is weighed against. With the recalibration's (inflated by the
+    effect it lacks, e.g. a bump stop leaving a third of x2) the prior outweighed what a second
+    effect explains (speed-dependent damping needing a tire damping 100x nominal lowered the
+    simulation error by 30 % and still lost)."""
+    saved = prob.prior_weight
+    if saved:
+        prob.prior_weight = prior_weight(prob, current)
+    try:
+        return _fit_addition(prob, current, single, eff)
+    finally:
+        prob.prior_weight = saved
+
+
+def _fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> Model:
     first = prob.first_effect_index
     effects = list(current.effect.effects) if isinstance(current.effect, Combination) else [current.effect]
     parts = current.ctx["parts"] if isinstance(current.effect, Combination) else [current.ctx]
@@ -437,8 +480,33 @@ def fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> M
         his.append(hi_e)
     clo, chi = prob.constant_bounds()
     lo, hi = np.concatenate([clo, *los]), np.concatenate([chi, *his])
-    starts = [m.x.copy(), np.concatenate([single.x[:first], x_cur, x_one])]
-    return _best_of(prob, m, starts, lo, hi, _max_nfev(combo))
+    x_null = np.clip(prob.effect_internal(eff, prob.fit, eff.null(prob.fit)), los[-1], his[-1])
+    starts = [np.concatenate([current.x, x_null]), m.x.copy(),
+              np.concatenate([single.x[:first], x_cur, x_one])]
+    if eff.level_constant is not None:
+        thetas = [np.clip(prob.effect_internal(eff, prob.fit, th), los[-1], his[-1])
+                  for th in eff.starts(single.ctx, prob.fit)]
+        bases = [np.concatenate([current.x, t]) for t in thetas]
+        starts.append(level_scan(prob, m, eff.level_constant, bases))
+    # The two starts of lowest cost are refined: the null start is among the scored, so the result
+    # never fits worse than current.
+    scored = sorted(range(len(starts)), key=lambda i: (prob.cost(m, starts[i]), i))
+    return _best_of(prob, m, [starts[i] for i in scored[:ADDITION_STARTS]], lo, hi, _max_nfev(combo))
+
+
+def level_scan(prob: Problem, m: Model, constant: str, starts: list[np.ndarray]) -> np.ndarray:
+    """The start of lowest cost among ``starts`` with ``constant``'s log factor set, in turn, to
+    each of ``LEVEL_SCAN_POINTS`` levels spread evenly over its whole bound (Effect.level_constant)."""
+    i = MODEL_PARAMETER_NAMES.index(constant)
+    best, best_cost = starts[0], math.inf
+    for level in np.linspace(prob.lb[i], prob.ub[i], LEVEL_SCAN_POINTS):
+        for x0 in starts:
+            x = x0.copy()
+            x[i] = level
+            c = prob.cost(m, x)
+            if c < best_cost:
+                best, best_cost = x, c
+    return best
 
 
 def effect_estimates(prob: Problem, m: Model) -> tuple[np.ndarray, dict[str, float]]:

@@ -7,7 +7,15 @@ that passes joins them. This repeats until none passes or ``choose.MAX_CAUSES`` 
 
 A sign of itself: significant alone, or alone it lowered the criterion at all, or the residual
 power by ``MIN_IMPROVEMENT``. Effects with none of these are not tried on top (each trial costs a
-joint fit). The test on top is the single effects' test (significant, size determined), and for a
+joint fit), except one with a ``level_constant``: its sign alone can be hidden by the level the
+recalibration left (speed-dependent tire damping under a bump stop: the tire damping stayed near
+nominal, where the speed shape has no gradient; alone it lowered nothing, on top, with the level
+scanned, it removed 30-43 % of what the stop left; the sweep had missed it in 10 of 10 records).
+The joint fit on top starts from the kept model with the new effect null, so a trial never fits
+worse than the kept model, and weighs the prior against the kept model's residual
+(fit.fit_addition); the kept model is refit the same way before every round (:func:`_refined`).
+
+The test on top is the single effects' test (significant, size determined), and for a
 candidate that was *not* significant alone also ``MASKED_RATIO``: it must remove at least a fifth
 of the residual power the kept effects leave. Why: a weaker effect hidden under a stronger one
 (a tire warm-up under a 15 ms sensor delay, a progressive tire under an asymmetric damper) is
@@ -51,8 +59,10 @@ def forward(
     crit, power = first.criterion, val.power(val.residuals(y))
     deltas = {first.effect: first.delta_criterion}
     alone = {c.effect: c.significant for c in candidates}
-    pool = [c.effect for c in candidates if c.effect != first.effect and c.effect in fitted and _shows(c)]
+    pool = [c.effect for c in candidates if c.effect != first.effect and c.effect in fitted
+            and (_shows(c) or fitted[c.effect][0].level_constant is not None)]
     while pool and len(deltas) < choose.MAX_CAUSES:
+        model, y, crit, power = _refined(prob, val, model, y, crit, power, notes)
         best = None
         for k, eff_id in enumerate(pool):
             progress(k / len(pool))
@@ -86,6 +96,20 @@ def _shows(c: Candidate) -> bool:
     """Any sign of the effect alone: significant, or a lower criterion, or less residual power."""
     return bool(c.significant or c.delta_criterion < 0
                 or c.residual_power_ratio <= 1.0 - choose.MIN_IMPROVEMENT)
+
+
+def _refined(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.ndarray, crit: float,
+             power: float, notes: list[str]) -> tuple[fit.Model, np.ndarray, float, float]:
+    """The kept model refit once more (fit.refine) when that lowers its criterion: the trials on top
+    are measured against it (without, every effect on top of a bump stop trimmed 11-15 %)."""
+    try:
+        r = fit.refine(prob, model)
+        y_r, e_r = val.simulate(r)
+    except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
+        notes.append(f"{model.name} not refined: {exc}")
+        return model, y, crit, power
+    c_r = val.criterion(e_r, r.k, r.x)
+    return (r, y_r, c_r, val.power(e_r)) if c_r < crit else (model, y, crit, power)
 
 
 def _parts(prob: fit.Problem, m: fit.Model) -> list[Kept]:

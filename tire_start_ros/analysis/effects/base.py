@@ -53,6 +53,11 @@ class Effect:
     # Whether :meth:`terms` reads the six constants (``params``). False lets a fit reuse the terms
     # while only the constants move (the columns of a finite-difference Jacobian).
     terms_use_params = True
+    # The constant whose level the effect's shape multiplies, when the data barely determine that
+    # level without the effect (``speed_damping``: the tire damping). A fit on top of another model
+    # then also starts from a scan of that level over its whole range (fit.fit_addition): from the
+    # other model's level the effect has no gradient (a shape times a negligible damping).
+    level_constant: str | None = None
 
     def unavailable(self, data: Dataset) -> str | None:
         """Why the effect cannot be tested on this data (None: it can)."""

@@ -242,6 +242,7 @@ class SpeedDampingEffect(Effect):
 
     id = "speed_damping"
     terms_use_params = False
+    level_constant = "tire_damping"
     summary = "k1 depends on speed (formula (1))"
     params = (Param("exponent_scale", "", -3.0, 3.0, magnitude=True),)
 
