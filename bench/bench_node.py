@@ -3,7 +3,7 @@
     python -m bench.bench_node [--quick]          # this section, printed as JSON
     python -m bench.bench_node corners [SECONDS] [ROUNDS]   # four corners: nodes vs relays
     python -m bench.bench_node ceiling [SECONDS]  # one node vs one relay, rate sweep
-    python -m bench.bench_node tail [RUNS] [SECONDS]        # consecutive 1 kHz runs of one node
+    python -m bench.bench_node tail [RUNS] [SECONDS] [NODE_PRIO [HARNESS_PRIO]]  # 1 kHz, SCHED_FIFO prios
     python -m bench.run --only node               # as a section of bench/RESULTS.md
 
 Every run starts a fresh graph: the nodes under test (suspension_node through the `ros2 run`
@@ -239,10 +239,18 @@ def _bag_counts(bag: Path) -> dict[str, int]:
     return {t: n for t, (_, n) in BagReader(bag).topics().items()}
 
 
+def _realtime(args: list[str], priority: int | None) -> list[str]:
+    """``args`` under SCHED_FIFO at ``priority`` (``chrt -f``; needs CAP_SYS_NICE), or as they are."""
+    return ["chrt", "-f", str(priority), *args] if priority else args
+
+
 def measure(kind: str, rate: float, duration: float, work: Path, namespaces: list[str] | None = None,
-            stamps: str = "grid", record: bool = True, params: tuple[str, ...] = ()) -> dict[str, Any]:
+            stamps: str = "grid", record: bool = True, params: tuple[str, ...] = (),
+            rt_node: int | None = None, rt_harness: int | None = None) -> dict[str, Any]:
     """One fresh graph of ``kind`` ("node" or "relay") in ``namespaces`` fed at ``rate`` per
-    namespace for ``duration`` s; per-namespace drops and latencies, CPU per process."""
+    namespace for ``duration`` s; per-namespace drops and latencies, CPU per process.
+    ``rt_node``/``rt_harness``: run the processes under test / the driver and the listener under
+    SCHED_FIFO at that priority (the tail's lever, README *Speed*)."""
     namespaces = namespaces or [""]
     work.mkdir(parents=True, exist_ok=True)
     env = _env()
@@ -251,7 +259,8 @@ def measure(kind: str, rate: float, duration: float, work: Path, namespaces: lis
     for i, (args, extra) in enumerate(_commands(kind, namespaces, work, record, params)):
         log = open(work / f"{kind}{i}.log", "wb")  # noqa: SIM115 - closed below
         logs.append(log)
-        procs.append(subprocess.Popen(args, env={**env, **extra}, cwd=REPO if kind == "relay" else work,
+        procs.append(subprocess.Popen(_realtime(args, rt_node), env={**env, **extra},
+                                      cwd=REPO if kind == "relay" else work,
                                       stdout=log, stderr=subprocess.STDOUT))
     ready, stop = work / "ready", work / "stop"
     lout, dout = work / "listener.json", work / "driver.json"
@@ -259,10 +268,10 @@ def measure(kind: str, rate: float, duration: float, work: Path, namespaces: lis
     ns_arg = ",".join(namespaces) if namespaces != [""] else "-"
     codes: list[Any] = []
     try:
-        listener = subprocess.Popen([*me, "listener", str(lout), str(ready), str(stop), ns_arg,
-                                     "x1" if with_x1 else "-"], env=env, cwd=REPO)
-        driver = subprocess.Popen([*me, "driver", str(rate), str(duration), stamps, ns_arg, str(dout),
-                                   str(ready)], env=env, cwd=REPO)
+        listener = subprocess.Popen(_realtime([*me, "listener", str(lout), str(ready), str(stop), ns_arg,
+                                               "x1" if with_x1 else "-"], rt_harness), env=env, cwd=REPO)
+        driver = subprocess.Popen(_realtime([*me, "driver", str(rate), str(duration), stamps, ns_arg,
+                                             str(dout), str(ready)], rt_harness), env=env, cwd=REPO)
         while not ready.exists() and driver.poll() is None:
             time.sleep(0.01)
         time.sleep(0.5)  # the driver's first sample: ready + 0.5 s
@@ -438,11 +447,14 @@ def run(quick: bool = False) -> dict[str, Any]:
     }
 
 
-def tail(runs: int, seconds: float, work: Path) -> list[dict]:
-    """``runs`` consecutive 1 kHz runs of one node (fresh each), for the p99 / p99.9 table."""
+def tail(runs: int, seconds: float, work: Path, rt_node: int | None = None,
+         rt_harness: int | None = None) -> list[dict]:
+    """``runs`` consecutive 1 kHz runs of one node (fresh each), for the p99 / p99.9 table;
+    optionally the node (and the driver and listener) under SCHED_FIFO."""
     out = []
     for i in range(runs):
-        s = summary(measure("node", 1000.0, seconds, work / f"tail{i}"))
+        s = summary(measure("node", 1000.0, seconds, work / f"tail{i}", rt_node=rt_node,
+                            rt_harness=rt_harness))
         out.append(s)
         print(json.dumps({k: v for k, v in s.items() if k != "threads"}), file=sys.stderr)
     return out
@@ -475,6 +487,8 @@ if __name__ == "__main__":
             else:
                 n = int(sys.argv[2]) if len(sys.argv) > 2 else 10
                 secs = float(sys.argv[3]) if len(sys.argv) > 3 else 60.0
-                print(json.dumps(tail(n, secs, Path(tmp)), default=str))
+                rt_node = int(sys.argv[4]) if len(sys.argv) > 4 else None  # SCHED_FIFO priorities
+                rt_harness = int(sys.argv[5]) if len(sys.argv) > 5 else None
+                print(json.dumps(tail(n, secs, Path(tmp), rt_node, rt_harness), default=str))
     else:
         print(json.dumps(run(quick="--quick" in sys.argv), indent=1, default=str))
