@@ -2,7 +2,7 @@
 
     python -m bench.bench_node [--quick]          # this section, printed as JSON
     python -m bench.bench_node corners [SECONDS] [ROUNDS]   # four corners: nodes vs relays
-    python -m bench.bench_node ceiling [SECONDS]  # one node vs one relay, rate sweep
+    python -m bench.bench_node ceiling [SECONDS] [RATES [PRIO]]  # one node vs one relay, rate sweep
     python -m bench.bench_node tail [RUNS] [SECONDS] [NODE_PRIO [HARNESS_PRIO]]  # 1 kHz, SCHED_FIFO prios
     python -m bench.run --only node               # as a section of bench/RESULTS.md
 
@@ -481,7 +481,9 @@ if __name__ == "__main__":
             elif cmd == "ceiling":
                 secs = float(sys.argv[2]) if len(sys.argv) > 2 else 5.0
                 rates = [float(x) for x in sys.argv[3].split(",")] if len(sys.argv) > 3 else RATES
-                res = [s for rate in rates for pair in compare(rate, secs, 1, Path(tmp)) for s in pair]
+                rt = int(sys.argv[4]) if len(sys.argv) > 4 else None  # SCHED_FIFO, node and relay alike
+                res = [s for rate in rates for pair in compare(rate, secs, 1, Path(tmp), rt_node=rt)
+                       for s in pair]
                 print(json.dumps({"node": ceiling(res, "node"), "relay": ceiling(res, "relay"),
                                   "runs": res}, default=str))
             else:
