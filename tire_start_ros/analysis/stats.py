@@ -93,6 +93,40 @@ def ccf(u: np.ndarray, e: np.ndarray, maxlag: int) -> np.ndarray:
     return r[lags % nfft] / den
 
 
+def input_related_power(e: np.ndarray, inputs: list[np.ndarray], maxlag: int) -> float:
+    """Mean power of the part of ``e`` a linear FIR of the inputs over lags −maxlag..maxlag explains
+    (least squares), less what chance explains (k/N of the total for k regressors and a white e),
+    floored at 0: how much of a residual is input-related structure, in e's units squared.
+
+    Unlike the correlation's maximum (:func:`ccf`, one lag of one input at a time), this adds up the
+    structure over every lag and input, so it says how much of the structure a model removed.
+    """
+    e = np.asarray(e, dtype=float) - np.mean(e)
+    n = len(e)
+    maxlag = int(min(maxlag, max(n // 4, 0)))
+    cols = []
+    for u in inputs:
+        u = np.asarray(u, dtype=float) - np.mean(u)
+        sd = float(np.std(u))
+        if sd == 0.0:
+            continue
+        u = u / sd
+        for k in range(-maxlag, maxlag + 1):  # column k: u delayed by k samples (zero-padded)
+            col = np.zeros(n)
+            if k >= 0:
+                col[k:] = u[: n - k]
+            else:
+                col[:k] = u[-k:]
+            cols.append(col)
+    if not cols or n <= len(cols):
+        return 0.0
+    regressors = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(regressors, e, rcond=None)
+    explained = regressors @ coef
+    total = float(e @ e)
+    return max(float(explained @ explained) - len(cols) / n * total, 0.0) / n
+
+
 def ljung_box(e: np.ndarray, lags: int = 20) -> tuple[float, float]:
     """(Q, p) of the Ljung–Box test; small p means the residual is not white."""
     e = np.asarray(e, dtype=float)

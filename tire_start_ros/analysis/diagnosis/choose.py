@@ -19,6 +19,17 @@ The verdict, when no effect is kept:
   no input-correlated structure and is small: the baseline explains the data up to (possibly
   coloured) noise.
 
+Causes must explain the structure they are named for: when the recalibrated model leaves
+input-correlated structure, the kept effects together must remove at least ``EXPLAINED_SHARE`` of
+its input-related power (:meth:`Validation.input_related`); otherwise the verdict is
+``unexplained``, with the effects that helped a little as evidence. An effect outside the library
+is often mimicked in part by a candidate with the same kind of freedom (found from outside: a third
+mass at 3 Hz was named ``sensor_gain``, an x2 gain of 0.9965, z 18, that removed 9 % of the
+input-related residual and left the rest), while an effect that is there removes most of it
+(76-100 % over a subset of the sweep's singles, pairs and edges; a drifting sensor gain, named as a
+constant one, 68-79 %; the Quanser rig's actuator sign 51 % and 86 %). A quarter is the
+assumption, between the two: less than that does not explain the structure, it trims it.
+
 A residual uncorrelated with the measured inputs can still be far too large to be noise: the
 response to an input nobody measured (a road under a car whose road height is not logged). A fit
 below ``NOISE_FIT_FLOOR`` (75 %: residual RMS above a quarter of the output's variation; an
@@ -57,6 +68,8 @@ MOVED_PERCENT = 2.0
 # The extended model counts as reaching the reference within this many fit-% points.
 REFERENCE_MARGIN = 1.0
 NOISE_FIT_FLOOR = 75.0  # fit % below which a residual is not called noise (module docstring)
+COMMON_SCALE_MIN = 4  # constants moved by one factor for common_scale_note
+EXPLAINED_SHARE = 0.25  # of the input-related residual power the causes must remove (module docstring)
 NONE = "none"
 PARAMETER_MISMATCH = "parameter_mismatch"
 UNEXPLAINED = "unexplained"
@@ -80,6 +93,18 @@ def rank(candidates: list[Candidate]) -> None:
     candidates.sort(key=lambda c: (not (c.significant and c.determined), c.delta_criterion))
 
 
+def explained_share(before: float, after: float) -> float:
+    """The share of the input-related residual power (``before``: the recalibrated model's) that the
+    causes removed (``after``: the extended model's); 1 when there was none to remove."""
+    if not before > 0.0:
+        return 1.0
+    return 1.0 - after / before
+
+
+def explains(share: float) -> bool:
+    return share >= EXPLAINED_SHARE
+
+
 def moved_constants(recal: Recalibration) -> list[str]:
     """The constants the recalibration moved significantly, the most significant first."""
     return sorted(
@@ -99,12 +124,31 @@ def choose(
     baseline: Structure,
     recalibrated: Structure,
     baseline_fit: PerOutput,
+    trimmed: tuple[list[Kept], float] | None = None,
 ) -> tuple[str, Detail]:
     """The cause and its detail; ``candidates`` ranked (:func:`rank`), ``kept`` from the forward
-    selection (empty: no effect passed)."""
+    selection (empty: no effect passed). ``trimmed``: the effects the forward selection kept, with
+    the share of the structure they removed, when that share was too small (:func:`explains`)."""
     best = candidates[0] if candidates else None
     best_effect = best.effect if best else None
     best_delta = best.delta_criterion if best else None
+    if trimmed is not None:
+        effects, share = trimmed
+        names = " + ".join(k.effect for k in effects)
+        return UNEXPLAINED, UnexplainedCause(
+            reason=(f"the residual still correlates with the inputs beyond the colour-aware bound "
+                    f"({_worst(recalibrated)}); the best candidates ({names}) pass the test but remove "
+                    f"only {share:.0%} of its input-related power, less than the {EXPLAINED_SHARE:.0%} that "
+                    "counts as explaining it: they trim the structure, they do not explain it (an effect "
+                    "outside the library, e.g. a missing mode)"),
+            evidence={"recalibration_significant": significant(recal.delta_criterion_vs_nominal,
+                                                               recal.residual_power_ratio_vs_nominal),
+                      "excess": recalibrated.excess,
+                      "trimmed_by": [k.effect for k in effects],
+                      "explained_share": share},
+            best_effect=effects[0].effect,
+            best_effect_delta_criterion=effects[0].delta_criterion,
+        )
     if kept:
         first = next(c for c in candidates if c.effect == kept[0].effect)
         others = [c for c in candidates if c.effect != first.effect]
@@ -167,6 +211,34 @@ def choose(
         best_effect=best_effect,
         best_effect_delta_criterion=best_delta,
     )
+
+
+def common_scale_note(recal: Recalibration, force_inputs: list[str]) -> str | None:
+    """A note when the recalibration scaled the whole car: at least ``COMMON_SCALE_MIN`` of the
+    constants determined to 10 % moved, all by one factor f (their log factors within 3σ + 1 % of
+    their mean). Scaling the masses, springs and dampers together leaves the road's response (it
+    depends on their ratios) and divides every force's by f: exactly what force inputs with a
+    gain of 1/f do, so `parameter_mismatch` and `input_gain` on the forces are one answer there and
+    the data cannot tell them apart (found by the sweep's edge of a wheel-force gain of 0.8, named
+    `parameter_mismatch` with five constants +23.7..24.5 %)."""
+    if not force_inputs:
+        return None
+    logs = [(n, math.log(v.fitted / v.nominal), v.uncertainty_percent / 100.0)
+            for n, v in recal.moved.items()
+            if v.nominal > 0 and v.fitted > 0 and math.isfinite(v.uncertainty_percent)
+            and v.uncertainty_percent < 10.0]
+    if len(logs) < COMMON_SCALE_MIN:
+        return None
+    mean = float(np.mean([lf for _, lf, _ in logs]))
+    if abs(mean) < math.log1p(MOVED_PERCENT / 100.0):
+        return None
+    if any(abs(lf - mean) > 3.0 * sd + 0.01 for _, lf, sd in logs):
+        return None
+    f = math.exp(mean)
+    return (f"the recalibration scaled the car: {', '.join(n for n, _, _ in logs)} all moved by x{f:.3f}; "
+            f"that is what a gain of {1.0 / f:.3f} on {' and '.join(force_inputs)} does with the constants "
+            "at nominal (the road's response depends only on the constants' ratios), so the data cannot "
+            "tell a rescaled car from a force calibration error: read parameter_mismatch here as either")
 
 
 def below_floor(fp: PerOutput) -> PerOutput:

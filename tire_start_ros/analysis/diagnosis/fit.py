@@ -16,15 +16,19 @@
   delay mimicked by heavier masses, starts better from the nominal ones), and the best few
   (``GRID_STARTS``) are refined jointly; the lowest penalised simulation error is kept.
 * **Additions.** :func:`fit_addition` fits one more effect on top of a fitted model (forward
-  selection), warm-started from both fits.
+  selection): from the kept model with the new effect at its null (so never worse than the kept
+  model), and warm-started from both fits; an effect with a ``level_constant`` also from a scan of
+  that constant. The prior is weighed against the kept model's residual (:func:`prior_weighed_by`).
 * **Uncertainty** of every fitted parameter from the Jacobian, (JᵀJ)⁻¹σ², inflated by N/N_eff for
   the residual's autocorrelation.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -430,14 +434,22 @@ def refine(prob: Problem, m: Model) -> Model:
     """m refit from itself (all entries free) with the prior weighed against m's own residual, as
     :func:`fit_addition` weighs it: the model a trial on top is compared with (forward selection),
     so that what a trial gains is its effect's, not the extra iterations' or the lighter prior's."""
-    saved = prob.prior_weight
-    if saved:
-        prob.prior_weight = prior_weight(prob, m)
-    try:
+    with prior_weighed_by(prob, m):
         clo, chi = prob.constant_bounds()
         elo, ehi = prob.effect_bounds(m.effect, m.ctx, prob.fit)
         lo, hi = np.concatenate([clo, elo]), np.concatenate([chi, ehi])
         return _best_of(prob, m, [m.x.copy()], lo, hi, _max_nfev(m.effect))
+
+
+@contextlib.contextmanager
+def prior_weighed_by(prob: Problem, m: Model) -> Iterator[None]:
+    """The prior weighed against m's residual while inside (as :func:`recalibrate` weighs it against
+    the recalibration's), restored afterwards; no prior stays no prior."""
+    saved = prob.prior_weight
+    if saved:
+        prob.prior_weight = prior_weight(prob, m)
+    try:
+        yield
     finally:
         prob.prior_weight = saved
 
@@ -445,7 +457,7 @@ def refine(prob: Problem, m: Model) -> Model:
 def fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> Model:
     """``current``'s effects plus ``eff``, jointly refit (forward selection).
 
-    Starts: current itself with ``eff`` neutral (so the result never fits worse than current),
+    Starts: current itself with ``eff`` at its null (so the result never fits worse than current),
     current's constants, offsets and effect parameters with ``eff``'s from its own fit
     (``single``), and the same with ``single``'s constants.
 
@@ -455,13 +467,8 @@ def fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> M
     effect it lacks, e.g. a bump stop leaving a third of x2) the prior outweighed what a second
     effect explains (speed-dependent damping needing a tire damping 100x nominal lowered the
     simulation error by 30 % and still lost)."""
-    saved = prob.prior_weight
-    if saved:
-        prob.prior_weight = prior_weight(prob, current)
-    try:
+    with prior_weighed_by(prob, current):
         return _fit_addition(prob, current, single, eff)
-    finally:
-        prob.prior_weight = saved
 
 
 def _fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> Model:

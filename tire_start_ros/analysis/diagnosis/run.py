@@ -157,11 +157,22 @@ def _diagnose(
     choose.rank(candidates)
     kept, model, y_ext = select.forward(prob, val, candidates, fitted, recal, notes,
                                         lambda f: report("testing effects together", 0.75 + 0.2 * f))
+    recal_structure = val.structure(e_rec)
+    trimmed = None
+    if kept and recal_structure.left:
+        share = choose.explained_share(val.input_related(e_rec), val.input_related(val.residuals(y_ext)))
+        if not choose.explains(share):
+            trimmed = (kept, share)
+            kept, model, y_ext = [], None, None
     e_ext = val.residuals(y_ext if model is not None else y_rec)
-    cause, detail = choose.choose(candidates, kept, recal, baseline.structure, val.structure(e_rec),
-                                  baseline.fit_percent)
+    cause, detail = choose.choose(candidates, kept, recal, baseline.structure, recal_structure,
+                                  baseline.fit_percent, trimmed)
     if model is None:
         y_ext = y_rec
+    if cause == choose.PARAMETER_MISMATCH:
+        scaled = choose.common_scale_note(recal, [n for n in ("force", "actuator_force") if n in val.inputs])
+        if scaled:
+            notes.append(scaled)
     residual_analysis.acf_extended = val.acf(e_ext)
     extended = Extended(
         effect="+".join(k.effect for k in kept) or cause,

@@ -92,6 +92,13 @@ class Validation:
         penalty = self.prob.prior_penalty(x) if x is not None and self.prob.prior_weight else 0.0
         return stats.criterion(e, k, self.n_eff) + penalty
 
+    def input_related(self, e: Residuals) -> float:
+        """The residual's input-related power (:func:`stats.input_related_power`) relative to each
+        output's variance, summed over the outputs: the structure a cause is to remove."""
+        u = list(self.inputs.values())
+        return float(sum(stats.input_related_power(e[o], u, self.maxlag) / (np.var(self.y[o]) or 1.0)
+                         for o in self.outputs))
+
     def structure(self, e: Residuals) -> Structure:
         """Whiteness and the input–residual correlation against its colour-aware bound."""
         ml = self.maxlag

@@ -131,12 +131,12 @@ class TireWarmupEffect(Effect):
         if key not in cache:
             if len(cache) > 64:
                 cache.clear()
-            cache[key] = self._compute(data, h)
+            cache[key] = self._compute(data, h, cache)
         return cache[key]
 
-    def _compute(self, data: Dataset, h: float) -> dict[str, np.ndarray]:
+    def _compute(self, data: Dataset, h: float, memo: dict | None = None) -> dict[str, np.ndarray]:
         if self.node_update_period is None:
-            return warmup_trajectory(data, h)
+            return warmup_trajectory(data, h, memo)
         tr = node_trajectory(data, self.node_update_period, h)
         c_ref, k_ref = TireWarmup(warmup_settings(data, h)).reference_coefficients
         applied = np.column_stack([tr.applied_stiffness, tr.applied_damping])

@@ -121,7 +121,7 @@ class FlatSpotEffect(Effect):
         # (A, ΔT_rec) alone: tire/'s shape and fade, parked on it (the node's two parameters)
         width, fade_exp, phase = (float(v) for v in theta[2:5]) if len(theta) >= 5 else (1.0, 1.0, 0.0)
         return flat_spot_profile(data, ctx["rise"], amplitude, recovery, width_factor=width,
-                                 fade_exponent=fade_exp, phase=phase, rows=ctx.get("rows"))
+                                 fade_exponent=fade_exp, phase=phase, rows=ctx.get("rows"), memo=ctx)
 
     def terms(self, params, data, theta, ctx=None):
         return Terms(inputs=(ExtraInput(ROAD, self.road(data, theta, ctx)),))

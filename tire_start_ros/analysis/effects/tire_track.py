@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any
 
 import numpy as np
 
@@ -56,9 +55,13 @@ def _drive(data: Dataset) -> tuple[np.ndarray, np.ndarray]:
             np.clip(np.asarray(data.speed, float), *SPEED_RANGE_MPS))
 
 
-def warmup_trajectory(data: Dataset, heat_capacity_factor: float = 1.0) -> dict[str, np.ndarray]:
+def warmup_trajectory(data: Dataset, heat_capacity_factor: float = 1.0, memo: dict | None = None
+                      ) -> dict[str, np.ndarray]:
     """Tire temperature T, pressure p, c1 and k1 relative to the reference state (dc1, dk1: the
     laws' c1/c1_ref − 1) and the rise above the start, per sample (the fit's schedule).
+
+    ``memo``: a dict the caller keeps (an effect's fit context) to reuse the drive's blocks across
+    trial heat capacities.
 
     Measured TPMS (``tire_temperature_c`` and ``tire_pressure_pa``) when present; else the warm-up
     model cold-soaked ``data.soak_hours`` at the first ambient reading (assumption: the record
@@ -70,7 +73,7 @@ def warmup_trajectory(data: Dataset, heat_capacity_factor: float = 1.0) -> dict[
         pressure = np.asarray(data.tire_pressure_pa, float)
     else:
         wp = warmup_settings(data, heat_capacity_factor)
-        amb0, blocks = _warmup_blocks(data)
+        amb0, blocks = _warmup_blocks(data, memo)
         warm = TireWarmup.cold_start(amb0, data.soak_hours, wp)
         tt = np.empty(len(blocks) + 1)
         pp = np.empty(len(blocks) + 1)
@@ -97,15 +100,11 @@ def warmup_trajectory(data: Dataset, heat_capacity_factor: float = 1.0) -> dict[
     }
 
 
-_last_blocks: tuple[Dataset, float, list[tuple[float, float, float]]] | None = None
-
-
-def _warmup_blocks(data: Dataset) -> tuple[float, list[tuple[float, float, float]]]:
+def _warmup_blocks(data: Dataset, memo: dict | None) -> tuple[float, list[tuple[float, float, float]]]:
     """The first ambient reading and (mean ambient, mean speed, seconds) of each ``WARMUP_STEP_S``
-    block of the record: the warm-up's inputs, the same for every trial heat capacity (kept for
-    the last record asked)."""
-    global _last_blocks
-    last = _last_blocks
+    block of the record: the warm-up's inputs, the same for every trial heat capacity (kept in
+    ``memo`` for the last record asked)."""
+    last = memo.get("warmup_blocks") if memo is not None else None
     if last is not None and last[0] is data:
         return last[1], last[2]
     amb, spd = _drive(data)
@@ -115,7 +114,8 @@ def _warmup_blocks(data: Dataset) -> tuple[float, list[tuple[float, float, float
     for a in range(0, n, step):
         b = min(n, a + step)
         blocks.append((float(np.mean(amb[a:b])), float(np.mean(spd[a:b])), float((b - a) * data.dt)))
-    _last_blocks = (data, float(amb[0]), blocks)
+    if memo is not None:
+        memo["warmup_blocks"] = (data, float(amb[0]), blocks)
     return float(amb[0]), blocks
 
 
@@ -140,7 +140,7 @@ def rolling_radius(data: Dataset) -> float:
 def flat_spot_profile(
     data: Dataset, rise: np.ndarray, amplitude: float, recovery_rise: float, oversample: int = 8,
     width_factor: float = 1.0, fade_exponent: float = 1.0, phase: float = 0.0,
-    rows: np.ndarray | None = None,
+    rows: np.ndarray | None = None, memo: dict | None = None,
 ) -> np.ndarray:
     """Road-height dip (m) per sample, averaged over ``oversample`` points inside each sample (the
     fit's schedule: the dip's mean over a sample is the held input of a coarse grid).
@@ -150,31 +150,27 @@ def flat_spot_profile(
     (times ``width_factor``: the dip's angular width), the fade max(0, 1 − ΔT/ΔT_rec) raised to
     ``fade_exponent`` (1: tire/'s linear recovery). The defaults are tire/'s law exactly.
     ``rows``: only these samples are evaluated (the others 0), e.g. the windows a fit counts; the
-    phase still integrates the whole record.
+    phase still integrates the whole record. ``memo``: a dict the caller keeps (an effect's fit
+    context) for the last dip shape: a fit's Jacobian moves the amplitude and the fade more often
+    than the phase and the width, and only those two change the shape.
     """
     if data.speed is None:
         raise ValueError("the flat spot needs vehicle speed")
     rise = np.asarray(rise, float)
     if rows is not None:
         out = np.zeros(data.n)
-        out[rows] = _dip(_shape(data, phase, width_factor, oversample, rows), rise[rows],
+        out[rows] = _dip(_shape(data, phase, width_factor, oversample, rows, memo), rise[rows],
                          amplitude, recovery_rise, fade_exponent)
         return out
-    return _dip(_shape(data, phase, width_factor, oversample, None), rise, amplitude,
+    return _dip(_shape(data, phase, width_factor, oversample, None, memo), rise, amplitude,
                 recovery_rise, fade_exponent)
 
 
-# The last dip shape computed: a fit's Jacobian moves the amplitude and the fade more often than
-# the phase and the width, and only those two change the shape.
-_last_shape: tuple[Dataset, Any, tuple[float, float, int], np.ndarray] | None = None
-
-
 def _shape(data: Dataset, phase: float, width_factor: float, oversample: int,
-           rows: np.ndarray | None) -> np.ndarray:
+           rows: np.ndarray | None, memo: dict | None) -> np.ndarray:
     """(F1) averaged over ``oversample`` points inside each sample (of ``rows``, or all)."""
-    global _last_shape
     key = (float(phase), float(width_factor), int(oversample))
-    last = _last_shape
+    last = memo.get("flat_spot_shape") if memo is not None else None
     if last is not None and last[0] is data and last[1] is rows and last[2] == key:
         return last[3]
     warm = TireWarmup(warmup_settings(data))
@@ -193,7 +189,8 @@ def _shape(data: Dataset, phase: float, width_factor: float, oversample: int,
         half = min(max(half, 1e-6), math.pi)
         psi = np.remainder(phi + math.pi, 2.0 * math.pi) - math.pi
         dip = np.where(np.abs(psi) < half, 0.5 * (1.0 + np.cos(psi * (math.pi / half))), 0.0).mean(axis=1)
-    _last_shape = (data, rows, key, dip)
+    if memo is not None:
+        memo["flat_spot_shape"] = (data, rows, key, dip)
     return dip
 
 
