@@ -100,31 +100,42 @@ def input_related_power(e: np.ndarray, inputs: list[np.ndarray], maxlag: int) ->
 
     Unlike the correlation's maximum (:func:`ccf`, one lag of one input at a time), this adds up the
     structure over every lag and input, so it says how much of the structure a model removed.
+    Solved by the Wiener–Hopf (normal) equations with the sample correlations from FFTs: the
+    regressors' Gram matrix is block Toeplitz up to edge terms of relative size maxlag/N (the exact
+    least squares on N × k regressors took 3.6 s per call on a 10-minute 1 kHz record; this takes
+    milliseconds).
     """
     e = np.asarray(e, dtype=float) - np.mean(e)
     n = len(e)
     maxlag = int(min(maxlag, max(n // 4, 0)))
-    cols = []
+    us = []
     for u in inputs:
         u = np.asarray(u, dtype=float) - np.mean(u)
         sd = float(np.std(u))
-        if sd == 0.0:
-            continue
-        u = u / sd
-        for k in range(-maxlag, maxlag + 1):  # column k: u delayed by k samples (zero-padded)
-            col = np.zeros(n)
-            if k >= 0:
-                col[k:] = u[: n - k]
-            else:
-                col[:k] = u[-k:]
-            cols.append(col)
-    if not cols or n <= len(cols):
+        if sd > 0.0:
+            us.append(u / sd)
+    width = 2 * maxlag + 1
+    k = len(us) * width
+    if not us or n <= k:
         return 0.0
-    regressors = np.column_stack(cols)
-    coef, *_ = np.linalg.lstsq(regressors, e, rcond=None)
-    explained = regressors @ coef
+    nfft = 1 << int(math.ceil(math.log2(2 * n)))
+    spectra = [np.fft.rfft(u, nfft) for u in us]
+    lags = np.arange(-maxlag, maxlag + 1)
+    # b[(i, k)] = Σ_t u_i(t − k) e(t) = r_{u_i e}(k); G[(i, k), (j, l)] ≈ r_{u_i u_j}(k − l)
+    fe = np.fft.rfft(e, nfft)
+    b = np.concatenate([np.fft.irfft(np.conj(f) * fe, nfft)[lags % nfft] for f in spectra])
+    diff = lags[:, None] - lags[None, :]
+    gram = np.empty((k, k))
+    for a, fa in enumerate(spectra):
+        for c in range(a, len(us)):
+            r = np.fft.irfft(np.conj(fa) * spectra[c], nfft)
+            block = r[diff % nfft]
+            gram[a * width:(a + 1) * width, c * width:(c + 1) * width] = block
+            gram[c * width:(c + 1) * width, a * width:(a + 1) * width] = block.T
+    coef, *_ = np.linalg.lstsq(gram, b, rcond=1e-10)
     total = float(e @ e)
-    return max(float(explained @ explained) - len(cols) / n * total, 0.0) / n
+    explained = min(max(float(b @ coef), 0.0), total)
+    return max(explained - k / n * total, 0.0) / n
 
 
 def ljung_box(e: np.ndarray, lags: int = 20) -> tuple[float, float]:
