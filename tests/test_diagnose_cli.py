@@ -353,6 +353,13 @@ def test_rig_run1_validated_on_run3(tmp_path, capsys):
         assert doc["extended"]["fit_percent"][k] >= doc["reference"]["fit_percent"][k] - 1.0
     assert doc["extended"]["at_bound"] == []  # the plausibility prior keeps every constant inside
     assert doc["unexplained"]["verdict"]  # and it says how much is left
+    # what the README says the tool found on the rig: the actuator force enters with the opposite
+    # sign, more than 3σ from +1 (and the cause explains most of the structure it is named for, so
+    # choose.EXPLAINED_SHARE leaves it named)
+    assert doc["cause"] == "input_gain", doc["cause"]
+    detail = doc["detail"]
+    gain, sd = detail["params"]["actuator_force_gain"], detail["uncertainty"]["actuator_force_gain"]
+    assert gain < 0 and (1.0 - gain) > 3 * sd, (gain, sd)
 
 
 def test_help_lists_the_options(capsys):
