@@ -38,10 +38,28 @@ def test_input_related_power_measures_the_fir_part_and_not_chance():
     assert stats.input_related_power(late, [u], maxlag=10) < 0.02 * float(np.mean(late**2))
 
 
+def test_input_related_power_on_a_short_record_and_a_broken_residual():
+    """A short validation part shrinks the window instead of switching the measure off (it gave 0,
+    "nothing to remove", for N ≤ 162 with two inputs); a residual that is not finite gives NaN, and
+    so does the share built from it: the rule is then not applied, and a note says so."""
+    rng = np.random.default_rng(5)
+    n = 150
+    u, road = rng.standard_normal(n), rng.standard_normal(n)
+    fir = np.convolve(u, [0.0, 0.8, 0.4], mode="full")[:n]
+    measured = stats.input_related_power(fir + 0.2 * rng.standard_normal(n), [u, road], maxlag=40)
+    assert measured == pytest.approx(float(np.mean(fir**2)), rel=0.3)
+    broken = fir.copy()
+    broken[7] = np.nan
+    assert math.isnan(stats.input_related_power(broken, [u, road], maxlag=40))
+    assert math.isnan(choose.explained_share(float("nan"), 0.1))
+    assert math.isnan(choose.explained_share(0.3, float("nan")))
+
+
 def test_explained_share():
     assert choose.explained_share(2.0, 0.2) == pytest.approx(0.9)
     assert choose.explained_share(0.0, 0.1) == 1.0  # nothing to remove
-    assert choose.explains(0.5) and not choose.explains(0.1)
+    assert choose.explained_share(1.0, 1.5) == pytest.approx(-0.5)  # the causes added structure
+    assert choose.explains(0.5) and not choose.explains(0.1) and not choose.explains(-0.5)
 
 
 @pytest.fixture(scope="module")
@@ -60,6 +78,10 @@ def test_a_candidate_that_trims_an_unknown_mode_is_not_named(third_mass):
     assert detail["trimmed_by"] == ["sensor_gain"]
     assert 0.0 <= detail["explained_share"] < choose.EXPLAINED_SHARE
     assert "trim" in detail["reason"]
+    assert "the best candidate (sensor_gain) passes the test but removes only" in detail["reason"]
+    # the same keys as the other unexplained detail, so a reader of the JSON finds them in both
+    assert detail["moved"] == choose.moved_constants(d.recalibrated)
+    assert isinstance(detail["fit_below_noise_floor"], dict)
     sg = next(c for c in d.candidates if c.effect == "sensor_gain")
     assert sg.significant and sg.determined  # it passed the test alone: only the share refused it
     # (that pairs that are there still explain their structure: test_diagnose_verdicts' pair tests)

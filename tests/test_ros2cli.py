@@ -45,7 +45,16 @@ EXTRA_ARGS = "-p max_lag:=1 -p input_qos:=reliable -p diagnostics_period:=0.5"
 # `ros2 param ...`: no daemon, a short discovery spin, then wait up to 10 s for the node
 PARAMS = ("--no-daemon", "--spin-time", "0.1", "--timeout", "10")
 DISCOVERY = ("--no-daemon", "--spin-time", "2")  # echo / info: no daemon, 2 s to discover the graph
-DISCOVERY_ATTEMPTS = 4  # a `param` command that missed the node in its 0.1 s spin runs again
+# A command runs again when it missed the node in its 0.1 s spin, or hung. Hangs: ros2cli's `param`
+# verbs wait for the service's answer without a timeout (spin_until_future_complete), and with many
+# DDS participants starting at once on a loaded machine a request or its answer is sometimes lost
+# (CI of 9bbf241: one of seven `param set` at once hung for 60 s). Measured in session 11 with 14
+# commands at once, two such runs side by side on separate domains beside four busy loops: 6 hung
+# in 22 rounds against suspension_node (EventsExecutor), 5 in 25 with the SingleThreadedExecutor,
+# 7 in 9 against a plain rclpy node with none of this package's code: the CLI and DDS, not the node
+# (README, "Watching it live"). A node that stopped answering would hang every attempt and fail.
+ATTEMPTS = 4
+COMMAND_TIMEOUT = 45.0  # s; a healthy `param` command waits at most 10 s (node) + 5 s (service)
 
 
 def _without_dds_log(out: subprocess.CompletedProcess) -> subprocess.CompletedProcess:
@@ -120,6 +129,7 @@ class Live:
 
     def __init__(self, ros2: Path, tmp: Path) -> None:
         self.ros2, self.env = ros2, ros2cli_env()
+        self.hung: list[tuple[str, ...]] = []  # commands that hung and ran again (reported at the end)
         self.log = tmp / "node.log"
         # integers where doubles are declared, in a params file and in -p: start-up overrides
         self.extra = tmp / "integers.yaml"
@@ -141,26 +151,41 @@ class Live:
     def text(self) -> str:
         return self.log.read_text(errors="replace")
 
-    def cli(self, *args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-        """One command; a `param` command that did not discover the node in its short spin runs again.
+    def cli(self, *args: str, timeout: float = COMMAND_TIMEOUT) -> subprocess.CompletedProcess:
+        """One command, run again when ros2cli failed before reaching the node (_lost_on_the_way).
 
         `--no-daemon --spin-time 0.1` gives ros2cli 0.1 s to see the graph; on a loaded machine that
         is sometimes too short and the command fails with "Node not found" before doing anything.
         """
-        for _ in range(DISCOVERY_ATTEMPTS):
-            out = _without_dds_log(subprocess.run([str(self.ros2), *args], env=self.env, cwd=REPO,
-                                                  capture_output=True, text=True, timeout=timeout))
+        out = None
+        for _ in range(ATTEMPTS):
+            try:
+                out = _without_dds_log(subprocess.run([str(self.ros2), *args], env=self.env, cwd=REPO,
+                                                      capture_output=True, text=True, timeout=timeout))
+            except subprocess.TimeoutExpired:  # subprocess.run has killed it
+                self.hung.append(args)
+                out = None
+                continue
             if not _missed_the_node(args, out):
                 break
+        assert out is not None, f"ros2 {' '.join(args)} hung {ATTEMPTS} times:\n{self.text()[-3000:]}"
         return out
 
-    def cli_all(self, *commands: tuple[str, ...], timeout: float = 60.0) -> list[subprocess.CompletedProcess]:
+    def cli_all(self, *commands: tuple[str, ...],
+                timeout: float = COMMAND_TIMEOUT) -> list[subprocess.CompletedProcess]:
         """Independent commands at once (each mostly waits for discovery): their results in order."""
         procs = [subprocess.Popen([str(self.ros2), *args], env=self.env, cwd=REPO, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True) for args in commands]
         results = []
         for args, proc in zip(commands, procs, strict=True):
-            out, err = proc.communicate(timeout=timeout)
+            try:
+                out, err = proc.communicate(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+                self.hung.append(args)
+                results.append(self.cli(*args, timeout=timeout))
+                continue
             done = _without_dds_log(subprocess.CompletedProcess([str(self.ros2), *args], proc.returncode,
                                                                 out, err))
             results.append(self.cli(*args, timeout=timeout) if _missed_the_node(args, done) else done)
@@ -212,6 +237,9 @@ def live(ros2, tmp_path_factory):
         yield node
     finally:
         code = node.stop()
+        if node.hung:
+            sys.stderr.write(f"[test_ros2cli] {len(node.hung)} command(s) hung and ran again: "
+                             + "; ".join(" ".join(a) for a in node.hung) + "\n")
     assert code == 0, node.text()
 
 

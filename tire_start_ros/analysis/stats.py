@@ -95,29 +95,36 @@ def ccf(u: np.ndarray, e: np.ndarray, maxlag: int) -> np.ndarray:
 
 def input_related_power(e: np.ndarray, inputs: list[np.ndarray], maxlag: int) -> float:
     """Mean power of the part of ``e`` a linear FIR of the inputs over lags −maxlag..maxlag explains
-    (least squares), less what chance explains (k/N of the total for k regressors and a white e),
-    floored at 0: how much of a residual is input-related structure, in e's units squared.
+    (least squares), less what chance explains (k/N of the rest for k regressors and a white e, the
+    adjusted R²), floored at 0: how much of a residual is input-related structure, in e's units
+    squared.
 
     Unlike the correlation's maximum (:func:`ccf`, one lag of one input at a time), this adds up the
     structure over every lag and input, so it says how much of the structure a model removed.
     Solved by the Wiener–Hopf (normal) equations with the sample correlations from FFTs: the
     regressors' Gram matrix is block Toeplitz up to edge terms of relative size maxlag/N (the exact
     least squares on N × k regressors took 3.6 s per call on a 10-minute 1 kHz record; this takes
-    milliseconds).
+    milliseconds). On a short record the window shrinks so that k ≤ N/2; NaN where ``e`` is not
+    finite or too short for one lag (the caller cannot judge the structure then), 0 with no input.
     """
-    e = np.asarray(e, dtype=float) - np.mean(e)
+    e = np.asarray(e, dtype=float)
+    if not np.all(np.isfinite(e)):
+        return float("nan")
+    e = e - np.mean(e)
     n = len(e)
-    maxlag = int(min(maxlag, max(n // 4, 0)))
     us = []
     for u in inputs:
         u = np.asarray(u, dtype=float) - np.mean(u)
         sd = float(np.std(u))
         if sd > 0.0:
             us.append(u / sd)
+    if not us:
+        return 0.0
+    maxlag = int(min(maxlag, (n // (2 * len(us)) - 1) // 2))
+    if maxlag < 0:
+        return float("nan")
     width = 2 * maxlag + 1
     k = len(us) * width
-    if not us or n <= k:
-        return 0.0
     nfft = 1 << int(math.ceil(math.log2(2 * n)))
     spectra = [np.fft.rfft(u, nfft) for u in us]
     lags = np.arange(-maxlag, maxlag + 1)
@@ -135,7 +142,7 @@ def input_related_power(e: np.ndarray, inputs: list[np.ndarray], maxlag: int) ->
     coef, *_ = np.linalg.lstsq(gram, b, rcond=1e-10)
     total = float(e @ e)
     explained = min(max(float(b @ coef), 0.0), total)
-    return max(explained - k / n * total, 0.0) / n
+    return max(explained - k / n * total, 0.0) / (1.0 - k / n) / n
 
 
 def ljung_box(e: np.ndarray, lags: int = 20) -> tuple[float, float]:

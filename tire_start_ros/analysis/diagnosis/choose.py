@@ -95,7 +95,10 @@ def rank(candidates: list[Candidate]) -> None:
 
 def explained_share(before: float, after: float) -> float:
     """The share of the input-related residual power (``before``: the recalibrated model's) that the
-    causes removed (``after``: the extended model's); 1 when there was none to remove."""
+    causes removed (``after``: the extended model's): negative when they added structure, 1 when
+    there was none to remove, NaN when either could not be measured (the rule is not applied)."""
+    if not (math.isfinite(before) and math.isfinite(after)):
+        return float("nan")
     if not before > 0.0:
         return 1.0
     return 1.0 - after / before
@@ -135,15 +138,21 @@ def choose(
     if trimmed is not None:
         effects, share = trimmed
         names = " + ".join(k.effect for k in effects)
+        they = (f"the best candidate ({names}) passes" if len(effects) == 1
+                else f"the best candidates together ({names}) pass")
+        removed = f"only {share:.0%}" if share > 0.0 else "none"
+        recal_helps = significant(recal.delta_criterion_vs_nominal, recal.residual_power_ratio_vs_nominal)
         return UNEXPLAINED, UnexplainedCause(
             reason=(f"the residual still correlates with the inputs beyond the colour-aware bound "
-                    f"({_worst(recalibrated)}); the best candidates ({names}) pass the test but remove "
-                    f"only {share:.0%} of its input-related power, less than the {EXPLAINED_SHARE:.0%} that "
-                    "counts as explaining it: they trim the structure, they do not explain it (an effect "
+                    f"({_worst(recalibrated)}); {they} the test but remove{'s' if len(effects) == 1 else ''} "
+                    f"{removed} of its input-related power, less than the {EXPLAINED_SHARE:.0%} that "
+                    "counts as explaining it: trimming the structure, not explaining it (an effect "
                     "outside the library, e.g. a missing mode)"),
-            evidence={"recalibration_significant": significant(recal.delta_criterion_vs_nominal,
-                                                               recal.residual_power_ratio_vs_nominal),
+            evidence={"recalibration_significant": recal_helps,
+                      "moved": moved_constants(recal) if recal_helps else [],
                       "excess": recalibrated.excess,
+                      "fit_below_noise_floor": below_floor(recal.fit_percent if recal_helps
+                                                           else baseline_fit),
                       "trimmed_by": [k.effect for k in effects],
                       "explained_share": share},
             best_effect=effects[0].effect,

@@ -332,7 +332,8 @@ class NoCause:
 
 @dataclass
 class UnexplainedCause:
-    """``detail`` of ``unexplained``: structure is left and no candidate, alone or together, removes it."""
+    """``detail`` of ``unexplained``: structure is left and no candidate, alone or together, passes
+    the test, or those that pass remove too little of it (``trimmed_by``, ``explained_share``)."""
 
     reason: str
     evidence: dict[str, Any]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import importlib
+import math
 from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -161,7 +162,10 @@ def _diagnose(
     trimmed = None
     if kept and recal_structure.left:
         share = choose.explained_share(val.input_related(e_rec), val.input_related(val.residuals(y_ext)))
-        if not choose.explains(share):
+        if not math.isfinite(share):
+            notes.append("the share of the structure the causes remove could not be measured (a residual "
+                         "not finite, or a validation part too short): the causes are kept untested by it")
+        elif not choose.explains(share):
             trimmed = (kept, share)
             kept, model, y_ext = [], None, None
     e_ext = val.residuals(y_ext if model is not None else y_rec)

@@ -66,10 +66,12 @@ class InputGainEffect(Effect):
 
     u_j → g_j·u_j for every input present in the data (inputs that do not vary beyond SIGNAL_FLOOR
     have no parameter), as an extra input (g_j − 1)·u_j on its channel. Parameters g_j
-    (dimensionless, −3 .. 3, 1: as assumed, −1: the sign convention reversed). Where the wheel
-    force is the only input, its gain trades with the masses and stiffnesses (all of them scaled by
-    1/g give the same outputs): the constants' plausibility decides then; a road height or two
-    inputs make it identifiable.
+    (dimensionless, −3 .. 3, 1: as assumed, −1: the sign convention reversed). A gain on the
+    force inputs alone trades with the six constants: all of them scaled by 1/g give the same
+    outputs, the road's response included (it depends on their ratios only), so the constants'
+    plausibility prior decides, and a recalibration that scaled them all is flagged as possibly this
+    gain (``choose.common_scale_note``). A gain on the road height, or on one of two forces (the
+    other pins the scale), is identifiable.
     """
 
     id = "input_gain"
