@@ -1,6 +1,7 @@
 """Measured data on one uniform time grid: the analysis's input, whatever it came from.
 
-A :class:`Dataset` holds inputs held per sample (the contract's zero-order hold) and the measured
+A :class:`Dataset` holds inputs per sample (held over the step, the contract's zero-order hold, or
+linear to the next sample: :attr:`Dataset.hold`) and the measured
 outputs at the same instants. Bags are turned into Datasets by
 :func:`tire_start_ros.analysis.load.load_bag`; the generator and the tests build them directly.
 """
@@ -12,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from tire_start_ros.model.simulator import ZERO_ORDER
 from tire_start_ros.tire.parameters import WarmupParams
 
 # What the analysis needs to fit at all: the loader refuses less, the diagnosis checks it again on
@@ -41,6 +43,10 @@ class Dataset:
     # warms the tire exactly as the node would.
     warmup: WarmupParams | None = None
     soak_hours: float = 10.0
+    # How the inputs went between their samples (analysis/hold.py): held (ZERO_ORDER, the node's and
+    # the contract's convention) or linear to the next sample (FIRST_ORDER, point samples of smooth
+    # signals); every simulation of the analysis takes it from here.
+    hold: str = ZERO_ORDER
 
     @property
     def dt(self) -> float:

@@ -125,7 +125,8 @@ def run(u: np.ndarray, sub: int, seg_starts: np.ndarray, seg_r: np.ndarray, seg_
         flying: np.ndarray) -> None:
     """The quarter car with forces of the state (and a contact), step by exact step, from rest.
 
-    ``u`` (N, 3) the held inputs [F, zr, Fa]; ``sub`` substeps of h per sample; segment j starts
+    ``u`` (N·sub, 3) the inputs [F, zr, Fa] held over each substep; ``sub`` substeps of h per
+    sample (N samples: ``out``'s length); segment j starts
     at sample ``seg_starts[j]`` with r = k1/m1 = ``seg_r[j]`` and c1 = ``seg_c1[j]``;
     ``rows[model, k]`` the [Φ | Γ] of a step k·h/``fractions`` (k = 1 .. fractions; k =
     fractions + 1: the half step h/2) of segment ``model`` in contact, the flight model (no
@@ -139,7 +140,7 @@ def run(u: np.ndarray, sub: int, seg_starts: np.ndarray, seg_r: np.ndarray, seg_
     v1 itself, the dynamic tire force −static_load); a step in which the sign changes is split at
     the crossing (rounded to 1/fractions) and finished in the other mode, v1 continuous.
     """
-    n = u.shape[0]
+    n = out.shape[0]
     nf = kinds.shape[0]
     n_seg = seg_starts.shape[0]
     K = fractions
@@ -163,16 +164,16 @@ def run(u: np.ndarray, sub: int, seg_starts: np.ndarray, seg_r: np.ndarray, seg_
             seg += 1
             r_new = seg_r[seg]
             if contact:
-                z1 = z1 + (r - r_new) * u[i - 1, 1]
+                z1 = z1 + (r - r_new) * u[i * sub - 1, 1]
             r = r_new
             c1 = seg_c1[seg]
             next_start = seg_starts[seg + 1] if seg + 1 < n_seg else n
         out[i, 0] = z0
         out[i, 1] = z2
-        zr = u[i, 1]
-        fw0 = u[i, 0]
-        fa0 = u[i, 2]
-        for _ in range(sub):
+        for s in range(sub):
+            zr = u[i * sub + s, 1]
+            fw0 = u[i * sub + s, 0]
+            fa0 = u[i * sub + s, 2]
             g0 = 0.0
             if has_contact:
                 g0 = fs + c1 * (zr - z0)

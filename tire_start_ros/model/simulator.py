@@ -1,7 +1,9 @@
 """One simulator of a whole record: the linear quarter car of contract §1 plus terms (model/terms.py).
 
 ``simulate_record(params, dt, inputs, terms)`` -> outputs (N, 2) = [x1, x2] at t_n = n·dt, from
-rest, inputs held per sample (contract §1's causality). It picks the evaluation from the terms:
+rest, inputs held per sample (contract §1's causality; ``hold=FIRST_ORDER``: linear from each sample
+to the next instead, for data sampled at points, exact on the linear path and in the delay's
+partial steps, by substeps in the loop). It picks the evaluation from the terms:
 
 * linear terms only (extra inputs, piecewise-constant coefficients, a sensor delay): the fast path,
   the exact ZOH recursion in modal form (:func:`~tire_start_ros.model.recursion.modal_recursion`),
@@ -31,12 +33,20 @@ from tire_start_ros.model.state_space import (
     W,
     continuous,
     discretize,
+    discretize_first_order,
+    first_order_weights,
     prefetch_continuous,
     strut_force,
     tire_force,
 )
 from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Coefficients, OutputScale, StateForce, Terms
 
+# How an input sample is taken over its step: held (the node's, the contract's convention) or
+# linear to the next sample (a logger that sampled a smooth signal at points; analysis/hold.py).
+ZERO_ORDER = "zero_order"
+FIRST_ORDER = "first_order"
+HOLDS = (ZERO_ORDER, FIRST_ORDER)
+FIRST_ORDER_SUBSTEPS = 4  # the per-sample loop's substeps at least, for inputs linear over a step
 C_OUT = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 EYE4 = np.eye(4)
 Segment = tuple[int, int, QuarterCarParams]
@@ -48,20 +58,39 @@ __all__ = ["C_OUT", "STRUT", "WHEEL", "linear_outputs", "linear_states", "physic
 # --- the linear fast path ------------------------------------------------------------------------
 
 
-def _block(p: QuarterCarParams, dt: float, u: np.ndarray, C: np.ndarray, s0: np.ndarray | None
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """C z_n (N, p) and z_N of the exact ZOH recursion with constant coefficients, from s0."""
+def next_inputs(u: np.ndarray) -> np.ndarray:
+    """u[n+1] for each n, the last sample repeated: the end values of the steps of a first-order
+    hold (an input linear from u[n] to u[n+1] over each step; the record's last step held)."""
+    return np.concatenate([u[1:], u[-1:]]) if len(u) else u
+
+
+def _block(p: QuarterCarParams, dt: float, u: np.ndarray, C: np.ndarray, s0: np.ndarray | None,
+           u_next: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """C z_n (N, p) and z_N of the exact recursion with constant coefficients, from s0: inputs held
+    over each step (ZOH), or linear from u[n] to ``u_next[n]`` (first-order hold)."""
     A, B, modal = continuous(p)
+    if u_next is not None:  # the same recursion with the step's start and end values as inputs
+        u = np.hstack([u, u_next])
     if modal is None or len(u) == 0:
-        Phi, Gamma = discretize(p, dt)
+        if u_next is None:
+            Phi, Gamma = discretize(p, dt)
+        else:
+            Phi, Gamma0, Gamma1 = discretize_first_order(p, dt)
+            Gamma = np.hstack([Gamma0, Gamma1])
         return simulate_recursion(Phi, Gamma, C, u, s0)
     V, lam, Vinv, VinvB = modal
     mu = np.exp(lam * dt)
-    return modal_recursion(V, Vinv, mu, (np.expm1(lam * dt) / lam)[:, None] * VinvB, C, u, s0)
+    if u_next is None:
+        return modal_recursion(V, Vinv, mu, (np.expm1(lam * dt) / lam)[:, None] * VinvB, C, u, s0)
+    g, w1 = first_order_weights(lam, dt)
+    gamma = np.hstack([(g - w1)[:, None] * VinvB, w1[:, None] * VinvB])
+    return modal_recursion(V, Vinv, mu, gamma, C, u, s0)
 
 
-def _linear(segments: list[Segment], dt: float, u: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """C z_n over the record, segment by segment, v1 = w + (k1/m1) zr continuous across a change."""
+def _linear(segments: list[Segment], dt: float, u: np.ndarray, C: np.ndarray,
+            u_next: np.ndarray | None = None) -> np.ndarray:
+    """C z_n over the record, segment by segment, v1 = w + (k1/m1) zr continuous across a change
+    (zr at the change: held from the sample before, or, linear, the sample's own)."""
     out = np.empty((len(u), C.shape[0]))
     s = np.zeros(4)
     r_prev = None
@@ -70,20 +99,30 @@ def _linear(segments: list[Segment], dt: float, u: np.ndarray, C: np.ndarray) ->
     for a, b, q in segments:
         r = q.k1 / q.m1
         if r_prev is not None:
-            s[W] += (r_prev - r) * u[a - 1, 1]
-        out[a:b], s = _block(q, dt, u[a:b], C, s)
+            s[W] += (r_prev - r) * u[a - 1 if u_next is None else a, 1]
+        out[a:b], s = _block(q, dt, u[a:b], C, s, None if u_next is None else u_next[a:b])
         r_prev = r
     return out
 
 
-def linear_states(p: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
+def linear_states(p: QuarterCarParams, dt: float, u: np.ndarray, hold: str = ZERO_ORDER) -> np.ndarray:
     """Internal states z_n = [x1, w, x2, v2] (N, 4) of the constant-coefficient model, from rest."""
-    return _block(p, float(dt), np.asarray(u, float), EYE4, None)[0]
+    u = np.asarray(u, float)
+    return _block(p, float(dt), u, EYE4, None, _next_or_none(u, hold))[0]
 
 
-def linear_outputs(p: QuarterCarParams, dt: float, u: np.ndarray) -> np.ndarray:
+def _next_or_none(u: np.ndarray, hold: str) -> np.ndarray | None:
+    if hold == ZERO_ORDER:
+        return None
+    if hold != FIRST_ORDER:
+        raise ValueError(f"hold must be {ZERO_ORDER!r} or {FIRST_ORDER!r}, got {hold!r}")
+    return next_inputs(u)
+
+
+def linear_outputs(p: QuarterCarParams, dt: float, u: np.ndarray, hold: str = ZERO_ORDER) -> np.ndarray:
     """[x1, x2] (N, 2) of the constant-coefficient model, from rest (the diagnosis's baseline)."""
-    return _block(p, float(dt), np.asarray(u, float), C_OUT, None)[0]
+    u = np.asarray(u, float)
+    return _block(p, float(dt), u, C_OUT, None, _next_or_none(u, hold))[0]
 
 
 def physical_states(p: QuarterCarParams, z: np.ndarray, zr: np.ndarray) -> np.ndarray:
@@ -96,14 +135,26 @@ def physical_states(p: QuarterCarParams, z: np.ndarray, zr: np.ndarray) -> np.nd
 # --- the sensor delay ------------------------------------------------------------------------------
 
 
+def _partial(q: QuarterCarParams, tau: float, h: float, z: np.ndarray, u: np.ndarray,
+             u_next: np.ndarray | None) -> np.ndarray:
+    """States a time tau (< h) after states z under inputs u held over the step, or linear from u
+    to ``u_next`` over the whole step h (so at u + (u_next − u)·tau/h after tau)."""
+    if u_next is None:
+        Phi, Gamma = discretize(q, tau)
+        return z @ Phi.T + u @ Gamma.T
+    Phi, Gamma0, Gamma1 = discretize_first_order(q, tau)
+    return z @ Phi.T + u @ Gamma0.T + (u + (u_next - u) * (tau / h)) @ Gamma1.T
+
+
 def _delayed(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, QuarterCarParams]],
-             h: float, delay: float) -> np.ndarray:
-    """[x1, x2] at t_j − delay from the states z_j and held inputs u_j on a grid of step h.
+             h: float, delay: float, u_next: np.ndarray | None = None) -> np.ndarray:
+    """[x1, x2] at t_j − delay from the states z_j and inputs u_j on a grid of step h (held, or
+    linear to ``u_next``).
 
     ``groups``: (mask of samples, constants of their step), so each sample's fractional step uses
     the matrices of its own segment (and mode). A negative delay: :func:`_advanced`."""
     if delay < 0.0:
-        return _advanced(z, u, groups, h, -delay)
+        return _advanced(z, u, groups, h, -delay, u_next)
     n = len(z)
     m = int(math.floor(delay / h))
     f = delay - m * h
@@ -114,15 +165,15 @@ def _delayed(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, Quarte
         return out
     src = np.arange(n) - m - 1
     for mask, q in groups:
-        Phi, Gamma = discretize(q, h - f)
         take = np.flatnonzero(mask[np.clip(src, 0, None)] & (src >= 0))
-        zz = z[src[take]] @ Phi.T + u[src[take]] @ Gamma.T
+        rows = src[take]
+        zz = _partial(q, h - f, h, z[rows], u[rows], None if u_next is None else u_next[rows])
         out[take] = zz[:, [0, 2]]
     return out
 
 
 def _advanced(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, QuarterCarParams]],
-              h: float, lead: float) -> np.ndarray:
+              h: float, lead: float, u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] at t_j + lead (lead > 0: the outputs lead the inputs), exact for held inputs:
     Φ(f) z_{j+m} + Γ(f) u_{j+m} with lead = m·h + f. The record ends at t_{N−1} + h under the last
     input; samples whose t_j + lead lies beyond the last state it defines (t_{N−1} + f) are held at
@@ -143,9 +194,9 @@ def _advanced(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, Quart
     src = np.arange(n) + m
     valid = src <= n - 1
     for mask, q in groups:
-        Phi, Gamma = discretize(q, f)
         take = np.flatnonzero(valid & mask[np.clip(src, 0, n - 1)])
-        zz = z[src[take]] @ Phi.T + u[src[take]] @ Gamma.T
+        rows = src[take]
+        zz = _partial(q, f, h, z[rows], u[rows], None if u_next is None else u_next[rows])
         out[take] = zz[:, [0, 2]]
     last = n - 1 - m
     if last < 0:
@@ -168,15 +219,19 @@ def _segment_groups(segments: list[Segment], n: int, sub: int = 1
 # --- the per-sample loop ---------------------------------------------------------------------------
 
 
-def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Segment], terms: Terms
-          ) -> np.ndarray:
+def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Segment], terms: Terms,
+          u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] of the model with forces of the state (and a contact), step by exact step: the
-    matrices and the laws as arrays for the compiled loop (model/compiled_loop.py), which runs it."""
+    matrices and the laws as arrays for the compiled loop (model/compiled_loop.py), which runs it.
+
+    Inputs linear to ``u_next`` (first-order hold): at least FIRST_ORDER_SUBSTEPS substeps, each
+    under the mean of the linear input over it (second order in the substep: 1/16 of the error of
+    one step at 4)."""
     from tire_start_ros.model import compiled_loop as cl  # numba is loaded by the first nonlinear run
 
     contact = terms.contact
     forces = terms.forces
-    sub = max([1, *(int(f.substeps(params, dt)) for f in forces)])
+    sub = max([1 if u_next is None else FIRST_ORDER_SUBSTEPS, *(int(f.substeps(params, dt)) for f in forces)])
     h = dt / sub
     n = len(u)
     delay = terms.delay
@@ -224,7 +279,12 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Seg
     out = np.empty((n, 2))
     n_kept = n * sub if keep else 0
     zs, us, flying = np.empty((n_kept, 4)), np.empty((n_kept, 3)), np.zeros(n_kept, dtype=np.bool_)
-    kernel(np.ascontiguousarray(u, dtype=float), sub, np.array([a for a, _, _ in segments], dtype=np.int64),
+    if u_next is None:
+        u_sub = np.repeat(np.asarray(u, dtype=float), sub, axis=0)
+    else:  # the mean of the linear input over each substep
+        frac = (np.arange(sub) + 0.5) / sub
+        u_sub = (u[:, None, :] + (u_next - u)[:, None, :] * frac[None, :, None]).reshape(n * sub, 3)
+    kernel(np.ascontiguousarray(u_sub), sub, np.array([a for a, _, _ in segments], dtype=np.int64),
            np.array([q.k1 / q.m1 for _, _, q in segments]), np.array([q.c1 for _, _, q in segments]),
            rows, K, contact is not None, 0.0 if contact is None else float(contact.static_load),
            kinds, pars, roles, on_wheel, through_tire, keep, out, zs, us, flying)
@@ -238,11 +298,13 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Seg
 # --- the one entry -------------------------------------------------------------------------------
 
 
-def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, terms: Terms = NO_TERMS
-                    ) -> np.ndarray:
+def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, terms: Terms = NO_TERMS,
+                    hold: str = ZERO_ORDER) -> np.ndarray:
     """Outputs (N, 2) = [x1, x2] at t_n = n·dt of the quarter car with ``terms``, from rest.
 
-    ``inputs`` (N, 3) = [F, zr, Fa] held per sample; the terms' extra inputs are added to them.
+    ``inputs`` (N, 3) = [F, zr, Fa] held per sample (``hold`` ZERO_ORDER), or linear from each
+    sample to the next (FIRST_ORDER: exact on the linear path and its delay, substeps in the loop);
+    the terms' extra inputs are added to them first.
     """
     dt = float(dt)
     if not (dt > 0.0 and math.isfinite(dt)):
@@ -256,13 +318,14 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
     coefficients = terms.coefficients or Coefficients((0,))
     segments = coefficients.segments(params, n) if n else [(0, 0, params)]
     delay = terms.delay
+    u_next = _next_or_none(u, hold)
     if terms.per_sample:
-        y = _loop(params, dt, u, segments, terms)
+        y = _loop(params, dt, u, segments, terms, u_next)
     elif delay != 0.0:
-        z = _linear(segments, dt, u, EYE4)
-        y = _delayed(z, u, _segment_groups(segments, n), dt, delay)
+        z = _linear(segments, dt, u, EYE4, u_next)
+        y = _delayed(z, u, _segment_groups(segments, n), dt, delay, u_next)
     else:
-        y = _linear(segments, dt, u, C_OUT)
+        y = _linear(segments, dt, u, C_OUT, u_next)
     for t in terms.outputs:
         if isinstance(t, OutputScale):
             y[:, t.output] = t.gain * y[:, t.output] + t.offset

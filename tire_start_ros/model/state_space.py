@@ -94,7 +94,7 @@ MODAL_CONDITION_LIMIT = 1e6
 _CACHE_SIZE = 4096
 Modal = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (V, lambda, V^-1, V^-1 B)
 _modal_cache: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray, Modal | None]] = {}
-_discrete_cache: dict[tuple[tuple[float, ...], float], tuple[np.ndarray, np.ndarray]] = {}
+_discrete_cache: dict[tuple, tuple[np.ndarray, ...]] = {}  # (constants, dt[, hold]) -> matrices
 
 
 def params_key(p: QuarterCarParams) -> tuple[float, ...]:
@@ -182,20 +182,65 @@ def discretize(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """
     key = (params_key(p), float(dt))
     hit = _discrete_cache.get(key)
-    if hit is None:
-        if len(_discrete_cache) >= _CACHE_SIZE:
-            _discrete_cache.pop(next(iter(_discrete_cache)))
-        A, B, modal = continuous(p)
-        if modal is not None:
-            V, lam, Vinv, VinvB = modal
-            Phi = ((V * np.exp(lam * dt)) @ Vinv).real
-            Gamma = ((V * (np.expm1(lam * dt) / lam)) @ VinvB).real
-        else:
-            Phi, Gamma = zoh_discretize(A, B, dt)
-        Phi.setflags(write=False)
-        Gamma.setflags(write=False)
-        hit = _discrete_cache[key] = (Phi, Gamma)
-    return hit
+    return hit if hit is not None else _store(key, _zoh_matrices(p, dt))
+
+
+def _zoh_matrices(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    A, B, modal = continuous(p)
+    if modal is None:
+        return zoh_discretize(A, B, dt)
+    V, lam, Vinv, VinvB = modal
+    return ((V * np.exp(lam * dt)) @ Vinv).real, ((V * (np.expm1(lam * dt) / lam)) @ VinvB).real
+
+
+def _store(key: tuple, matrices: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Put read-only ``matrices`` into the discretisations' cache (the oldest out when full)."""
+    if len(_discrete_cache) >= _CACHE_SIZE:
+        _discrete_cache.pop(next(iter(_discrete_cache)))
+    for a in matrices:
+        a.setflags(write=False)
+    _discrete_cache[key] = matrices
+    return matrices
+
+
+def first_order_weights(lam: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per mode λ: (g, w1) with g = ∫₀^dt e^{λσ} dσ = (e^{λdt} − 1)/λ, the weight of a held input,
+    and w1 = ∫₀^dt e^{λ(dt−s)} s/dt ds = (e^{λdt} − 1 − λdt)/(λ² dt), the weight of the step's end
+    value of an input linear over the step (its start value's weight is g − w1). A series where
+    λdt is small (the closed form loses digits there)."""
+    a = lam * dt
+    g = np.expm1(a) / lam
+    small = np.abs(a) < 1e-3
+    safe = np.where(small, 1.0, a)
+    w1 = np.where(small, dt * (0.5 + a / 6.0 + a * a / 24.0 + a**3 / 120.0),
+                  (np.expm1(safe) - safe) / (lam * safe))
+    return g, w1
+
+
+def discretize_first_order(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Phi, Gamma0, Gamma1) of the exact step of length dt for inputs linear over it (first-order
+    hold): x(t + dt) = Phi x(t) + Gamma0 u(t) + Gamma1 u(t + dt); Gamma0 + Gamma1 = Gamma of
+    :func:`discretize`. Cached like it (do not modify them)."""
+    key = (params_key(p), float(dt), "first_order")
+    hit = _discrete_cache.get(key)
+    return hit if hit is not None else _store(key, _first_order_matrices(p, dt))
+
+
+def _first_order_matrices(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    A, B, modal = continuous(p)
+    if modal is not None:
+        V, lam, Vinv, VinvB = modal
+        g, w1 = first_order_weights(lam, dt)
+        return (((V * np.exp(lam * dt)) @ Vinv).real, ((V * (g - w1)) @ VinvB).real,
+                ((V * w1) @ VinvB).real)
+    # Van Loan: the exponential of [[A, B, 0], [0, 0, I/dt], [0, 0, 0]]·dt holds Phi, Gamma, Gamma1
+    n, m = B.shape
+    M = np.zeros((n + 2 * m, n + 2 * m))
+    M[:n, :n] = A * dt
+    M[:n, n : n + m] = B * dt
+    M[n : n + m, n + m :] = np.eye(m)
+    E = expm(M)
+    return E[:n, :n], E[:n, n : n + m] - E[:n, n + m :], E[:n, n + m :]
 
 
 Rows = tuple[tuple[float, ...], ...]

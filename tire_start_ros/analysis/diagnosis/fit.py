@@ -175,7 +175,7 @@ class Problem:
         x = m.x if x is None else x
         p = self.params(x)
         if m.effect is None:
-            y = linear_outputs(p, data.dt, data.inputs)
+            y = linear_outputs(p, data.dt, data.inputs, data.hold)
         else:
             theta = self.effect_theta(m.effect, self.fit, x[self.first_effect_index :])
             y = m.effect.simulate(p, data, theta, m.ctx)
@@ -207,12 +207,12 @@ class Problem:
         terms = NO_TERMS if m.effect is None else self._terms(m, p, xe)
         if len(self.windows) == 1 and self.windows[0] == (0, 0, n):  # the whole fit part, as predict()
             if m.effect is None:
-                return np.array(linear_outputs(p, data.dt, self.u), float)
-            return np.array(simulate_record(p, data.dt, self.u, terms), float)
+                return np.array(linear_outputs(p, data.dt, self.u, data.hold), float)
+            return np.array(simulate_record(p, data.dt, self.u, terms, data.hold), float)
         parts = []
         for a0, a, b in self.windows:
             b1 = min(n, b + self.tail)
-            y = simulate_record(p, data.dt, self.u[a0:b1], terms.window(a0, b1))
+            y = simulate_record(p, data.dt, self.u[a0:b1], terms.window(a0, b1), data.hold)
             parts.append(y[a - a0 : b - a0])
         return np.concatenate(parts)
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -25,6 +25,7 @@ from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, SIGNALS
 from tire_start_ros.analysis.load import SAME_RATE
 from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE
 from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.simulator import FIRST_ORDER
 from tire_start_ros.model.state_space import state_matrices
 
 FIT_MAX_SAMPLES = 30000
@@ -52,6 +53,15 @@ class Prepared:
     notes: list[str] = field(default_factory=list)
     # (simulated from, counted from, to) samples of ``fit``: the windows the fit's error is counted on
     windows: list[tuple[int, int, int]] = field(default_factory=list)
+    decimation: int = 1  # q: fit and record are block averages of q samples of the sources
+    # the fit data and the validation data (None: a hold-out of the fit data) on the fit data's grid,
+    # before decimation: what :func:`with_first_order_hold` prepares again
+    sources: tuple[Dataset, Dataset | None] | None = None
+
+    @property
+    def hold(self) -> str:
+        """How the inputs are taken between their samples (:attr:`Dataset.hold`)."""
+        return self.fit.hold
 
     @property
     def validation_part(self) -> Dataset:
@@ -107,12 +117,15 @@ def _block(a: np.ndarray, q: int, n: int, mean: bool) -> np.ndarray:
 
 
 def decimate(d: Dataset, q: int) -> Dataset:
-    """Every q-th output sample; inputs (and slow signals) averaged over each block of q."""
+    """Every q-th output sample; inputs (and slow signals) averaged over each block of q: held
+    inputs' mean over the coarser step. Inputs linear between samples (FIRST_ORDER) are taken at the
+    block starts like the outputs: the coarser step is then linear between them."""
     if q <= 1:
         return d
     n = d.n // q
+    point = set(OUTPUT_NAMES) | (set(INPUT_NAMES) if d.hold == FIRST_ORDER else set())
     blocks = {
-        name: None if getattr(d, name) is None else _block(getattr(d, name), q, n, name not in OUTPUT_NAMES)
+        name: None if getattr(d, name) is None else _block(getattr(d, name), q, n, name not in point)
         for name in SIGNALS[1:]
     }
     return d.with_signals(t=d.t[: n * q : q], **blocks)
@@ -206,6 +219,23 @@ def prepare(
             f"highest mode, {f_mode:.1f} Hz, of the nominal or a first recalibrated model); inputs averaged "
             "over each block, outputs taken at block starts"
         )
+    return _split(fit, validate, q, params, outputs, notes)
+
+
+def with_first_order_hold(prep: Prepared, params: QuarterCarParams) -> Prepared:
+    """``prep`` again with the inputs linear between their samples (:attr:`Dataset.hold`
+    FIRST_ORDER): the same decimation, split and windows."""
+    assert prep.sources is not None, "a Prepared made by prepare()"
+    fit, validate = prep.sources
+    linear = (replace(d, hold=FIRST_ORDER) if d is not None else None for d in (fit, validate))
+    alt = _split(*linear, prep.decimation, params, prep.outputs, list(prep.notes))
+    alt.notes = list(dict.fromkeys(alt.notes))  # the windows' note once
+    return alt
+
+
+def _split(fit: Dataset, validate: Dataset | None, q: int, params: QuarterCarParams, outputs: list[str],
+           notes: list[str]) -> Prepared:
+    """Decimate by q, split into the fit and validation parts, and choose the fit windows."""
     if validate is None:
         whole = decimate(fit, q)
         n_split = int(round((1.0 - HOLDOUT_FRACTION) * whole.n))
@@ -233,7 +263,7 @@ def prepare(
             f"too short to fit and validate: {fit_data.n} fit and "
             f"{record.n - val_slice.start} validation samples after decimation"
         )
-    return Prepared(fit_data, record, val_slice, outputs, validation, notes, windows)
+    return Prepared(fit_data, record, val_slice, outputs, validation, notes, windows, q, (fit, validate))
 
 
 def burn_in_samples(p: QuarterCarParams, dt: float) -> int:

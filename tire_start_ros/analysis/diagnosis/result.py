@@ -432,6 +432,21 @@ class Predictions:
 
 
 @dataclass
+class InputHold:
+    """How the inputs are taken between their samples (:attr:`Dataset.hold`), chosen by the data."""
+
+    hold: str  # "zero_order" (held over each step) or "first_order" (linear to the next sample)
+    # the recalibrated model's criterion (a sensor delay free) with the inputs linear, less held
+    delta_criterion_first_order: float
+    # the same for the final models of both (None: not tried, the first was not lower by 10)
+    delta_criterion_with_causes: float | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"hold": self.hold, "delta_criterion_first_order": self.delta_criterion_first_order,
+                "delta_criterion_with_causes": self.delta_criterion_with_causes}
+
+
+@dataclass
 class Diagnosis:
     """The whole answer: how far the seed's model is, the cause, the gain, and the evidence."""
 
@@ -448,6 +463,7 @@ class Diagnosis:
     causes: list[str] = field(default_factory=list)  # every kept effect, best first (contract §5)
     reference: Reference | None = None
     remaining: Remaining | None = None
+    input_hold: InputHold | None = None
 
     def candidate(self, effect: str) -> Candidate | None:
         return next((c for c in self.candidates if c.effect == effect), None)
@@ -475,6 +491,7 @@ class Diagnosis:
                 "reference": self.reference.to_json() if self.reference else None,
                 "unexplained": self.remaining.to_json() if self.remaining else None,
                 "recalibrated": self.recalibrated.to_json(),
+                "input_hold": self.input_hold.to_json() if self.input_hold else None,
                 "notes": self.notes,
                 # The loader's notes are in `notes` (prefixed "fit data: " / "validation data: ");
                 # the field stays for readers of the document, always empty as it has been.

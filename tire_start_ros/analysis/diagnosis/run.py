@@ -7,16 +7,25 @@ import ctypes
 import importlib
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from tire_start_ros.analysis.dataset import Dataset
 from tire_start_ros.analysis.diagnosis import blackbox, choose, fit, prepare, score, select
-from tire_start_ros.analysis.diagnosis.result import Candidate, Diagnosis, Extended
-from tire_start_ros.analysis.effects import EFFECTS, Effect
+from tire_start_ros.analysis.diagnosis.result import (
+    Baseline,
+    Candidate,
+    Diagnosis,
+    Extended,
+    InputHold,
+    Recalibration,
+    ResidualAnalysis,
+)
+from tire_start_ros.analysis.effects import EFFECTS, Effect, get_effect
 from tire_start_ros.model.params import QuarterCarParams
+from tire_start_ros.model.simulator import FIRST_ORDER, ZERO_ORDER
 from tire_start_ros.tire.parameters import WarmupParams
 
 Progress = Callable[[str, float], None]
@@ -103,6 +112,99 @@ def _close_runner_up(candidates: list[Candidate], kept: list) -> str | None:
             f"barely tell them apart; {first.effect} is named as the better, not as the certain one")
 
 
+@dataclass
+class _Front:
+    """The steps before the candidates, on one preparation of the data (one input hold)."""
+
+    prep: prepare.Prepared
+    prob: fit.Problem
+    val: score.Validation
+    y_nom: np.ndarray
+    baseline: Baseline
+    residual_analysis: ResidualAnalysis
+    nominal_offsets: fit.Model
+    recal_model: fit.Model
+    recal: Recalibration
+    y_rec: np.ndarray
+    e_rec: score.Residuals
+
+
+def _front(prep: prepare.Prepared, params: QuarterCarParams, report: Callable[[str, float], None]) -> _Front:
+    """Baseline and recalibration of ``prep``."""
+    prob = fit.Problem(params, prep.fit, prep.outputs, prep.windows)
+    val = score.Validation(prob, prep)
+    report("baseline", 0.03)
+    y_nom, e_nom = val.simulate(fit.nominal_model(prob))
+    baseline, residual_analysis = val.baseline(y_nom, e_nom)
+    report("recalibrating the six constants", 0.05)
+    nom_off, recal_model = fit.recalibrate(prob)
+    recal, y_rec, e_rec = score.recalibration(val, params, recal_model, nom_off)
+    return _Front(prep, prob, val, y_nom, baseline, residual_analysis, nom_off, recal_model, recal, y_rec,
+                  e_rec)
+
+
+def _hold_score(front: _Front, common: score.Validation) -> float:
+    """The validation criterion (with ``common``'s effective sizes and prior, so that two holds
+    compare) of the better of the recalibrated model and it with a sensor delay fitted.
+
+    The delay is free because a held input is, to first order in dt, the linear one half a sample
+    late: without it, point-sampled data with a true lag of half a sample or more would look held
+    (measured: a lag of 5 ms at 500 Hz was then fitted as 3.99 ms); with it the two holds differ by
+    their second-order terms, which the data decide."""
+    recal = front.recal_model
+    best = common.criterion(front.e_rec, recal.k, recal.x)
+    delay = get_effect("sensor_delay")
+    if delay.unavailable(front.prep.fit) or delay.unavailable(front.prep.record):
+        return best
+    try:
+        m = fit.fit_candidate(front.prob, delay, recal, front.nominal_offsets)
+        _, e = front.val.simulate(m)
+    except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
+        return best
+    return min(best, common.criterion(e, m.k, m.x))
+
+
+def _fit_error(prob: fit.Problem, m: fit.Model) -> float:
+    """Sum of the squared scaled simulation errors of m on the fit data (no prior rows)."""
+    return float(np.sum(prob.residual(m, m.x)[: prob.n_out * prob.n_rows] ** 2))
+
+
+def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> str | None:
+    """A named delay when the data barely tell the two holds apart: it is then known only up to
+    about the half sample by which they differ (found: a 5 ms lag of point-sampled data at 500 Hz
+    fitted 3.99 ms with the inputs held, 5.00 ms linear, criteria 6 apart)."""
+    delay = next((k for k in kept if k.effect == "sensor_delay"), None)
+    if delay is None or abs(delta) >= choose.SIGNIFICANCE:
+        return None
+    d = 1e3 * float(delay.params["delay"])
+    half = 0.5e3 * prep.fit.dt
+    linear = prep.hold == FIRST_ORDER
+    taken = "linear between samples" if linear else "held"
+    return (f"the data barely tell held inputs from inputs sampled at points (criteria {abs(delta):.1f} "
+            f"apart): the delay is {d:.2f} ms with the inputs {taken}, about "
+            f"{d - half if linear else d + half:.2f} ms the other way (half a sample)")
+
+
+def _hold_note(hold: InputHold) -> str | None:
+    """Say which hold was taken when the linear one looked better for the recalibrated model."""
+    with_causes = hold.delta_criterion_with_causes
+    if with_causes is None:
+        return None
+    if hold.hold == FIRST_ORDER:
+        return (f"inputs taken as linear between their samples (first-order hold: a logger that sampled "
+                f"smooth signals at points), not held over each step: the criterion is "
+                f"{-hold.delta_criterion_first_order:.1f} lower so for the recalibrated model (a sensor "
+                f"delay free under both) and {-with_causes:.1f} lower for the final model; every model "
+                "here is simulated so (held, such inputs show as a sensor delay of about minus half a "
+                "sample)")
+    why = (f"with the causes it is {with_causes:+.1f} against held, not lower by the "
+           f"{choose.SIGNIFICANCE:g} that counts" if with_causes >= -choose.SIGNIFICANCE else
+           f"with the causes it is {-with_causes:.1f} lower too, but the fit data's error is not: the "
+           "fit and validation data do not agree on it")
+    return (f"inputs held over each step (the convention): taken as linear between samples the "
+            f"recalibrated model's criterion was {-hold.delta_criterion_first_order:.1f} lower, but {why}")
+
+
 def _with_settings(d: Dataset, warmup: WarmupParams | None, soak_hours: float | None) -> Dataset:
     return replace(d, notes=list(d.notes), warmup=d.warmup if warmup is None else warmup,
                    soak_hours=d.soak_hours if soak_hours is None else float(soak_hours))
@@ -116,20 +218,43 @@ def _diagnose(
 
     report("checking data", 0.0)
     prep = prepare.prepare(data, params, validate, lambda d, outs: fit.quick_mode_hz(params, d, outs))
-    notes = prep.notes
-    prob = fit.Problem(params, prep.fit, prep.outputs, prep.windows)
-    val = score.Validation(prob, prep)
+    held = _front(prep, params, report)
+    report("input hold", 0.12)
+    linear = _front(prepare.with_first_order_hold(prep, params), params, _silent)
+    first_delta = _hold_score(linear, held.val) - _hold_score(held, held.val)
+    answer, (e, m) = _explain(held, params, report, first_delta)
+    hold = InputHold(ZERO_ORDER, first_delta, None)
+    if first_delta < -choose.SIGNIFICANCE:  # the linear hold looks better: does it with the causes too?
+        other, (e_lin, m_lin) = _explain(linear, params, _silent, first_delta)
+        with_causes = held.val.criterion(e_lin, m_lin.k, m_lin.x) - held.val.criterion(e, m.k, m.x)
+        hold.delta_criterion_with_causes = with_causes
+        # and on the fit data too (found: a delayed fit record validated on a clean one chose the
+        # linear hold by the validation criterion alone, and hid that the two records disagree)
+        if with_causes < -choose.SIGNIFICANCE and _fit_error(linear.prob, m_lin) < _fit_error(held.prob, m):
+            answer, hold.hold = other, FIRST_ORDER
+    note = _hold_note(hold)
+    if note:
+        answer.notes.insert(len(prep.notes), note)
+    answer.input_hold = hold
+    report("done", 1.0)
+    return answer
 
-    report("baseline", 0.03)
-    y_nom, e_nom = val.simulate(fit.nominal_model(prob))
-    baseline, residual_analysis = val.baseline(y_nom, e_nom)
 
-    report("black-box reference", 0.05)
+def _silent(stage: str, frac: float) -> None:
+    """The progress of a second pass, which the user's progress bar does not show."""
+
+
+def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, float], None],
+             hold_delta: float) -> tuple[Diagnosis, tuple[score.Residuals, fit.Model]]:
+    """The diagnosis on one preparation (one input hold) from its recalibration on, and the final
+    model with its validation residual (to compare two holds by)."""
+    prep, prob, val = front.prep, front.prob, front.val
+    baseline, residual_analysis = front.baseline, front.residual_analysis
+    report("black-box reference", 0.13)
     ref = blackbox.reference(prep, val)
-
-    report("recalibrating the six constants", 0.1)
-    nom_off, recal_model = fit.recalibrate(prob)
-    recal, y_rec, e_rec = score.recalibration(val, params, recal_model, nom_off)
+    nom_off, recal_model, recal, y_rec, e_rec, y_nom = (front.nominal_offsets, front.recal_model,
+                                                        front.recal, front.y_rec, front.e_rec, front.y_nom)
+    notes = list(prep.notes)
     if recal.at_bound:
         notes.append(score.at_bound_note(recal.at_bound))
 
@@ -200,9 +325,12 @@ def _diagnose(
     close = _close_runner_up(candidates, kept)
     if close:
         notes.append(close)
+    ambiguous = _ambiguous_hold_note(kept, prep, hold_delta)
+    if ambiguous:
+        notes.append(ambiguous)
     remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
-    report("done", 1.0)
+    final = model if model is not None else recal_model
     return Diagnosis(
         baseline=baseline,
         recalibrated=recal,
@@ -217,4 +345,4 @@ def _diagnose(
         causes=[k.effect for k in kept],
         reference=ref,
         remaining=remaining,
-    )
+    ), (e_ext, final)

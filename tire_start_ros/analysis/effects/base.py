@@ -123,7 +123,7 @@ class Effect:
         self, params: QuarterCarParams, data: Dataset, theta: np.ndarray, ctx: dict[str, Any] | None = None
     ) -> np.ndarray:
         """[x1, x2] (N, 2) at the samples of ``data``, from rest, inputs held per sample."""
-        return simulate_record(params, data.dt, data.inputs, self.terms(params, data, theta, ctx))
+        return simulate_record(params, data.dt, data.inputs, self.terms(params, data, theta, ctx), data.hold)
 
     def signature(
         self,

@@ -178,7 +178,7 @@ class TireLiftoffEffect(Effect):
     per_sample = True
 
     def prepare(self, data, params):
-        z = linear_states(params, data.dt, data.inputs)
+        z = linear_states(params, data.dt, data.inputs, data.hold)
         return {"sigma": float(np.std(tire_force(params, z, data.road_height))) or 1.0,
                 "weight": (params.m1 + params.m2) * G}
 
@@ -212,7 +212,7 @@ class TireLiftoffEffect(Effect):
     def signature(self, data, residual, prediction, params=None, theta=None):
         if params is None:
             return {}
-        z = linear_states(params, data.dt, data.inputs)
+        z = linear_states(params, data.dt, data.inputs, data.hold)
         load = float(theta[0]) if theta is not None else 0.0
         contact = (load + tire_force(params, z, data.road_height)) / 1e3
         e, output = sg.first_residual(residual)
@@ -249,7 +249,7 @@ class DamperFrictionEffect(Effect):
     COULOMB_V0 = 1e-4
 
     def prepare(self, data, params):
-        z = linear_states(params, data.dt, data.inputs)
+        z = linear_states(params, data.dt, data.inputs, data.hold)
         x = physical_states(params, z, data.road_height)
         rms_v = float(np.std(x[:, 1] - x[:, 3])) or 1e-3
         return {
@@ -282,7 +282,7 @@ class DamperFrictionEffect(Effect):
     def signature(self, data, residual, prediction, params=None, theta=None):
         if params is None:
             return {}
-        z = linear_states(params, data.dt, data.inputs)
+        z = linear_states(params, data.dt, data.inputs, data.hold)
         x = physical_states(params, z, data.road_height)
         return sg.residual_against("residual_vs_strut_velocity", x[:, 1] - x[:, 3], residual,
                                    "strut relative velocity v1 − v2", "m/s")

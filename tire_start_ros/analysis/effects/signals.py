@@ -195,7 +195,7 @@ class SensorDelayEffect(Effect):
         b = self.max_delay(data)
         k_max = max(1, int(math.floor(b / data.dt)))
         lags = np.arange(-k_max, k_max + 1)
-        model = linear_outputs(params, data.dt, data.inputs)
+        model = linear_outputs(params, data.dt, data.inputs, data.hold)
         total = np.zeros(len(lags))
         for col, y in ((0, data.x1), (1, data.x2)):
             if y is None or not np.all(np.isfinite(y)) or np.std(model[:, col]) == 0.0:
@@ -228,7 +228,7 @@ class SensorDelayEffect(Effect):
         y = data.x1 if col == 0 else data.x2
         yh = prediction[:, col]
         if params is not None:
-            yh = linear_outputs(params, data.dt, data.inputs)[:, col]
+            yh = linear_outputs(params, data.dt, data.inputs, data.hold)[:, col]
         k = max(1, int(round(self.max_delay(data) / data.dt)))
         lags = np.arange(-k, k + 1)
         return {

@@ -58,9 +58,9 @@ def windowed_tire_stiffness(
     shorter than a window. Returns (window starts, c1 estimates in N/m).
     """
     u = record.inputs
-    y0 = linear_outputs(params, record.dt, u)
+    y0 = linear_outputs(params, record.dt, u, record.hold)
     rel = 1e-3
-    y1 = linear_outputs(params.with_tire(params.c1 * (1 + rel), params.k1), record.dt, u)
+    y1 = linear_outputs(params.with_tire(params.c1 * (1 + rel), params.k1), record.dt, u, record.hold)
     jac = (y1 - y0) / (params.c1 * rel)
     cols = {"x1": 0, "x2": 1}
     meas = {k: np.asarray(v, float) for k, v in record.outputs.items() if k in cols}

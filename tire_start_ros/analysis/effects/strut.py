@@ -75,7 +75,7 @@ class BumpStop(StateForce):
 
 def _strut_motion(data: Any, params: QuarterCarParams) -> tuple[np.ndarray, np.ndarray]:
     """Strut travel x1 − x2 (m) and rate v1 − v2 (m/s) of the linear model at ``params``."""
-    z = linear_states(params, data.dt, data.inputs)
+    z = linear_states(params, data.dt, data.inputs, data.hold)
     x = physical_states(params, z, data.road_height)
     return x[:, 0] - x[:, 2], x[:, 1] - x[:, 3]
 

@@ -1,0 +1,167 @@
+"""Inputs sampled at points: the first-order hold in the model core and its choice by the diagnosis.
+
+Found from outside (session 7) and measured again in session 11: clean data of a quarter car whose
+inputs are smooth signals sampled at points (scipy's lsim, inputs linear between samples) was named
+``sensor_delay`` of −dt/2 (−2.6 ms at 200 Hz, −0.50 ms at 1 kHz), because the model held each
+sample over its step. The truth here is scipy.signal.lsim, not this package's simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import signal
+from scipy.linalg import expm
+
+from tire_start_ros.analysis.diagnosis import diagnose
+from tire_start_ros.analysis.effects.nonlinear import StrutFriction
+from tire_start_ros.config.params_file import load_model_params
+from tire_start_ros.model.simulator import FIRST_ORDER, ZERO_ORDER, linear_outputs, simulate_record
+from tire_start_ros.model.state_space import discretize, discretize_first_order, state_matrices
+from tire_start_ros.model.terms import OutputDelay, Terms
+from tire_start_ros.testing import synth
+
+NORMAL = load_model_params("normal")
+FINE = 20  # lsim's grid per sample for a lag that is not a whole number of samples
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b) / np.std(b, axis=0)))
+
+
+def _lsim(u: np.ndarray, t: np.ndarray, interp: bool) -> np.ndarray:
+    A, B, C = state_matrices(NORMAL)
+    return signal.lsim((A, B, C, np.zeros((2, 3))), u, t, interp=interp)[1]
+
+
+def point_sampled(seed: int, rate: float, duration: float, lag_fine: int = 0) -> synth.Synthetic:
+    """The generator's inputs taken as point samples of signals linear between them, the outputs
+    from lsim on a grid FINE times finer, lagging by lag_fine fine steps, 1 % noise."""
+    syn = synth.generate("none", 0.0, seed, duration, rate, NORMAL)
+    d = syn.data
+    t = d.t - d.t[0]
+    tf = np.arange((len(t) - 1) * FINE + 1) * (d.dt / FINE)
+    y = _lsim(np.column_stack([np.interp(tf, t, d.inputs[:, k]) for k in range(3)]), tf, True)
+    idx = np.arange(len(t)) * FINE - lag_fine
+    ok = np.flatnonzero((idx >= 0) & (idx < len(y)))
+    y = y[idx[ok]]
+    y = y + np.random.default_rng(seed + 100).standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
+    data = d.slice(int(ok[0]), int(ok[-1]) + 1)
+    return replace(syn, data=replace(data, x1=y[:, 0], x2=y[:, 1]))
+
+
+@pytest.fixture(scope="module")
+def record() -> tuple[np.ndarray, np.ndarray, float]:
+    d = synth.generate("none", 0.0, 1, 20.0, 200.0, NORMAL).data
+    return d.inputs, d.t - d.t[0], d.dt
+
+
+def test_the_first_order_hold_is_lsims_linear_interpolation(record):
+    u, t, dt = record
+    assert _rel(linear_outputs(NORMAL, dt, u, FIRST_ORDER), _lsim(u, t, True)) < 1e-9
+    assert _rel(linear_outputs(NORMAL, dt, u, ZERO_ORDER), _lsim(u, t, False)) < 1e-9  # as before
+    assert _rel(linear_outputs(NORMAL, dt, u, ZERO_ORDER), _lsim(u, t, True)) > 0.1  # the two differ
+    Phi, Gamma0, Gamma1 = discretize_first_order(NORMAL, dt)
+    Phi_z, Gamma = discretize(NORMAL, dt)
+    np.testing.assert_allclose(Phi, Phi_z, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Gamma0 + Gamma1, Gamma, rtol=1e-10, atol=1e-16)
+    # against Van Loan's block exponential, written here: Gamma1 = ∫₀^dt e^{A(dt−s)} B s/dt ds
+    A, B, _ = state_matrices(NORMAL)
+    M = np.zeros((10, 10))
+    M[:4, :4], M[:4, 4:7], M[4:7, 7:] = A * dt, B * dt, np.eye(3)
+    E = expm(M)
+    np.testing.assert_allclose(Gamma1, E[:4, 7:], rtol=1e-8, atol=1e-14)
+    np.testing.assert_allclose(Gamma0, E[:4, 4:7] - E[:4, 7:], rtol=1e-8, atol=1e-14)
+    with pytest.raises(ValueError, match="hold must be"):
+        linear_outputs(NORMAL, dt, u, "cubic")
+
+
+def test_a_delay_and_the_per_sample_loop_under_the_first_order_hold(record):
+    u, t, dt = record
+    tf = np.arange((len(t) - 1) * FINE + 1) * (dt / FINE)
+    fine = _lsim(np.column_stack([np.interp(tf, t, u[:, k]) for k in range(3)]), tf, True)
+    lag = 49  # 2.45 samples
+    lagged = np.where((np.arange(len(t)) * FINE - lag >= 0)[:, None],
+                      fine[np.clip(np.arange(len(t)) * FINE - lag, 0, None)], 0.0)
+    delayed = simulate_record(NORMAL, dt, u, Terms(outputs=(OutputDelay(lag * dt / FINE),)), FIRST_ORDER)
+    assert _rel(delayed, lagged) < 1e-9
+    led = fine[np.clip(np.arange(len(t)) * FINE + lag, 0, len(fine) - 1)]
+    advanced = simulate_record(NORMAL, dt, u, Terms(outputs=(OutputDelay(-lag * dt / FINE),)), FIRST_ORDER)
+    assert _rel(advanced[:-5], led[:-5]) < 1e-9
+    # the loop (a vanishing friction sends the record through it) takes substeps of the linear input
+    loop = simulate_record(NORMAL, dt, u, Terms(forces=(StrutFriction(1e-6, 0.01),)), FIRST_ORDER)
+    assert _rel(loop, fine[:: FINE]) < 0.01  # 0.44 % at 200 Hz, against 36 % held
+    held_loop = simulate_record(NORMAL, dt, u, Terms(forces=(StrutFriction(1e-6, 0.01),)))
+    assert _rel(held_loop, _lsim(u, t, False)) < 1e-6  # the held loop as before
+
+
+def test_clean_point_sampled_data_is_none_and_says_so():
+    d = diagnose(point_sampled(1, 200.0, 40.0).data, NORMAL)
+    assert d.cause == "none", (d.cause, d.detail.to_json())  # was sensor_delay of -2.6 ms
+    assert d.input_hold.hold == FIRST_ORDER and d.input_hold.delta_criterion_first_order < -10
+    assert any("linear between their samples" in n for n in d.notes)
+    assert d.to_json()["input_hold"]["hold"] == FIRST_ORDER
+
+
+def test_a_lag_of_point_sampled_data_is_measured_whole():
+    """A true lag of 2.5 ms at 200 Hz is half a sample: held, it cancels the hold's own half sample
+    (was `unexplained`, then a delay of 0 with the hold chosen before the delay)."""
+    d = diagnose(point_sampled(1, 200.0, 40.0, lag_fine=10).data, NORMAL)
+    assert d.causes == ["sensor_delay"], d.cause
+    assert d.input_hold.hold == FIRST_ORDER
+    assert d.detail.params["delay"] == pytest.approx(2.5e-3, abs=0.05e-3)
+
+
+def rk4_liftoff(d, static_load: float, sub: int = 8) -> np.ndarray:
+    """[x1, x2] of the quarter car in physical states [x1, v1, x2, v2] by classical RK4 with the
+    inputs linear between samples and a tire that cannot pull (contact while static_load +
+    c1 (zr − x1) > 0, else the dynamic tire force −static_load): written here, not the package's."""
+    p = NORMAL
+    u, dt = d.inputs, d.dt
+    h = dt / sub
+
+    def f(x, F, zr, dzr, Fa):
+        x1, v1, x2, v2 = x
+        tire = -p.c1 * (x1 - zr) - p.k1 * (v1 - dzr) if static_load + p.c1 * (zr - x1) > 0.0 else -static_load
+        strut = p.c2 * (x1 - x2) + p.k2 * (v1 - v2)
+        return np.array([v1, (F + tire - strut - Fa) / p.m1, v2, (strut + Fa) / p.m2])
+
+    x, out = np.zeros(4), np.empty((d.n, 2))
+    for n in range(d.n):
+        out[n] = x[0], x[2]
+        if n + 1 == d.n:
+            break
+        u0, du = u[n], (u[n + 1] - u[n]) / dt
+        for s in range(sub):
+            ua, ub, uc = (u0 + du * dt * (s + a) / sub for a in (0.0, 0.5, 1.0))
+            k1 = f(x, ua[0], ua[1], du[1], ua[2])
+            k2 = f(x + 0.5 * h * k1, ub[0], ub[1], du[1], ub[2])
+            k3 = f(x + 0.5 * h * k2, ub[0], ub[1], du[1], ub[2])
+            k4 = f(x + h * k3, uc[0], uc[1], du[1], uc[2])
+            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return out
+
+
+def test_a_lift_off_from_another_simulator_with_point_sampled_inputs():
+    """The tire lifting off (1.5 × the RMS dynamic tire force as the static load) in an RK4
+    simulation of its own: named alone with its load within 2 %. With the inputs only held (session
+    10's code), four such RK4 records (a lift-off and a strut friction, 200 and 500 Hz, 60 s) all had
+    `sensor_delay` among their causes, three of them first (README, method item 7)."""
+    d = synth.generate("tire_liftoff", 1.0, 5, 40.0, 200.0, NORMAL).data  # for its inputs only
+    load = 2100.0
+    y = rk4_liftoff(d, load)
+    y = y + np.random.default_rng(105).standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
+    diag = diagnose(replace(d, x1=y[:, 0], x2=y[:, 1]), NORMAL)
+    assert diag.causes == ["tire_liftoff"], diag.causes
+    assert diag.input_hold.hold == FIRST_ORDER
+    assert diag.detail.params["static_load"] == pytest.approx(load, rel=0.02)
+
+
+def test_the_generators_held_inputs_stay_held():
+    syn = synth.generate("sensor_delay", 1.0, 7, 40.0, 200.0, NORMAL)
+    d = diagnose(syn.data, NORMAL)
+    assert d.input_hold.hold == ZERO_ORDER and d.input_hold.delta_criterion_first_order > 10
+    assert d.causes == ["sensor_delay"]
+    assert d.detail.params["delay"] == pytest.approx(syn.truth["delay"], abs=0.1e-3)
