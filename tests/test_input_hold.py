@@ -98,7 +98,7 @@ def test_a_delay_and_the_per_sample_loop_under_the_first_order_hold(record):
 
 
 def test_clean_point_sampled_data_is_none_and_says_so():
-    d = diagnose(point_sampled(1, 200.0, 40.0).data, NORMAL)
+    d = diagnose(point_sampled(1, 200.0, 20.0).data, NORMAL)
     assert d.cause == "none", (d.cause, d.detail.to_json())  # was sensor_delay of -2.6 ms
     assert d.input_hold.hold == FIRST_ORDER and d.input_hold.delta_criterion_first_order < -10
     assert any("linear between their samples" in n for n in d.notes)
@@ -108,7 +108,7 @@ def test_clean_point_sampled_data_is_none_and_says_so():
 def test_a_lag_of_point_sampled_data_is_measured_whole():
     """A true lag of 2.5 ms at 200 Hz is half a sample: held, it cancels the hold's own half sample
     (was `unexplained`, then a delay of 0 with the hold chosen before the delay)."""
-    d = diagnose(point_sampled(1, 200.0, 40.0, lag_fine=10).data, NORMAL)
+    d = diagnose(point_sampled(1, 200.0, 20.0, lag_fine=10).data, NORMAL)
     assert d.causes == ["sensor_delay"], d.cause
     assert d.input_hold.hold == FIRST_ORDER
     assert d.detail.params["delay"] == pytest.approx(2.5e-3, abs=0.05e-3)
@@ -149,7 +149,7 @@ def test_a_lift_off_from_another_simulator_with_point_sampled_inputs():
     simulation of its own: named alone with its load within 2 %. With the inputs only held (session
     10's code), four such RK4 records (a lift-off and a strut friction, 200 and 500 Hz, 60 s) all had
     `sensor_delay` among their causes, three of them first (README, method item 7)."""
-    d = synth.generate("tire_liftoff", 1.0, 5, 40.0, 200.0, NORMAL).data  # for its inputs only
+    d = synth.generate("tire_liftoff", 1.0, 5, 20.0, 200.0, NORMAL).data  # for its inputs only
     load = 2100.0
     y = rk4_liftoff(d, load)
     y = y + np.random.default_rng(105).standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
@@ -160,7 +160,7 @@ def test_a_lift_off_from_another_simulator_with_point_sampled_inputs():
 
 
 def test_the_generators_held_inputs_stay_held():
-    syn = synth.generate("sensor_delay", 1.0, 7, 40.0, 200.0, NORMAL)
+    syn = synth.generate("sensor_delay", 1.0, 7, 20.0, 200.0, NORMAL)
     d = diagnose(syn.data, NORMAL)
     assert d.input_hold.hold == ZERO_ORDER and d.input_hold.delta_criterion_first_order > 10
     assert d.causes == ["sensor_delay"]
