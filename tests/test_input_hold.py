@@ -8,15 +8,19 @@ sample over its step. The truth here is scipy.signal.lsim, not this package's si
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from scipy import signal
 from scipy.linalg import expm
+from test_outside_bags import _types, write_rosbags
 
 from tire_start_ros.analysis.diagnosis import diagnose
 from tire_start_ros.analysis.effects.nonlinear import StrutFriction
+from tire_start_ros.bags.topics import FLOAT64, TEMPERATURE, WRENCH
+from tire_start_ros.cli.main import main as cli_main
 from tire_start_ros.config.params_file import load_model_params
 from tire_start_ros.model.simulator import FIRST_ORDER, ZERO_ORDER, linear_outputs, simulate_record
 from tire_start_ros.model.state_space import discretize, discretize_first_order, state_matrices
@@ -97,12 +101,34 @@ def test_a_delay_and_the_per_sample_loop_under_the_first_order_hold(record):
     assert _rel(held_loop, _lsim(u, t, False)) < 1e-6  # the held loop as before
 
 
-def test_clean_point_sampled_data_is_none_and_says_so():
-    d = diagnose(point_sampled(1, 200.0, 20.0).data, NORMAL)
-    assert d.cause == "none", (d.cause, d.detail.to_json())  # was sensor_delay of -2.6 ms
-    assert d.input_hold.hold == FIRST_ORDER and d.input_hold.delta_criterion_first_order < -10
-    assert any("linear between their samples" in n for n in d.notes)
-    assert d.to_json()["input_hold"]["hold"] == FIRST_ORDER
+def test_clean_point_sampled_data_in_a_rosbags_bag_is_none_and_says_so(tmp_path, capsys):
+    """Written as an outside logger would: rosbags' writer, header stamps from float seconds, the
+    measurements (Float64, no header) at jittered log times; through `tire-start diagnose --json`."""
+    header, stamp_t, float64, vector3, wrench, wrench_stamped, temperature = _types()
+    d = point_sampled(3, 200.0, 20.0).data
+    rng = np.random.default_rng(9)
+    events = []
+    for k in range(d.n):
+        ns = int((1_700_000_000.123 + k / 200.0) * 1e9)  # a float-second clock's rounding
+        stamp = stamp_t(ns // 10**9, ns % 10**9)
+        log = ns + int(rng.integers(100_000, 900_000))
+        force = wrench(vector3(0.0, 0.0, float(d.force[k])), vector3(0.0, 0.0, 0.0))
+        events += [("/wheel/force", log, WRENCH, wrench_stamped(header(stamp, "wheel"), force)),
+                   ("/road/height", log + 1000, FLOAT64, float64(float(d.road_height[k]))),
+                   ("/measured/x1", log + 2000, FLOAT64, float64(float(d.x1[k]))),
+                   ("/measured/x2", log + 2000, FLOAT64, float64(float(d.x2[k])))]
+        if k % 20 == 0:
+            events.append(("/vehicle/speed", log + 3000, FLOAT64, float64(float(d.speed[k]))))
+        if k % 200 == 0:
+            events.append(("/ambient/temperature", log + 3000, TEMPERATURE,
+                           temperature(header(stamp, "wheel"), float(d.ambient_c[k]), 0.0)))
+    bag = write_rosbags(tmp_path / "logger", events)
+    capsys.readouterr()
+    assert cli_main(["diagnose", str(bag), "--params", "normal", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["cause"] == "none", (doc["cause"], doc["detail"])  # held: sensor_delay of -2.6 ms
+    assert doc["input_hold"]["hold"] == FIRST_ORDER and doc["input_hold"]["delta_criterion_with_causes"] < -10
+    assert any("linear between their samples" in n for n in doc["notes"])
 
 
 def test_a_lag_of_point_sampled_data_is_measured_whole():
