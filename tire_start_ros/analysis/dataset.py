@@ -43,9 +43,9 @@ class Dataset:
     # warms the tire exactly as the node would.
     warmup: WarmupParams | None = None
     soak_hours: float = 10.0
-    # How the inputs went between their samples (analysis/hold.py): held (ZERO_ORDER, the node's and
-    # the contract's convention) or linear to the next sample (FIRST_ORDER, point samples of smooth
-    # signals); every simulation of the analysis takes it from here.
+    # How the inputs went between their samples (the diagnosis chooses: analysis/diagnosis/run.py):
+    # held (ZERO_ORDER, the node's and the contract's convention) or linear to the next sample
+    # (FIRST_ORDER, point samples of smooth signals); every simulation of the analysis reads it here.
     hold: str = ZERO_ORDER
 
     @property

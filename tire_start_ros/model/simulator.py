@@ -42,10 +42,10 @@ from tire_start_ros.model.state_space import (
 from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Coefficients, OutputScale, StateForce, Terms
 
 # How an input sample is taken over its step: held (the node's, the contract's convention) or
-# linear to the next sample (a logger that sampled a smooth signal at points; analysis/hold.py).
+# linear to the next sample (a logger that sampled a smooth signal at points; the diagnosis
+# chooses between them: analysis/diagnosis/run.py).
 ZERO_ORDER = "zero_order"
 FIRST_ORDER = "first_order"
-HOLDS = (ZERO_ORDER, FIRST_ORDER)
 FIRST_ORDER_SUBSTEPS = 4  # the per-sample loop's substeps at least, for inputs linear over a step
 C_OUT = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 EYE4 = np.eye(4)
