@@ -130,6 +130,7 @@ class Live:
     def __init__(self, ros2: Path, tmp: Path) -> None:
         self.ros2, self.env = ros2, ros2cli_env()
         self.hung: list[tuple[str, ...]] = []  # commands that hung and ran again (reported at the end)
+        self.slow: list[tuple[str, ...]] = []  # discovery needed more than one try (reported at the end)
         self.log = tmp / "node.log"
         # integers where doubles are declared, in a params file and in -p: start-up overrides
         self.extra = tmp / "integers.yaml"
@@ -192,13 +193,24 @@ class Live:
         return results
 
     def cli_until(self, args: tuple[str, ...], done, attempts: int = 4) -> subprocess.CompletedProcess:
-        """A discovery-dependent command (echo, info) again until its output is complete."""
-        for _ in range(attempts):
-            out = self.cli(*args)
+        """A discovery-dependent command (echo, info) again until its output is complete, each try
+        with twice the discovery time of the one before (2, 4, 8, 16 s).
+
+        `make test` of 78912ec (session 12): `topic info --spin-time 2` said "Unknown topic" five
+        times in 14 s while the other worker started a Dask cluster; a fixed 2 s was too short there.
+        """
+        spin = args.index("--spin-time") + 1 if "--spin-time" in args else None
+        for k in range(attempts):
+            tried = args
+            if spin is not None:
+                tried = (*args[:spin], f"{float(args[spin]) * 2 ** k:g}", *args[spin + 1:])
+            out = self.cli(*tried)
             if done(out):
+                if k:
+                    self.slow.append(tried)
                 return out
         raise AssertionError(f"ros2 {' '.join(args)} never gave the expected output:\n"
-                             f"{out.stdout}\n{out.stderr}")
+                             f"{out.stdout}\n{out.stderr}\nnode log:\n{self.text()[-3000:]}")
 
     def get(self, name: str) -> str:
         out = self.cli("param", "get", *PARAMS, NODE, name)
@@ -240,6 +252,9 @@ def live(ros2, tmp_path_factory):
         if node.hung:
             sys.stderr.write(f"[test_ros2cli] {len(node.hung)} command(s) hung and ran again: "
                              + "; ".join(" ".join(a) for a in node.hung) + "\n")
+        if node.slow:
+            sys.stderr.write(f"[test_ros2cli] {len(node.slow)} command(s) needed a longer discovery: "
+                             + "; ".join(" ".join(a) for a in node.slow) + "\n")
     assert code == 0, node.text()
 
 

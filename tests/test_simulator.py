@@ -207,3 +207,49 @@ def test_an_overdamped_model_with_a_coefficient_change_simulates():
     factor = np.r_[np.ones(200), 1.1 * np.ones(200)]
     y = simulate_record(p, 0.002, u, Terms(Coefficients((0, 200), factor, None)))
     assert y.dtype == float and np.all(np.isfinite(y)) and np.any(y[200:] != 0.0)
+
+
+@pytest.mark.parametrize("hold", ["zero_order", "first_order"])
+@pytest.mark.parametrize("overdamped", [False, True])
+def test_all_segments_in_one_pass_equal_the_segments_one_by_one(record, monkeypatch, hold, overdamped):
+    """The batched linear path (every segment's modes from one LAPACK call, one compiled pass) and
+    the per-segment path give the same outputs, with the road moving, for held and linear inputs,
+    with complex modes and with all-real ones (an overdamped car: numpy returns those as real)."""
+    import tire_start_ros.model.simulator as sim
+    from tire_start_ros.model.params import QuarterCarParams
+
+    p = QuarterCarParams(1.0, 2.0, 2500.0, 900.0, 2000.0, 3000.0) if overdamped else NORMAL
+    n = 3000
+    u = record.inputs[:n]
+    k = np.arange(n)
+    coeff = Coefficients(tuple(range(0, n, 130)), 1.0 + 0.3 * np.sin(k / 400.0), 1.0 + 5.0 * (k > n // 2))
+    for terms in (Terms(coeff), Terms(coeff, forces=(ZeroStrutForce(),))):  # linear path and loop
+        batched = simulate_record(p, record.dt, u, terms, hold)
+        monkeypatch.setattr(sim, "BATCHED_FROM", 10**9)
+        one_by_one = simulate_record(p, record.dt, u, terms, hold)
+        monkeypatch.undo()
+        assert _rel(batched, one_by_one) < 1e-12
+        assert _rel(batched, linear_outputs(p, record.dt, u, hold)) > 1e-3  # the segments did something
+
+
+def test_the_batched_modal_forms_refuse_what_the_one_by_one_form_refuses(monkeypatch):
+    """A segment whose modal form is not safe (here a pole near 0: c1 = 1 N/m under k1 = 1e5 N·s/m)
+    makes the whole record take the per-segment path, which uses the block exponential for it."""
+    import tire_start_ros.model.simulator as sim
+    from tire_start_ros.model.params import QuarterCarParams
+    from tire_start_ros.model.state_space import batched_modal_forms, modal_form, state_matrices
+
+    p = QuarterCarParams(1.0, 2.0, 2500.0, 900.0, 10.0, 30.0)
+    c1, k1 = np.array([2500.0, 1.0, 9000.0]), np.array([10.0, 1e5, 20.0])
+    one_by_one = [modal_form(*state_matrices(p.with_tire(float(a), float(b)))[:2]) is not None
+                  for a, b in zip(c1, k1, strict=True)]
+    assert one_by_one == [True, False, True]
+    assert batched_modal_forms(p, c1, k1) is None
+    assert batched_modal_forms(p, c1[[0, 2]], k1[[0, 2]]) is not None
+    n = 900
+    rng = np.random.default_rng(3)
+    u = np.column_stack([rng.normal(0, 10, n), np.zeros(n), np.zeros(n)])
+    terms = Terms(Coefficients((0, 300, 600), np.repeat(c1 / p.c1, 300), np.repeat(k1 / p.k1, 300)))
+    y = simulate_record(p, 0.002, u, terms)
+    monkeypatch.setattr(sim, "BATCHED_FROM", 10**9)
+    assert np.array_equal(y, simulate_record(p, 0.002, u, terms)) and np.all(np.isfinite(y))

@@ -38,3 +38,52 @@ def modal_filter(u: np.ndarray, modal_gamma: np.ndarray, mu: np.ndarray, q0: np.
                 g += modal_gamma[j, k] * u[i, k]
             q[j] = mu[j] * q[j] + g
     return q
+
+
+@numba.njit(cache=True)
+def segmented_modal_filter(u: np.ndarray, bounds: np.ndarray, modal_gamma: np.ndarray, mu: np.ndarray,
+                           out_map: np.ndarray, V: np.ndarray, Vinv: np.ndarray, jump: np.ndarray,
+                           y: np.ndarray) -> np.ndarray:
+    """:func:`modal_filter` over a record whose coefficients change at ``bounds`` (S + 1 sample
+    indices), from rest; returns the real state z at the end.
+
+    Segment j has its own modes (mu[j], modal_gamma[j], out_map[j], V[j], Vinv[j]); at its start the
+    real state z = Re(V[j-1] q) of the segment before is carried over with ``jump[j]`` added to the
+    state w (index 1: positions and velocities continuous, see simulator._linear) and taken into
+    segment j's modes, q = Vinv[j] z."""
+    m = u.shape[1]
+    ns = mu.shape[1]
+    p = out_map.shape[1]
+    z = np.zeros(ns)
+    q = np.zeros(ns, np.complex128)
+    for s in range(len(bounds) - 1):
+        if s > 0:
+            for r in range(ns):
+                acc = 0.0j
+                for c in range(ns):
+                    acc += V[s - 1, r, c] * q[c]
+                z[r] = acc.real
+            z[1] += jump[s]
+            for r in range(ns):
+                acc = 0.0j
+                for c in range(ns):
+                    acc += Vinv[s, r, c] * z[c]
+                q[r] = acc
+        for i in range(bounds[s], bounds[s + 1]):
+            for r in range(p):
+                acc = 0.0
+                for j in range(ns):
+                    acc += (out_map[s, r, j] * q[j]).real
+                y[i, r] = acc
+            for j in range(ns):
+                g = 0.0j
+                for k in range(m):
+                    g += modal_gamma[s, j, k] * u[i, k]
+                q[j] = mu[s, j] * q[j] + g
+    last = len(bounds) - 2
+    for r in range(ns):
+        acc = 0.0j
+        for c in range(ns):
+            acc += V[last, r, c] * q[c]
+        z[r] = acc.real
+    return z

@@ -31,6 +31,7 @@ from tire_start_ros.model.params import QuarterCarParams
 from tire_start_ros.model.recursion import modal_recursion, simulate_recursion
 from tire_start_ros.model.state_space import (
     W,
+    batched_modal_forms,
     continuous,
     discretize,
     discretize_first_order,
@@ -47,6 +48,7 @@ from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Coefficients, Out
 ZERO_ORDER = "zero_order"
 FIRST_ORDER = "first_order"
 FIRST_ORDER_SUBSTEPS = 4  # the per-sample loop's substeps at least, for inputs linear over a step
+BATCHED_FROM = 2  # segments above which the linear path runs them all in one compiled pass
 C_OUT = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 EYE4 = np.eye(4)
 Segment = tuple[int, int, QuarterCarParams]
@@ -103,6 +105,49 @@ def _linear(segments: list[Segment], dt: float, u: np.ndarray, C: np.ndarray,
         out[a:b], s = _block(q, dt, u[a:b], C, s, None if u_next is None else u_next[a:b])
         r_prev = r
     return out
+
+
+def _linear_batched(p: QuarterCarParams, bounds: list[int], c1: np.ndarray, k1: np.ndarray, dt: float,
+                    u: np.ndarray, C: np.ndarray, u_next: np.ndarray | None = None) -> np.ndarray | None:
+    """What :func:`_linear` computes, for all segments in one compiled pass (a record's warm-up
+    has tens of segments; per segment in Python they cost more than the recursion itself), or None
+    when a segment's modal form is not safe (the caller then takes :func:`_linear`)."""
+    from tire_start_ros.model.compiled_modal import segmented_modal_filter  # numba: loaded by the first call
+
+    forms = batched_modal_forms(p, c1, k1)
+    if forms is None:
+        return None
+    V, lam, Vinv, VinvB = forms
+    mu = np.exp(lam * dt)
+    if u_next is None:
+        gamma = (np.expm1(lam * dt) / lam)[:, :, None] * VinvB
+        jump_from = np.asarray(bounds[1:-1]) - 1  # zr at the change: held from the sample before
+    else:
+        g, w1 = first_order_weights(lam, dt)
+        gamma = np.concatenate([(g - w1)[:, :, None] * VinvB, w1[:, :, None] * VinvB], axis=2)
+        jump_from = np.asarray(bounds[1:-1], dtype=int)  # linear: the sample's own
+        u = np.hstack([u, u_next])
+    r = k1 / p.m1
+    jump = np.zeros(len(c1))
+    jump[1:] = (r[:-1] - r[1:]) * u[jump_from, 1]
+    y = np.empty((len(u), C.shape[0]))
+    segmented_modal_filter(np.ascontiguousarray(u, dtype=float), np.asarray(bounds, dtype=np.int64),
+                           np.ascontiguousarray(gamma), np.ascontiguousarray(mu),
+                           np.ascontiguousarray(C @ V), np.ascontiguousarray(V), np.ascontiguousarray(Vinv),
+                           jump, y)
+    return y
+
+
+def _step_rows(forms: tuple[np.ndarray, ...], taus: list[float]) -> np.ndarray:
+    """[Φ(τ) | Γ(τ)] (S, len(taus), 4, 7) of every segment's modal form (the stacks of
+    :func:`~tire_start_ros.model.state_space.batched_modal_forms`) for each step length τ: the
+    formulas of ``state_space._zoh_matrices`` for all of them at once."""
+    V, lam, Vinv, VinvB = forms
+    tau = np.asarray(taus, dtype=float)[None, :, None]
+    lt = lam[:, None, :] * tau  # (S, T, 4)
+    Phi = np.einsum("sij,stj,sjk->stik", V, np.exp(lt), Vinv).real
+    Gamma = np.einsum("sij,stj,sjk->stik", V, np.expm1(lt) / lam[:, None, :], VinvB).real
+    return np.concatenate([Phi, Gamma], axis=3)
 
 
 def linear_states(p: QuarterCarParams, dt: float, u: np.ndarray, hold: str = ZERO_ORDER) -> np.ndarray:
@@ -206,6 +251,11 @@ def _advanced(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, Quart
     return out
 
 
+def _segments(p: QuarterCarParams, bounds: list[int], c1: np.ndarray, k1: np.ndarray) -> list[Segment]:
+    """(start, stop, constants) per segment (``Coefficients.segment_values``' numbers)."""
+    return [(bounds[j], bounds[j + 1], p.with_tire(float(c1[j]), float(k1[j]))) for j in range(len(c1))]
+
+
 def _segment_groups(segments: list[Segment], n: int, sub: int = 1
                     ) -> list[tuple[np.ndarray, QuarterCarParams]]:
     groups = []
@@ -219,8 +269,8 @@ def _segment_groups(segments: list[Segment], n: int, sub: int = 1
 # --- the per-sample loop ---------------------------------------------------------------------------
 
 
-def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Segment], terms: Terms,
-          u_next: np.ndarray | None = None) -> np.ndarray:
+def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, bounds: list[int], c1: np.ndarray,
+          k1: np.ndarray, terms: Terms, u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] of the model with forces of the state (and a contact), step by exact step: the
     matrices and the laws as arrays for the compiled loop (model/compiled_loop.py), which runs it.
 
@@ -242,15 +292,23 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Seg
     # and for the flight model (no tire: c1 -> 0, k1 = 0, so there its w is v1 itself).
     K = 8 if contact is None else int(contact.fractions)
     flight = params.with_tire(1e-9, 0.0)
-    models = [q for _, _, q in segments] + ([flight] if contact is not None else [])
-    rows = np.zeros((len(segments) + 1, K + 2, 4, 7))
-    if len(models) > 2:
-        prefetch_continuous(models)
-    for m, q in enumerate(models):
-        for k in range(1, K + 1) if contact is not None else (K,):
-            rows[m, k] = np.hstack(discretize(q, h * k / K))
-        if any(f.midpoint for f in forces):
-            rows[m, K + 1] = np.hstack(discretize(q, 0.5 * h))
+    steps = list(range(1, K + 1)) if contact is not None else [K]
+    taus = [h * k / K for k in steps]
+    if any(f.midpoint for f in forces):
+        steps, taus = [*steps, K + 1], [*taus, 0.5 * h]
+    rows = np.zeros((len(c1) + 1, K + 2, 4, 7))
+    forms = batched_modal_forms(params, c1, k1) if len(c1) > BATCHED_FROM else None
+    if forms is not None:  # every segment's steps at once
+        rows[: len(c1), steps] = _step_rows(forms, taus)
+        one_by_one = []
+    else:
+        one_by_one = [params.with_tire(float(a), float(b)) for a, b in zip(c1, k1, strict=True)]
+        if len(one_by_one) + (contact is not None) > 2:
+            prefetch_continuous([*one_by_one, flight] if contact is not None else one_by_one)
+    # the flight model (no tire) at row len(c1)
+    for m, q in [*enumerate(one_by_one), *([(len(c1), flight)] if contact is not None else [])]:
+        for k, tau in zip(steps, taus, strict=True):
+            rows[m, k] = np.hstack(discretize(q, tau))
 
     # The laws: kind and parameters, and how each enters the step (HELD_* at the (sub)step's
     # start, by channel; MIDPOINT: smooth ones at the mid-step state).
@@ -284,12 +342,12 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, segments: list[Seg
     else:  # the mean of the linear input over each substep
         frac = (np.arange(sub) + 0.5) / sub
         u_sub = (u[:, None, :] + (u_next - u)[:, None, :] * frac[None, :, None]).reshape(n * sub, 3)
-    kernel(np.ascontiguousarray(u_sub), sub, np.array([a for a, _, _ in segments], dtype=np.int64),
-           np.array([q.k1 / q.m1 for _, _, q in segments]), np.array([q.c1 for _, _, q in segments]),
+    kernel(np.ascontiguousarray(u_sub), sub, np.asarray(bounds[:-1], dtype=np.int64), k1 / params.m1, c1,
            rows, K, contact is not None, 0.0 if contact is None else float(contact.static_load),
            kinds, pars, roles, on_wheel, through_tire, keep, out, zs, us, flying)
     if not keep:
         return out
+    segments = _segments(params, bounds, c1, k1)
     groups = [(mask & ~flying, qq) for mask, qq in _segment_groups(segments, n_kept, sub)]
     groups.append((flying, flight))
     return _delayed(zs, us, groups, h, delay)[::sub]
@@ -316,16 +374,19 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
     for extra in terms.inputs:
         u[:, extra.channel] += extra.values
     coefficients = terms.coefficients or Coefficients((0,))
-    segments = coefficients.segments(params, n) if n else [(0, 0, params)]
     delay = terms.delay
     u_next = _next_or_none(u, hold)
+    bounds, c1, k1 = coefficients.segment_values(params, n)
     if terms.per_sample:
-        y = _loop(params, dt, u, segments, terms, u_next)
-    elif delay != 0.0:
+        y = _loop(params, dt, u, bounds, c1, k1, terms, u_next)
+    elif delay != 0.0:  # the partial steps need each segment's constants: one by one (cached)
+        segments = _segments(params, bounds, c1, k1)
         z = _linear(segments, dt, u, EYE4, u_next)
         y = _delayed(z, u, _segment_groups(segments, n), dt, delay, u_next)
     else:
-        y = _linear(segments, dt, u, C_OUT, u_next)
+        y = _linear_batched(params, bounds, c1, k1, dt, u, C_OUT, u_next) if len(c1) > BATCHED_FROM else None
+        if y is None:  # few segments, or one not safe in modal form: one by one
+            y = _linear(_segments(params, bounds, c1, k1), dt, u, C_OUT, u_next)
     for t in terms.outputs:
         if isinstance(t, OutputScale):
             y[:, t.output] = t.gain * y[:, t.output] + t.offset

@@ -174,6 +174,50 @@ def prefetch_continuous(params: list[QuarterCarParams]) -> None:
             _modal_cache[key] = (AB[i][0], AB[i][1], forms[i])
 
 
+def batched_modal_forms(p: QuarterCarParams, c1: np.ndarray, k1: np.ndarray) -> Modal | None:
+    """Stacks (V, lambda, V^-1, V^-1 B), complex, of the constants ``p`` with the tire's c1[j], k1[j]
+    (S segments of a record), or None when any of them is not safe for the modal form (then the
+    caller takes the per-segment path, which falls back to the block exponential where needed).
+
+    The matrices are :func:`state_matrices`' entry for entry (the same operations in the same
+    order); one batched LAPACK call decomposes them all, as :func:`prefetch_continuous` does, with
+    the same safety test as :func:`modal_form`."""
+    m1, m2, c2, k2 = p.m1, p.m2, p.c2, p.k2
+    n = len(c1)
+    r = k1 / m1
+    A = np.zeros((n, 4, 4))
+    A[:, 0, 1] = 1.0
+    A[:, 1, 0] = -(c1 + c2) / m1
+    A[:, 1, 1] = -(k1 + k2) / m1
+    A[:, 1, 2] = c2 / m1
+    A[:, 1, 3] = k2 / m1
+    A[:, 2, 3] = 1.0
+    A[:, 3, 0] = c2 / m2
+    A[:, 3, 1] = k2 / m2
+    A[:, 3, 2] = -c2 / m2
+    A[:, 3, 3] = -k2 / m2
+    B = np.zeros((n, 4, 3))
+    B[:, 0, 1] = r
+    B[:, 1, 0] = 1.0 / m1
+    B[:, 1, 1] = (c1 - (k1 + k2) * r) / m1
+    B[:, 1, 2] = -1.0 / m1
+    B[:, 3, 1] = k2 * r / m2
+    B[:, 3, 2] = 1.0 / m2
+    try:
+        lam, V = np.linalg.eig(A)
+        absl = np.abs(lam)
+        if np.any(np.min(absl, axis=1) < 1e-9 * np.maximum(1.0, np.max(absl, axis=1))):
+            return None
+        if np.any(np.linalg.cond(V) > MODAL_CONDITION_LIMIT):
+            return None
+        V = V.astype(complex, copy=False)
+        lam = lam.astype(complex, copy=False)
+        Vinv = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return None
+    return V, lam, Vinv, Vinv @ B
+
+
 def discretize(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """(Phi, Gamma) of the exact zero-order-hold step of length dt (cached; do not modify them).
 

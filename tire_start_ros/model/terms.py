@@ -67,21 +67,28 @@ class Coefficients:
         return Coefficients(self.starts + other.starts, product(self.c1_factor, other.c1_factor),
                             product(self.k1_factor, other.k1_factor))
 
-    def segments(self, params: QuarterCarParams, n: int) -> list[tuple[int, int, QuarterCarParams]]:
-        """(start, stop, constants) of every non-empty segment of an n-sample record."""
+    def segment_values(self, params: QuarterCarParams, n: int) -> tuple[list[int], np.ndarray, np.ndarray]:
+        """The bounds (S + 1 sample indices) of the non-empty segments of an n-sample record and each
+        segment's c1 and k1 (N/m, N·s/m): the numbers of :meth:`segments` without a constants
+        object per segment (the simulator's batched path builds its matrices from these)."""
         bounds = [s for s in self.starts if s < n] or [0]
         # each segment's mean of c1·factor (add.reduce / length: np.mean's own sum, without its overhead)
         c1s = None if self.c1_factor is None else params.c1 * self.c1_factor
         k1s = None if self.k1_factor is None else params.k1 * self.k1_factor
-        out = []
-        for a, b in zip(bounds, [*bounds[1:], n], strict=True):
-            c1, k1 = params.c1, params.k1
+        c1 = np.full(len(bounds), params.c1)
+        k1 = np.full(len(bounds), params.k1)
+        for j, (a, b) in enumerate(zip(bounds, [*bounds[1:], n], strict=True)):
             if c1s is not None:
-                c1 = float(max(float(np.add.reduce(c1s[a:b])) / (b - a), 1.0))
+                c1[j] = max(float(np.add.reduce(c1s[a:b])) / (b - a), 1.0)
             if k1s is not None:
-                k1 = float(max(float(np.add.reduce(k1s[a:b])) / (b - a), 0.0))
-            out.append((a, b, params.with_tire(c1, k1)))
-        return out
+                k1[j] = max(float(np.add.reduce(k1s[a:b])) / (b - a), 0.0)
+        return [*bounds, n], c1, k1
+
+    def segments(self, params: QuarterCarParams, n: int) -> list[tuple[int, int, QuarterCarParams]]:
+        """(start, stop, constants) of every non-empty segment of an n-sample record."""
+        bounds, c1, k1 = self.segment_values(params, n)
+        return [(bounds[j], bounds[j + 1], params.with_tire(float(c1[j]), float(k1[j])))
+                for j in range(len(c1))]
 
 
 @dataclass(frozen=True)

@@ -268,10 +268,20 @@ class SpeedDampingEffect(Effect):
         a = float(theta[0])
         ref = ctx["fit"] if ctx is not None and "fit" in ctx else data
         # Normalised by the mean factor over the fit data, so k1 keeps its meaning (mean level).
-        k1f = self.factor(data, a) / float(np.mean(self.factor(ref, a)))
+        factor = self.factor(data, a)
+        k1f = factor / float(np.mean(factor if ref is data else self.factor(ref, a)))
+        return Terms(Coefficients(self._starts(data, ctx), None, k1f))
+
+    def _starts(self, data: Dataset, ctx: dict[str, Any] | None) -> tuple[int, ...]:
+        """The segment starts, from the data only (the same for every trial: kept in ``ctx``)."""
+        kept = ctx.get("starts") if ctx is not None else None
+        if kept is not None and kept[0] is data:
+            return kept[1]
         min_len = max(1, int(round(MIN_SEGMENT_S / data.dt)))
-        starts = segments(np.ones(data.n), self.factor(data, 1.0), min_len)  # from the data only
-        return Terms(Coefficients(tuple(starts), None, k1f))
+        starts = tuple(segments(np.ones(data.n), self.factor(data, 1.0), min_len))
+        if ctx is not None:
+            ctx["starts"] = (data, starts)
+        return starts
 
     def signature(self, data, residual, prediction, params=None, theta=None):
         e, output = sg.first_residual(residual)
