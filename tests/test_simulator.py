@@ -214,7 +214,9 @@ def test_an_overdamped_model_with_a_coefficient_change_simulates():
 def test_all_segments_in_one_pass_equal_the_segments_one_by_one(record, monkeypatch, hold, overdamped):
     """The batched linear path (every segment's modes from one LAPACK call, one compiled pass) and
     the per-segment path give the same outputs, with the road moving, for held and linear inputs,
-    with complex modes and with all-real ones (an overdamped car: numpy returns those as real)."""
+    with complex modes and with all-real ones (an overdamped car: numpy returns those as real),
+    with a sensor delay either way (each sample's partial step by its own segment's matrices) and
+    in the per-sample loop."""
     import tire_start_ros.model.simulator as sim
     from tire_start_ros.model.params import QuarterCarParams
 
@@ -223,7 +225,11 @@ def test_all_segments_in_one_pass_equal_the_segments_one_by_one(record, monkeypa
     u = record.inputs[:n]
     k = np.arange(n)
     coeff = Coefficients(tuple(range(0, n, 130)), 1.0 + 0.3 * np.sin(k / 400.0), 1.0 + 5.0 * (k > n // 2))
-    for terms in (Terms(coeff), Terms(coeff, forces=(ZeroStrutForce(),))):  # linear path and loop
+    delayed = (OutputDelay(0.0237),)  # 4.74 steps: whole steps and a partial one
+    advanced = (OutputDelay(-0.0131),)
+    for terms in (Terms(coeff), Terms(coeff, outputs=delayed), Terms(coeff, outputs=advanced),
+                  Terms(coeff, forces=(ZeroStrutForce(),)),  # the loop
+                  Terms(coeff, forces=(ZeroStrutForce(),), outputs=delayed)):
         batched = simulate_record(p, record.dt, u, terms, hold)
         monkeypatch.setattr(sim, "BATCHED_FROM", 10**9)
         one_by_one = simulate_record(p, record.dt, u, terms, hold)

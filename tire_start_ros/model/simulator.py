@@ -24,6 +24,7 @@ whose future lies beyond the record held at the last state the record defines.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -36,6 +37,7 @@ from tire_start_ros.model.state_space import (
     discretize,
     discretize_first_order,
     first_order_weights,
+    modal_matrices,
     prefetch_continuous,
     strut_force,
     tire_force,
@@ -107,16 +109,14 @@ def _linear(segments: list[Segment], dt: float, u: np.ndarray, C: np.ndarray,
     return out
 
 
-def _linear_batched(p: QuarterCarParams, bounds: list[int], c1: np.ndarray, k1: np.ndarray, dt: float,
-                    u: np.ndarray, C: np.ndarray, u_next: np.ndarray | None = None) -> np.ndarray | None:
+def _linear_batched(forms: tuple[np.ndarray, ...], p: QuarterCarParams, bounds: list[int], c1: np.ndarray,
+                    k1: np.ndarray, dt: float, u: np.ndarray, C: np.ndarray,
+                    u_next: np.ndarray | None = None) -> np.ndarray:
     """What :func:`_linear` computes, for all segments in one compiled pass (a record's warm-up
-    has tens of segments; per segment in Python they cost more than the recursion itself), or None
-    when a segment's modal form is not safe (the caller then takes :func:`_linear`)."""
+    has tens of segments; per segment in Python they cost more than the recursion itself), from
+    their modal forms (:func:`~tire_start_ros.model.state_space.batched_modal_forms`)."""
     from tire_start_ros.model.compiled_modal import segmented_modal_filter  # numba: loaded by the first call
 
-    forms = batched_modal_forms(p, c1, k1)
-    if forms is None:
-        return None
     V, lam, Vinv, VinvB = forms
     mu = np.exp(lam * dt)
     if u_next is None:
@@ -140,14 +140,8 @@ def _linear_batched(p: QuarterCarParams, bounds: list[int], c1: np.ndarray, k1: 
 
 def _step_rows(forms: tuple[np.ndarray, ...], taus: list[float]) -> np.ndarray:
     """[Φ(τ) | Γ(τ)] (S, len(taus), 4, 7) of every segment's modal form (the stacks of
-    :func:`~tire_start_ros.model.state_space.batched_modal_forms`) for each step length τ: the
-    formulas of ``state_space._zoh_matrices`` for all of them at once."""
-    V, lam, Vinv, VinvB = forms
-    tau = np.asarray(taus, dtype=float)[None, :, None]
-    lt = lam[:, None, :] * tau  # (S, T, 4)
-    Phi = np.einsum("sij,stj,sjk->stik", V, np.exp(lt), Vinv).real
-    Gamma = np.einsum("sij,stj,sjk->stik", V, np.expm1(lt) / lam[:, None, :], VinvB).real
-    return np.concatenate([Phi, Gamma], axis=3)
+    :func:`~tire_start_ros.model.state_space.batched_modal_forms`) for each step length τ."""
+    return np.stack([np.concatenate(modal_matrices(forms, tau), axis=2) for tau in taus], axis=1)
 
 
 def linear_states(p: QuarterCarParams, dt: float, u: np.ndarray, hold: str = ZERO_ORDER) -> np.ndarray:
@@ -180,26 +174,66 @@ def physical_states(p: QuarterCarParams, z: np.ndarray, zr: np.ndarray) -> np.nd
 # --- the sensor delay ------------------------------------------------------------------------------
 
 
-def _partial(q: QuarterCarParams, tau: float, h: float, z: np.ndarray, u: np.ndarray,
+# A step's matrices for a fraction tau of it: (tau, first_order) -> (Phi, Gamma) or (Phi, Gamma0, Gamma1)
+StepMatrices = Callable[[float, bool], tuple[np.ndarray, ...]]
+
+
+def _of_constants(q: QuarterCarParams) -> StepMatrices:
+    """The matrices of constants ``q`` (cached in model/state_space.py)."""
+    return lambda tau, first_order: discretize_first_order(q, tau) if first_order else discretize(q, tau)
+
+
+def _of_modes(forms: tuple[np.ndarray, ...]) -> list[StepMatrices]:
+    """The matrices of every segment of :func:`~tire_start_ros.model.state_space.batched_modal_forms`,
+    computed for all of them at once the first time a step length is asked."""
+    stacks: dict[tuple[float, bool], tuple[np.ndarray, ...]] = {}
+
+    def segment(s: int, tau: float, first_order: bool) -> tuple[np.ndarray, ...]:
+        key = (tau, first_order)
+        if key not in stacks:
+            stacks[key] = modal_matrices(forms, tau, first_order)
+        return tuple(a[s] for a in stacks[key])
+
+    return [lambda tau, first_order, s=s: segment(s, tau, first_order) for s in range(len(forms[1]))]
+
+
+def _partial(matrices: StepMatrices, tau: float, h: float, z: np.ndarray, u: np.ndarray,
              u_next: np.ndarray | None) -> np.ndarray:
     """States a time tau (< h) after states z under inputs u held over the step, or linear from u
     to ``u_next`` over the whole step h (so at u + (u_next − u)·tau/h after tau)."""
     if u_next is None:
-        Phi, Gamma = discretize(q, tau)
+        Phi, Gamma = matrices(tau, False)
         return z @ Phi.T + u @ Gamma.T
-    Phi, Gamma0, Gamma1 = discretize_first_order(q, tau)
+    Phi, Gamma0, Gamma1 = matrices(tau, True)
     return z @ Phi.T + u @ Gamma0.T + (u + (u_next - u) * (tau / h)) @ Gamma1.T
 
 
-def _delayed(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, QuarterCarParams]],
+def _partials_into(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, model_of: np.ndarray,
+                   models: list[StepMatrices], tau: float, h: float, z: np.ndarray, u: np.ndarray,
+                   u_next: np.ndarray | None) -> None:
+    """out[targets] = [x1, x2] a time tau after the states z[rows], each row by the matrices of
+    its own step model (``model_of[row]``: an index into ``models``): one product per model."""
+    g = model_of[rows]
+    order = np.argsort(g, kind="stable")
+    edges = np.searchsorted(g[order], np.arange(len(models) + 1))
+    for k, matrices in enumerate(models):
+        sel = order[edges[k] : edges[k + 1]]
+        if len(sel):
+            r = rows[sel]
+            zz = _partial(matrices, tau, h, z[r], u[r], None if u_next is None else u_next[r])
+            out[targets[sel]] = zz[:, [0, 2]]
+
+
+def _delayed(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: list[StepMatrices],
              h: float, delay: float, u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] at t_j − delay from the states z_j and inputs u_j on a grid of step h (held, or
     linear to ``u_next``).
 
-    ``groups``: (mask of samples, constants of their step), so each sample's fractional step uses
-    the matrices of its own segment (and mode). A negative delay: :func:`_advanced`."""
+    ``model_of[j]``: which of ``models`` (a segment's constants, or the loop's flight model) step j
+    takes, so each sample's fractional step uses the matrices of its own segment (and mode). A
+    negative delay: :func:`_advanced`."""
     if delay < 0.0:
-        return _advanced(z, u, groups, h, -delay, u_next)
+        return _advanced(z, u, model_of, models, h, -delay, u_next)
     n = len(z)
     m = int(math.floor(delay / h))
     f = delay - m * h
@@ -208,16 +242,12 @@ def _delayed(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, Quarte
         if m < n:
             out[m:] = z[: n - m][:, [0, 2]]
         return out
-    src = np.arange(n) - m - 1
-    for mask, q in groups:
-        take = np.flatnonzero(mask[np.clip(src, 0, None)] & (src >= 0))
-        rows = src[take]
-        zz = _partial(q, h - f, h, z[rows], u[rows], None if u_next is None else u_next[rows])
-        out[take] = zz[:, [0, 2]]
+    targets = np.arange(m + 1, n)
+    _partials_into(out, targets, targets - m - 1, model_of, models, h - f, h, z, u, u_next)
     return out
 
 
-def _advanced(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, QuarterCarParams]],
+def _advanced(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: list[StepMatrices],
               h: float, lead: float, u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] at t_j + lead (lead > 0: the outputs lead the inputs), exact for held inputs:
     Φ(f) z_{j+m} + Γ(f) u_{j+m} with lead = m·h + f. The record ends at t_{N−1} + h under the last
@@ -236,13 +266,8 @@ def _advanced(z: np.ndarray, u: np.ndarray, groups: list[tuple[np.ndarray, Quart
         else:
             out[:] = z[-1, [0, 2]]
         return out
-    src = np.arange(n) + m
-    valid = src <= n - 1
-    for mask, q in groups:
-        take = np.flatnonzero(valid & mask[np.clip(src, 0, n - 1)])
-        rows = src[take]
-        zz = _partial(q, f, h, z[rows], u[rows], None if u_next is None else u_next[rows])
-        out[take] = zz[:, [0, 2]]
+    targets = np.arange(max(n - m, 0))
+    _partials_into(out, targets, targets + m, model_of, models, f, h, z, u, u_next)
     last = n - 1 - m
     if last < 0:
         out[:] = z[-1, [0, 2]]
@@ -256,14 +281,9 @@ def _segments(p: QuarterCarParams, bounds: list[int], c1: np.ndarray, k1: np.nda
     return [(bounds[j], bounds[j + 1], p.with_tire(float(c1[j]), float(k1[j]))) for j in range(len(c1))]
 
 
-def _segment_groups(segments: list[Segment], n: int, sub: int = 1
-                    ) -> list[tuple[np.ndarray, QuarterCarParams]]:
-    groups = []
-    for a, b, q in segments:
-        mask = np.zeros(n, dtype=bool)
-        mask[a * sub : b * sub] = True
-        groups.append((mask, q))
-    return groups
+def _segment_of(bounds: list[int], sub: int = 1) -> np.ndarray:
+    """The segment index of every (sub)step of a record with segments at ``bounds``."""
+    return np.repeat(np.arange(len(bounds) - 1), np.diff(np.asarray(bounds)) * sub)
 
 
 # --- the per-sample loop ---------------------------------------------------------------------------
@@ -297,9 +317,9 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, bounds: list[int],
     if any(f.midpoint for f in forces):
         steps, taus = [*steps, K + 1], [*taus, 0.5 * h]
     rows = np.zeros((len(c1) + 1, K + 2, 4, 7))
-    forms = batched_modal_forms(params, c1, k1) if len(c1) > BATCHED_FROM else None
-    if forms is not None:  # every segment's steps at once
-        rows[: len(c1), steps] = _step_rows(forms, taus)
+    modes = batched_modal_forms(params, c1, k1) if len(c1) > BATCHED_FROM else None
+    if modes is not None:  # every segment's steps at once
+        rows[: len(c1), steps] = _step_rows(modes, taus)
         one_by_one = []
     else:
         one_by_one = [params.with_tire(float(a), float(b)) for a, b in zip(c1, k1, strict=True)]
@@ -347,10 +367,9 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, bounds: list[int],
            kinds, pars, roles, on_wheel, through_tire, keep, out, zs, us, flying)
     if not keep:
         return out
-    segments = _segments(params, bounds, c1, k1)
-    groups = [(mask & ~flying, qq) for mask, qq in _segment_groups(segments, n_kept, sub)]
-    groups.append((flying, flight))
-    return _delayed(zs, us, groups, h, delay)[::sub]
+    models = _of_modes(modes) if modes is not None else [_of_constants(q) for q in one_by_one]
+    model_of = np.where(flying, len(c1), _segment_of(bounds, sub))  # the flight model last
+    return _delayed(zs, us, model_of, [*models, _of_constants(flight)], h, delay)[::sub]
 
 
 # --- the one entry -------------------------------------------------------------------------------
@@ -379,14 +398,18 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
     bounds, c1, k1 = coefficients.segment_values(params, n)
     if terms.per_sample:
         y = _loop(params, dt, u, bounds, c1, k1, terms, u_next)
-    elif delay != 0.0:  # the partial steps need each segment's constants: one by one (cached)
-        segments = _segments(params, bounds, c1, k1)
-        z = _linear(segments, dt, u, EYE4, u_next)
-        y = _delayed(z, u, _segment_groups(segments, n), dt, delay, u_next)
     else:
-        y = _linear_batched(params, bounds, c1, k1, dt, u, C_OUT, u_next) if len(c1) > BATCHED_FROM else None
-        if y is None:  # few segments, or one not safe in modal form: one by one
-            y = _linear(_segments(params, bounds, c1, k1), dt, u, C_OUT, u_next)
+        C = EYE4 if delay != 0.0 else C_OUT  # the delay needs the states
+        forms = batched_modal_forms(params, c1, k1) if len(c1) > BATCHED_FROM else None
+        if forms is not None:  # all segments at once
+            y = _linear_batched(forms, params, bounds, c1, k1, dt, u, C, u_next)
+            models = _of_modes(forms)
+        else:  # few segments, or one not safe in modal form: one by one
+            segments = _segments(params, bounds, c1, k1)
+            y = _linear(segments, dt, u, C, u_next)
+            models = [_of_constants(q) for _, _, q in segments]
+        if delay != 0.0:
+            y = _delayed(y, u, _segment_of(bounds), models, dt, delay, u_next)
     for t in terms.outputs:
         if isinstance(t, OutputScale):
             y[:, t.output] = t.gain * y[:, t.output] + t.offset

@@ -231,10 +231,23 @@ def discretize(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _zoh_matrices(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray]:
     A, B, modal = continuous(p)
-    if modal is None:
-        return zoh_discretize(A, B, dt)
+    return zoh_discretize(A, B, dt) if modal is None else modal_matrices(modal, dt)
+
+
+def modal_matrices(modal: Modal, dt: float, first_order: bool = False) -> tuple[np.ndarray, ...]:
+    """(Phi, Gamma) of a step dt from a modal form (V, lambda, V^-1, V^-1 B), or with
+    ``first_order`` (Phi, Gamma0, Gamma1) of inputs linear over it (:func:`first_order_weights`).
+    Stacks of modal forms (:func:`batched_modal_forms`) give stacks of matrices."""
     V, lam, Vinv, VinvB = modal
-    return ((V * np.exp(lam * dt)) @ Vinv).real, ((V * (np.expm1(lam * dt) / lam)) @ VinvB).real
+
+    def cols(d: np.ndarray) -> np.ndarray:  # V diag(d): d scales V's columns
+        return V * d[..., None, :]
+
+    Phi = (cols(np.exp(lam * dt)) @ Vinv).real
+    if not first_order:
+        return Phi, (cols(np.expm1(lam * dt) / lam) @ VinvB).real
+    g, w1 = first_order_weights(lam, dt)
+    return Phi, (cols(g - w1) @ VinvB).real, (cols(w1) @ VinvB).real
 
 
 def _store(key: tuple, matrices: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
@@ -273,10 +286,7 @@ def discretize_first_order(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, 
 def _first_order_matrices(p: QuarterCarParams, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     A, B, modal = continuous(p)
     if modal is not None:
-        V, lam, Vinv, VinvB = modal
-        g, w1 = first_order_weights(lam, dt)
-        return (((V * np.exp(lam * dt)) @ Vinv).real, ((V * (g - w1)) @ VinvB).real,
-                ((V * w1) @ VinvB).real)
+        return modal_matrices(modal, dt, first_order=True)
     # Van Loan: the exponential of [[A, B, 0], [0, 0, I/dt], [0, 0, 0]]·dt holds Phi, Gamma, Gamma1
     n, m = B.shape
     M = np.zeros((n + 2 * m, n + 2 * m))
