@@ -6,15 +6,19 @@ to the next instead, for data sampled at points, exact on the linear path and in
 partial steps, by substeps in the loop). It picks the evaluation from the terms:
 
 * linear terms only (extra inputs, piecewise-constant coefficients, a sensor delay): the fast path,
-  the exact ZOH recursion in modal form (:func:`~tire_start_ros.model.recursion.modal_recursion`),
-  one call per coefficient segment, the state carried across a change of c1, k1 with positions and
-  velocities continuous (as :meth:`StateSpaceStepper.set_params`);
+  the exact ZOH recursion in modal form, the state carried across a change of c1, k1 with
+  positions and velocities continuous (as :meth:`StateSpaceStepper.set_params`): with more than
+  ``BATCHED_FROM`` coefficient segments all of them in one compiled pass from one batched
+  eigen-decomposition (:func:`_linear_batched`), else (or where a segment's modal form is not
+  safe) one call per segment (:func:`~tire_start_ros.model.recursion.modal_recursion`, the block
+  exponential where needed);
 * a force of the state or a contact: the per-sample loop, compiled
   (:mod:`~tire_start_ros.model.compiled_loop`), the exact ZOH step of the stepper (the same
-  matrices from :func:`~tire_start_ros.model.state_space.discretize`, the same sum as
+  matrices as :func:`~tire_start_ros.model.state_space.discretize`, the same sum as
   :func:`~tire_start_ros.model.state_space.zoh_step`) with every force held over its (sub)step.
 
-Both use the one discretisation and the one step of the node's stepper, and the forces of
+Both use the one discretisation of the node's stepper (:func:`~tire_start_ros.model.state_space.
+modal_matrices` of the modal form, the block exponential where that is not safe) and the forces of
 :mod:`~tire_start_ros.model.state_space`. The delay is exact for held inputs:
 x(t_n − τ) = Φ(dt − f) z_{n−m−1} + Γ(dt − f) u_{n−m−1} with τ = m·dt + f; a negative delay (the
 outputs lead) x(t_n + |τ|) = Φ(f) z_{n+m} + Γ(f) u_{n+m} with |τ| = m·dt + f, the last samples
