@@ -27,26 +27,35 @@ X1, W, X2, V2 = range(4)
 
 def state_matrices(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(A, B, C) with C selecting [x1, x2]."""
-    m1, m2, c1, c2, k1, k2 = p.m1, p.m2, p.c1, p.c2, p.k1, p.k2
-    r = k1 / m1
-    A = np.array(
-        [
-            [0.0, 1.0, 0.0, 0.0],
-            [-(c1 + c2) / m1, -(k1 + k2) / m1, c2 / m1, k2 / m1],
-            [0.0, 0.0, 0.0, 1.0],
-            [c2 / m2, k2 / m2, -c2 / m2, -k2 / m2],
-        ]
-    )
-    B = np.array(
-        [
-            [0.0, r, 0.0],
-            [1.0 / m1, (c1 - (k1 + k2) * r) / m1, -1.0 / m1],
-            [0.0, 0.0, 0.0],
-            [0.0, k2 * r / m2, 1.0 / m2],
-        ]
-    )
+    A, B = system_matrices(p.m1, p.m2, p.c1, p.c2, p.k1, p.k2)
     C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
     return A, B, C
+
+
+def system_matrices(m1: Any, m2: Any, c1: Any, c2: Any, k1: Any, k2: Any) -> tuple[np.ndarray, np.ndarray]:
+    """A (..., 4, 4) and B (..., 4, 3) of the equations above, for floats or arrays of constants
+    (a stack: one pair per entry, e.g. c1, k1 per coefficient segment)."""
+    shape = np.broadcast(m1, m2, c1, c2, k1, k2).shape
+    r = k1 / m1
+    A = np.zeros((*shape, 4, 4))
+    A[..., 0, 1] = 1.0
+    A[..., 1, 0] = -(c1 + c2) / m1
+    A[..., 1, 1] = -(k1 + k2) / m1
+    A[..., 1, 2] = c2 / m1
+    A[..., 1, 3] = k2 / m1
+    A[..., 2, 3] = 1.0
+    A[..., 3, 0] = c2 / m2
+    A[..., 3, 1] = k2 / m2
+    A[..., 3, 2] = -c2 / m2
+    A[..., 3, 3] = -k2 / m2
+    B = np.zeros((*shape, 4, 3))
+    B[..., 0, 1] = r
+    B[..., 1, 0] = 1.0 / m1
+    B[..., 1, 1] = (c1 - (k1 + k2) * r) / m1
+    B[..., 1, 2] = -1.0 / m1
+    B[..., 3, 1] = k2 * r / m2
+    B[..., 3, 2] = 1.0 / m2
+    return A, B
 
 
 def zoh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -179,30 +188,10 @@ def batched_modal_forms(p: QuarterCarParams, c1: np.ndarray, k1: np.ndarray) -> 
     (S segments of a record), or None when any of them is not safe for the modal form (then the
     caller takes the per-segment path, which falls back to the block exponential where needed).
 
-    The matrices are :func:`state_matrices`' entry for entry (the same operations in the same
-    order); one batched LAPACK call decomposes them all, as :func:`prefetch_continuous` does, with
-    the same safety test as :func:`modal_form`."""
-    m1, m2, c2, k2 = p.m1, p.m2, p.c2, p.k2
-    n = len(c1)
-    r = k1 / m1
-    A = np.zeros((n, 4, 4))
-    A[:, 0, 1] = 1.0
-    A[:, 1, 0] = -(c1 + c2) / m1
-    A[:, 1, 1] = -(k1 + k2) / m1
-    A[:, 1, 2] = c2 / m1
-    A[:, 1, 3] = k2 / m1
-    A[:, 2, 3] = 1.0
-    A[:, 3, 0] = c2 / m2
-    A[:, 3, 1] = k2 / m2
-    A[:, 3, 2] = -c2 / m2
-    A[:, 3, 3] = -k2 / m2
-    B = np.zeros((n, 4, 3))
-    B[:, 0, 1] = r
-    B[:, 1, 0] = 1.0 / m1
-    B[:, 1, 1] = (c1 - (k1 + k2) * r) / m1
-    B[:, 1, 2] = -1.0 / m1
-    B[:, 3, 1] = k2 * r / m2
-    B[:, 3, 2] = 1.0 / m2
+    The matrices are :func:`system_matrices`' (those of :func:`state_matrices`); one batched LAPACK
+    call decomposes them all, as :func:`prefetch_continuous` does, with the same safety test as
+    :func:`modal_form`."""
+    A, B = system_matrices(p.m1, p.m2, c1, p.c2, k1, p.k2)
     try:
         lam, V = np.linalg.eig(A)
         absl = np.abs(lam)
