@@ -17,16 +17,14 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def modal_filter(u: np.ndarray, modal_gamma: np.ndarray, mu: np.ndarray, q0: np.ndarray,
-                 out_map: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """y[n] = Re(out_map q[n]) for q[0] = q0, q[n+1] = mu q[n] + modal_gamma u[n]; returns q[N].
-
-    u (N, m) real, modal_gamma (ns, m) and out_map (p, ns) complex, y (N, p) real, written."""
-    n, m = u.shape
+def _filter_span(u: np.ndarray, start: int, stop: int, modal_gamma: np.ndarray, mu: np.ndarray,
+                 out_map: np.ndarray, q: np.ndarray, y: np.ndarray) -> None:
+    """The recursion over samples [start, stop): y[n] = Re(out_map q), then q <- mu q + modal_gamma u[n]
+    (q updated in place): the one loop of both filters below."""
+    m = u.shape[1]
     ns = mu.shape[0]
     p = out_map.shape[0]
-    q = q0.copy()
-    for i in range(n):
+    for i in range(start, stop):
         for r in range(p):
             acc = 0.0
             for j in range(ns):
@@ -37,6 +35,16 @@ def modal_filter(u: np.ndarray, modal_gamma: np.ndarray, mu: np.ndarray, q0: np.
             for k in range(m):
                 g += modal_gamma[j, k] * u[i, k]
             q[j] = mu[j] * q[j] + g
+
+
+@numba.njit(cache=True)
+def modal_filter(u: np.ndarray, modal_gamma: np.ndarray, mu: np.ndarray, q0: np.ndarray,
+                 out_map: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """y[n] = Re(out_map q[n]) for q[0] = q0, q[n+1] = mu q[n] + modal_gamma u[n]; returns q[N].
+
+    u (N, m) real, modal_gamma (ns, m) and out_map (p, ns) complex, y (N, p) real, written."""
+    q = q0.copy()
+    _filter_span(u, 0, u.shape[0], modal_gamma, mu, out_map, q, y)
     return q
 
 
@@ -51,9 +59,7 @@ def segmented_modal_filter(u: np.ndarray, bounds: np.ndarray, modal_gamma: np.nd
     real state z = Re(V[j-1] q) of the segment before is carried over with ``jump[j]`` added to the
     state w (index 1: positions and velocities continuous, see simulator._linear) and taken into
     segment j's modes, q = Vinv[j] z."""
-    m = u.shape[1]
     ns = mu.shape[1]
-    p = out_map.shape[1]
     z = np.zeros(ns)
     q = np.zeros(ns, np.complex128)
     for s in range(len(bounds) - 1):
@@ -69,17 +75,7 @@ def segmented_modal_filter(u: np.ndarray, bounds: np.ndarray, modal_gamma: np.nd
                 for c in range(ns):
                     acc += Vinv[s, r, c] * z[c]
                 q[r] = acc
-        for i in range(bounds[s], bounds[s + 1]):
-            for r in range(p):
-                acc = 0.0
-                for j in range(ns):
-                    acc += (out_map[s, r, j] * q[j]).real
-                y[i, r] = acc
-            for j in range(ns):
-                g = 0.0j
-                for k in range(m):
-                    g += modal_gamma[s, j, k] * u[i, k]
-                q[j] = mu[s, j] * q[j] + g
+        _filter_span(u, bounds[s], bounds[s + 1], modal_gamma[s], mu[s], out_map[s], q, y)
     last = len(bounds) - 2
     for r in range(ns):
         acc = 0.0j
