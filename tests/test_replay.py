@@ -56,6 +56,70 @@ def test_warm_up_replay_equals_the_model_fed_by_hand(tmp_path):
     assert c1[0] == pytest.approx(1.7e6, rel=1e-4) and c1[-1] < c1[0]
 
 
+def test_every_output_record_is_what_the_per_message_encoders_give(tmp_path):
+    """The replay writes its outputs in blocks (runtime/output_columns.py, BagWriter.write_block):
+    per topic the same payload bytes, sequence numbers and log times (the sample stamps) as the
+    node's per-message encoders (sample_cdr, tire_cdr) of the model fed by hand; the inputs copied
+    byte for byte with their log times."""
+    from mcap.reader import make_reader
+
+    from tire_start_ros.runtime.outputs import OutputSchedule, sample_cdr, tire_cdr
+
+    make_input_bag(tmp_path / "in", seconds=5.3)  # > 2 windows of 2048 messages
+    values = {"warmup": True, "tire_state_rate": 7.0, "output_decimation": 3, "frame_id": "rear_right"}
+    settings = settings_from_values(values)
+    replay(tmp_path / "in", settings, tmp_path / "out")
+    expected: dict[str, list[tuple[int, int, bytes]]] = {}
+    schedule = OutputSchedule.for_settings(settings.realtime)
+    for sample in fed_like_the_node(tmp_path / "in", values):
+        per_sample, tire = schedule(sample.stamp_ns)
+        encoded = (sample_cdr(sample, "rear_right") if per_sample else []) + (
+            tire_cdr(sample, "rear_right") if tire else [])
+        for topic, data in encoded:
+            records = expected.setdefault("/" + topic, [])
+            records.append((len(records), sample.stamp_ns, data))
+    for m in BagReader(tmp_path / "in").raw_messages():
+        records = expected.setdefault(m.topic, [])
+        records.append((len(records), m.log_time_ns, m.message))
+    got: dict[str, list[tuple[int, int, bytes]]] = {}
+    with open(tmp_path / "out" / "out_0.mcap", "rb") as fh:
+        for _, ch, msg in make_reader(fh, validate_crcs=True).iter_messages(log_time_order=False):
+            got.setdefault(ch.topic, []).append((msg.sequence, msg.log_time, msg.data))
+            assert msg.publish_time == msg.log_time
+    assert got == expected
+    assert len(got["/suspension/state"]) == 1767 and len(got["/tire/damping"]) == 38
+
+
+def test_a_replayed_bag_replays_to_the_same_outputs_with_its_inputs_in_the_same_order(tmp_path):
+    """Inputs logged at the same time (the first temperature with the first force) keep their
+    order in the output bag, so replaying it again gives the same outputs."""
+    make_input_bag(tmp_path / "in", seconds=3.0, rate_hz=200)
+    settings = settings_from_values(load_params_file("normal"))
+    replay(tmp_path / "in", settings, tmp_path / "once")
+    replay(tmp_path / "once", settings, tmp_path / "twice")
+    inputs = ["/wheel/force", "/ambient/temperature", "/vehicle/speed", "/road/height"]
+    order = [(m.topic, m.log_time_ns) for m in BagReader(tmp_path / "in").raw_messages()]
+    assert len(set(t for _, t in order)) < len(order)  # there are ties
+    assert [(m.topic, m.log_time_ns) for m in BagReader(tmp_path / "once").raw_messages(inputs)] == order
+    for topic in ("suspension/x1", "tire/temperature"):
+        assert np.array_equal(outputs(tmp_path / "once", topic), outputs(tmp_path / "twice", topic)), topic
+
+
+def test_a_payload_that_cannot_be_its_type_stops_the_replay_after_writing_what_came_before(tmp_path):
+    """The block being gathered when a bad message arrives is written before the error goes up."""
+    with BagWriter(tmp_path / "in", wall_clock=False) as w:
+        w.add_topic("wheel/force", "geometry_msgs/msg/WrenchStamped")
+        for k in range(3000):
+            w.write("wheel/force", cdr.wrench_stamped(T0 + k * 10**6, 10.0 * k), T0 + k * 10**6)
+        w.write("wheel/force", cdr.float64(1.0), T0 + 3000 * 10**6)  # a Float64 under a wrench channel
+    from tire_start_ros.bags.reader import BagError
+
+    with pytest.raises(BagError, match="wheel/force"):
+        replay(tmp_path / "in", settings_from_values({}), tmp_path / "out")
+    topics = BagReader(tmp_path / "out").topics()
+    assert topics["/wheel/force"][1] == topics["/suspension/x1"][1] == 3000
+
+
 def test_the_same_bag_twice_gives_identical_payloads(tmp_path):
     make_input_bag(tmp_path / "in", seconds=2.0)
     replay(tmp_path / "in", settings_from_values({"warmup": True}), tmp_path / "a")

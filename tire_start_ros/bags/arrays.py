@@ -18,7 +18,6 @@ WrenchStamped channel, or the other way round) raise BagError naming topic, type
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from tire_start_ros.bags.cdr import STAMPED_VALUE_SKIP
-from tire_start_ros.bags.mcap_file import BagError
+from tire_start_ros.bags.mcap_file import BagError, chunk_records
 
 _MESSAGE_OPCODE = 0x05
 _MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
@@ -69,9 +68,8 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
     caller then reads through ``raw_messages``. A chunk failing its CRC is skipped with the reader's
     warning, as the general path does.
     """
-    from mcap.data_stream import ReadDataStream
+    from mcap.exceptions import McapError
     from mcap.reader import SeekingReader
-    from mcap.records import Chunk
 
     out: RawTopics = {}
     for f in files:
@@ -92,19 +90,15 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
             for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
                 if not set(wanted).intersection(index.message_index_offsets):
                     continue
-                fh.seek(index.chunk_start_offset + 9)  # past the record's opcode and length
-                chunk = Chunk.read(ReadDataStream(fh))
-                if chunk.compression == "zstd":
-                    import zstandard
-
-                    data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-                elif chunk.compression == "":
-                    data = chunk.data
-                else:
-                    return None
-                if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-                    f.skip_chunk(index, "CRC mismatch")
+                try:
+                    data = chunk_records(fh, index)
+                except McapError as exc:  # the CRC; anything else propagates
+                    f.skip_chunk(index, str(exc))
                     continue
+                if data is None:
+                    return None
+                # The walk of mcap_file.chunk_messages, appending straight into the per-channel
+                # lists: 10 % faster on a 10-minute bag than going through its tuples.
                 pos, end = 0, len(data)
                 unpack_len, unpack_head = _U64.unpack_from, _MESSAGE_HEAD.unpack_from
                 before = [(lists, len(lists[0])) for lists in wanted.values()]

@@ -9,7 +9,9 @@ take it through :meth:`McapFile.message_unpacker`, so everything above sees plai
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable, Iterator
+import zlib
+from collections.abc import Callable, Container, Iterator
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +32,53 @@ ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"  # a zstd frame; CDR data starts with 0x00 (its
 
 _DECODE_ERRORS = (McapError, ValueError, EOFError, OSError, IndexError, KeyError, TypeError,
                   MemoryError, struct.error, zstandard.ZstdError)
+
+
+_MESSAGE_OPCODE = 0x05
+_U64 = struct.Struct("<Q")
+_MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
+_MESSAGE_DATA = 22  # bytes of a message record before its data (2 + 4 + 8 + 8)
+
+
+def chunk_records(fh: Any, index: Any) -> bytes | None:
+    """The records of the chunk at ``index`` (a ChunkIndex), decompressed and CRC-checked; None for
+    a compression other than zstd or none. A damaged chunk raises one of ``_DECODE_ERRORS``."""
+    fh.seek(index.chunk_start_offset + 9)  # past the record's opcode and length
+    chunk = Chunk.read(ReadDataStream(fh))
+    if chunk.compression == "zstd":
+        data = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        return None
+    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise McapError("CRC mismatch")
+    return data
+
+
+def chunk_messages(data: bytes, wanted: Container[int],
+                   channels: Container[int]) -> tuple[list[tuple[int, int, bytes]], int | None]:
+    """(channel id, log time, stored data) of a chunk's message records on the ``wanted``
+    channels, in file order, without record objects (mcap's cost about 15 µs a message); and the
+    first channel id not in ``channels`` (garbage in a chunk without a CRC), else None."""
+    out: list[tuple[int, int, bytes]] = []
+    take = out.append
+    unpack_len, unpack_head = _U64.unpack_from, _MESSAGE_HEAD.unpack_from
+    pos, end = 0, len(data)
+    while pos < end:
+        op = data[pos]
+        (length,) = unpack_len(data, pos + 1)
+        body = pos + 9
+        pos = body + length
+        if pos > end:
+            raise McapError("a record runs past the end of its chunk")
+        if op == _MESSAGE_OPCODE:
+            cid, _, log = unpack_head(data, body)
+            if cid in wanted:
+                take((cid, log, data[body + _MESSAGE_DATA:pos]))
+            elif cid not in channels:
+                return out, cid
+    return out, None
 
 
 def _kb(n: int) -> str:
@@ -152,27 +201,31 @@ class McapFile:
     def _iter_sequential(self, topics: set[str] | None) -> Iterator[tuple[Channel, int, bytes]]:
         """Fast path: chunks that do not overlap in time are read one after the other."""
         channels = self.channels
-        wanted = None if topics is None else {cid for cid, ch in channels.items() if ch.topic in topics}
+        wanted = {cid for cid, ch in channels.items() if topics is None or ch.topic in topics}
         with open(self.path, "rb") as fh:
             for index in self.sequential_chunks or []:
-                if wanted is not None and not wanted.intersection(index.message_index_offsets):
+                if topics is not None and not wanted.intersection(index.message_index_offsets):
                     continue
                 try:
-                    fh.seek(index.chunk_start_offset + 9)
-                    chunk = Chunk.read(ReadDataStream(fh))
-                    records = breakup_chunk(chunk, validate_crc=True)
+                    data = chunk_records(fh, index)
+                    if data is None:  # another compression (lz4): mcap's own records
+                        fh.seek(index.chunk_start_offset + 9)
+                        records = breakup_chunk(Chunk.read(ReadDataStream(fh)), validate_crc=True)
+                        msgs = [(r.channel_id, r.log_time, r.data) for r in records if isinstance(r, Message)
+                                and r.channel_id in wanted]
+                        stray = next((r.channel_id for r in records if isinstance(r, Message)
+                                      and r.channel_id not in channels), None)
+                    else:
+                        msgs, stray = chunk_messages(data, wanted, channels)
                 except _DECODE_ERRORS as exc:
                     self.skip_chunk(index, f"{type(exc).__name__}: {exc}")
                     continue
-                msgs = [r for r in records if isinstance(r, Message)
-                        and (wanted is None or r.channel_id in wanted)]
-                stray = next((m.channel_id for m in msgs if m.channel_id not in channels), None)
                 if stray is not None:  # garbage in a chunk without a CRC (rosbags writes none)
                     self.skip_chunk(index, f"a message on channel {stray}, which the file does not have")
                     continue
-                msgs.sort(key=lambda m: m.log_time)  # stable, O(n) when already in order
-                for m in msgs:
-                    yield channels[m.channel_id], m.log_time, m.data
+                msgs.sort(key=itemgetter(1))  # by log time; stable, O(n) when already in order
+                for cid, log, stored in msgs:
+                    yield channels[cid], log, stored
 
     def skip_chunk(self, index: Any, reason: str) -> None:
         """A chunk that fails its CRC or does not decode: its messages are left out, the others are

@@ -3,7 +3,8 @@
 The ``mcap`` package's Writer encodes every message through several Python calls (about 10 µs a
 message here); a replay of a 10-minute 1 kHz bag writes millions of messages, and the node records
 at 9 kHz. This writer appends each message record with one ``struct.pack`` into the open chunk
-(about 1 µs) and builds the message indexes, chunk indexes and statistics the summary needs.
+(about 1 µs) and builds the message indexes, chunk indexes and statistics the summary needs;
+``add_messages`` appends a whole block of messages with numpy (the replay's batched writing).
 Its method names follow ``mcap.writer.Writer`` so callers can use either. Format:
 https://mcap.dev/spec (records: Header, Schema, Channel, Chunk, MessageIndex, Metadata, DataEnd, Statistics,
 ChunkIndex, MetadataIndex, SummaryOffset, Footer). Every file it writes is read back in the tests by the
@@ -16,6 +17,8 @@ import struct
 import zlib
 from typing import IO
 
+import numpy as np
+
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 0x07, 0x08, 0x0B, 0x0C, 0x0D
@@ -23,6 +26,11 @@ OP_SUMMARY_OFFSET, OP_DATA_END = 0x0E, 0x0F
 
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log time, publish time
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
+# The same head as a numpy record, for add_messages (packed: 31 bytes, like _MESSAGE_HEAD).
+_MESSAGE_HEAD_DTYPE = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                                ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])
+if _MESSAGE_HEAD_DTYPE.itemsize != _MESSAGE_HEAD.size:
+    raise RuntimeError("the numpy and struct message heads differ")
 
 
 def _string(s: str) -> bytes:
@@ -64,6 +72,8 @@ class FastMcapWriter:
         self._message_count = 0
         self._t_start: int | None = None
         self._t_end = 0
+        self._scratch_index = np.empty(0, dtype=np.int64)  # add_messages' gather buffers
+        self._scratch_bytes = np.empty(0, dtype=np.uint8)
         self._new_chunk()
 
     # -- low level -------------------------------------------------------------------------
@@ -131,6 +141,70 @@ class FastMcapWriter:
         self._message_count += 1
         if len(buf) >= self._chunk_size:
             self.flush(to_os=False)
+
+    def add_messages(self, channel_ids: np.ndarray, log_times: np.ndarray, publish_times: np.ndarray,
+                     sequences: np.ndarray, data: np.ndarray, offsets: np.ndarray, sizes: np.ndarray) -> None:
+        """Many messages at once, in the order given: the same records and index entries as
+        ``add_message`` called for each, built with numpy (one gather of heads and payloads).
+
+        Message i is ``data[offsets[i]:offsets[i] + sizes[i]]`` (``data``: flat uint8). The whole
+        block goes into the open chunk, which is closed after it if it reached ``chunk_size``.
+        """
+        n = len(log_times)
+        if n == 0:
+            return
+        sizes = np.asarray(sizes, dtype=np.int64)
+        heads = np.empty(n, dtype=_MESSAGE_HEAD_DTYPE)
+        heads["opcode"] = OP_MESSAGE
+        heads["length"] = _MESSAGE_FIXED + sizes
+        heads["channel"] = channel_ids
+        heads["sequence"] = sequences
+        heads["log_time"] = log_times
+        heads["publish_time"] = publish_times
+        head = _MESSAGE_HEAD.size
+        source = np.concatenate((heads.view(np.uint8), np.asarray(data, dtype=np.uint8)))
+        # Two segments per message, head then payload, gathered into one block.
+        heads_at = np.arange(n, dtype=np.int64) * head
+        starts = np.column_stack((heads_at, n * head + np.asarray(offsets))).ravel()
+        lengths = np.column_stack((np.full(n, head, dtype=np.int64), sizes)).ravel()
+        placed = np.cumsum(lengths) - lengths
+        block = self._gather(source, starts, lengths)
+        record_offsets = len(self._buf) + placed[::2]
+        for channel in np.unique(channel_ids).tolist():
+            mine = channel_ids == channel
+            entries = np.column_stack((np.asarray(log_times)[mine], record_offsets[mine])).ravel()
+            index = self._index.get(channel)
+            if index is None:
+                index = self._index[channel] = []
+            index.extend(entries.tolist())
+            self._channel_counts[channel] += int(np.count_nonzero(mine))
+        self._buf += memoryview(block)
+        lo, hi = int(np.min(log_times)), int(np.max(log_times))
+        if self._chunk_start is None or lo < self._chunk_start:
+            self._chunk_start = lo
+        if hi > self._chunk_end:
+            self._chunk_end = hi
+        self._message_count += n
+        if len(self._buf) >= self._chunk_size:
+            self.flush(to_os=False)
+
+    def _gather(self, source: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """``source[starts[k]:starts[k] + lengths[k]]`` for every k, one after the other: an index
+        that counts up by one inside a segment and jumps between them (a cumulative sum), in
+        buffers kept from call to call (fresh ones per block cost page faults: 2× the time)."""
+        keep = lengths > 0
+        starts, lengths = starts[keep], lengths[keep]
+        total = int(lengths.sum())
+        if len(self._scratch_index) < total:
+            size = 1 << max(16, (total - 1).bit_length())
+            self._scratch_index = np.empty(size, dtype=np.int64)
+            self._scratch_bytes = np.empty(size, dtype=np.uint8)
+        index = self._scratch_index[:total]
+        index[:] = 1
+        index[0] = starts[0]
+        index[np.cumsum(lengths[:-1])] = starts[1:] - (starts[:-1] + lengths[:-1] - 1)
+        np.cumsum(index, out=index)
+        return np.take(source, index, out=self._scratch_bytes[:total])
 
     def flush(self, to_os: bool = True) -> None:
         """Close the open chunk (if it holds messages); with ``to_os``, flush the stream too."""

@@ -20,9 +20,11 @@ import os
 import threading
 import time
 import weakref
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from tire_start_ros.bags.mcap_writer import FastMcapWriter
@@ -229,6 +231,75 @@ class BagWriter:
                 self._fail(exc)
                 raise self._error from None  # type: ignore[misc]
             self._added(len(resolved))
+
+    def write_block(self, groups: Sequence[tuple[str, Any, np.ndarray | Sequence[bytes]]]) -> None:
+        """Many messages at once (an offline writer's batch): per topic, log times in ns and CDR
+        payloads, either an ``(n, size)`` uint8 array of fixed-size messages or a sequence of bytes.
+
+        Written in log-time order (ties keep the order given: group by group, then within a
+        group), each topic's sequence numbers in the order given; publish time = log time. The
+        block joins the open chunk if both together span less than ``chunk_interval_s`` of log
+        time, else the open chunk is closed first; a block that spans more is a chunk of its own.
+        """
+        with self._lock:
+            if self._error is not None or self._closed:
+                self._check_open()
+            logs, channels, seqs, datas, offsets, sizes = [], [], [], [], [], []
+            next_seq: dict[str, int] = {}
+            base = 0
+            for topic, log_times, payloads in groups:
+                name = topic if topic in self._channels else qualify(topic)
+                if name not in self._channels:
+                    raise ValueError(f"topic {topic} was not added to the bag (add_topic first)")
+                log = np.asarray(log_times, dtype=np.int64)
+                n = len(log)
+                if isinstance(payloads, np.ndarray):
+                    if payloads.dtype != np.uint8 or payloads.ndim != 2 or len(payloads) != n:
+                        raise ValueError(f"{topic}: payload rows must be an (n, size) uint8 array, "
+                                         "one row per log time")
+                    size = np.full(n, payloads.shape[1], dtype=np.int64)
+                    data = payloads.ravel()
+                else:
+                    if len(payloads) != n:
+                        raise ValueError(f"{topic}: {len(payloads)} payloads for {n} log times")
+                    size = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
+                    data = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+                first = next_seq.get(name, self._seq[name])
+                next_seq[name] = first + n
+                logs.append(log)
+                channels.append(np.full(n, self._channels[name], dtype=np.int64))
+                seqs.append((first + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF)
+                datas.append(data)
+                offsets.append(base + np.cumsum(size) - size)
+                sizes.append(size)
+                base += len(data)
+            if not logs or not sum(map(len, logs)):
+                return
+            log = np.concatenate(logs)
+            order = np.argsort(log, kind="stable")
+            ordered = log[order]
+            lo, hi = int(ordered[0]), int(ordered[-1])
+            t0, t1 = self._chunk_t0, self._chunk_t1
+            if t0 is not None and max(hi, t1) - min(lo, t0) >= self.chunk_interval_ns:
+                self._flush_locked()
+                t0 = None
+            self._chunk_t0, self._chunk_t1 = (lo, hi) if t0 is None else (min(lo, t0), max(hi, t1))
+            self._t_min = lo if self._t_min is None else min(lo, self._t_min)
+            self._t_max = hi if self._t_max is None else max(hi, self._t_max)
+            try:
+                self._mcap.add_messages(np.concatenate(channels)[order], ordered, ordered,
+                                        np.concatenate(seqs)[order], np.concatenate(datas),
+                                        np.concatenate(offsets)[order], np.concatenate(sizes)[order])
+            except OSError as exc:
+                self._fail(exc)
+                raise self._error from None  # type: ignore[misc]
+            for name, n in next_seq.items():
+                self._counts[name] += n - self._seq[name]
+                self._seq[name] = n
+            if hi - lo >= self.chunk_interval_ns:
+                self._flush_locked()
+            else:
+                self._added(len(log))
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS."""

@@ -3,8 +3,10 @@
 The inputs are fed in log-time order (the order ``tire-start play`` would deliver them) to the
 same :class:`~tire_start_ros.runtime.realtime.RealtimeSuspension` the node uses; each wheel-force
 sample's outputs are written with log time = the sample stamp. The input messages are copied to
-the output bag unchanged, so it holds what the live node would record. Output payloads come
-from :mod:`tire_start_ros.bags.cdr` (zero padding), so the same bag twice gives identical bytes.
+the output bag unchanged, so it holds what the live node would record. The writing goes in
+blocks of about 2000 inputs (:class:`_Window`): the outputs encoded with numpy for the whole block
+(the same bytes as the node's per-message encoders, zero padding), the block's records in
+log-time order in one call (``BagWriter.write_block``); the same bag twice gives identical bytes.
 
 As in the node: a header.stamp of 0 is unstamped and the message's log time (when the recorder
 received it, what the node's clock would have read) takes its place, counted in
@@ -19,6 +21,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,11 +32,14 @@ from tire_start_ros.bags.schemas import SchemaError, full_type
 from tire_start_ros.bags.topics import INPUT_TOPICS, message_value, stamp_ns
 from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.config.settings import Settings
-from tire_start_ros.runtime.outputs import OUTPUTS, OutputSchedule, sample_cdr, tire_cdr
-from tire_start_ros.runtime.realtime import RealtimeSuspension
+from tire_start_ros.runtime.output_columns import ColumnEncoder
+from tire_start_ros.runtime.outputs import OUTPUTS, SAMPLE, OutputSchedule, OutputTopic
+from tire_start_ros.runtime.realtime import RealtimeSuspension, SampleOutput
 
 # Kept for the plot: every n-th sample so that at most this many points are drawn.
 PLOT_POINTS = 20_000
+# Input messages per block written to the output bag (with the outputs of their samples).
+WINDOW_MESSAGES = 2048
 
 
 @dataclass
@@ -106,52 +112,112 @@ def replay(
             writer.add_topic(t, INPUT_TOPICS[t], reader.offered_qos(present[t]) or None)
         for o in OUTPUTS:
             writer.add_topic(o.topic, o.type_name)
+        window = _Window(writer, frame_id)
         done = 0
         total = sum(reader.topics()[present[t]][1] for t in inputs)
-        for topic, type_name, log_ns, data in reader.raw_messages([present[t] for t in inputs]):
-            name = relative_topic(topic, namespace)
-            counts[name] += 1
-            done += 1
-            if progress is not None and done % 10_000 == 0:
-                progress(done, total)
-            if fits.get(name) != len(data):
-                why = payload_misfit(topic, type_name, data)
-                if why is not None:
-                    raise BagError(f"{bag}: {why}")
-                fits[name] = len(data)
-            writer.write(name, data, log_ns)
-            value, stamp = _decode(reader, topic, name, type_name, data)
-            if not stamp:  # None: the type has no header; 0: unstamped, the node uses its clock
-                if stamp == 0:
-                    unstamped[name] += 1
-                stamp = log_ns
-            if name != "wheel/force":
-                handlers[name](value)
-                continue
-            sample = model.on_force(stamp, value)
-            if sample is None:
-                continue
-            t_first = stamp if t_first is None else t_first
-            t_last = stamp
-            k = counts[name] - 1
-            publish_sample, publish_tire = schedule(stamp)
-            if publish_sample:
-                writer.write_many(sample_cdr(sample, frame_id), stamp)
-                n_out += 1
-            if publish_tire:
-                writer.write_many(tire_cdr(sample, frame_id), stamp)
-            if k % every == 0:
-                trace["t"].append(stamp * 1e-9)
-                trace["x1"].append(sample.x1)
-                trace["x2"].append(sample.x2)
-                trace["tire_stiffness"].append(sample.tire_stiffness)
-                trace["tire_temperature_c"].append(sample.tire_temperature_c)
+        name_of = {present[t]: t for t in inputs}  # stored topic → the contract's name
+        decode_value = cdr.decode_value
+        try:
+            for topic, type_name, log_ns, data in reader.raw_messages(name_of):
+                name = name_of[topic]
+                counts[name] += 1
+                done += 1
+                if progress is not None and done % 10_000 == 0:
+                    progress(done, total)
+                if fits.get(name) != len(data):
+                    why = payload_misfit(topic, type_name, data)
+                    if why is not None:
+                        raise BagError(f"{bag}: {why}")
+                    fits[name] = len(data)
+                window.add_input(name, log_ns, data)
+                fast = decode_value(type_name, data)
+                value, stamp = fast if fast is not None else _decode(reader, topic, name, type_name, data)
+                if not stamp:  # None: the type has no header; 0: unstamped, the node uses its clock
+                    if stamp == 0:
+                        unstamped[name] += 1
+                    stamp = log_ns
+                if name != "wheel/force":
+                    handlers[name](value)
+                    continue
+                sample = model.on_force(stamp, value)
+                if sample is None:
+                    continue
+                t_first = stamp if t_first is None else t_first
+                t_last = stamp
+                k = counts[name] - 1
+                publish_sample, publish_tire = schedule(stamp)
+                if publish_sample:
+                    window.samples.append(sample)
+                    n_out += 1
+                if publish_tire:
+                    window.tire.append(sample)
+                if k % every == 0:
+                    trace["t"].append(stamp * 1e-9)
+                    trace["x1"].append(sample.x1)
+                    trace["x2"].append(sample.x2)
+                    trace["tire_stiffness"].append(sample.tire_stiffness)
+                    trace["tire_temperature_c"].append(sample.tire_temperature_c)
+        finally:
+            window.write()  # what was read before an error is written too
     duration = 0.0 if t_first is None else (t_last - t_first) * 1e-9
     unstamped = {t: n for t, n in unstamped.items() if n}
     warnings += [f"{present[t]}: {n} of {counts[t]} messages had header.stamp 0 (unstamped): their log time "
                  "is used as their time, as the node uses its clock" for t, n in unstamped.items()]
     return ReplayResult(counts, n_out, dict(model.counters), duration, time.perf_counter() - t_wall,
                         list(reader.warnings) + warnings, trace, unstamped, wrong_type)
+
+
+class _Window:
+    """The messages of the last stretch of the bag, written to the output bag as one block.
+
+    The inputs are copied as they came, in runs of one topic, so that messages with the same log
+    time keep their order (a temperature logged with the first force must still come first when
+    the output bag is replayed again). The outputs are encoded for the whole window at once
+    (:class:`~tire_start_ros.runtime.output_columns.ColumnEncoder`), the same bytes as the
+    node's per-message encoders, and each carries its sample's stamp as log time. A window is
+    written after ``WINDOW_MESSAGES`` inputs or a quarter of the writer's chunk interval of log
+    time, so the chunks close as the per-message writer would close them.
+    """
+
+    def __init__(self, writer: BagWriter, frame_id: str) -> None:
+        self.writer = writer
+        self.span_ns = writer.chunk_interval_ns // 4
+        self.encoders = {o.topic: _encoder(o, frame_id) for o in OUTPUTS}
+        self.runs: list[tuple[str, list[int], list[bytes]]] = []  # (topic, log times, payloads)
+        self.samples: list[SampleOutput] = []  # publish the per-sample topics
+        self.tire: list[SampleOutput] = []  # publish the tire topics
+        self.count = 0
+        self.first_ns = 0
+
+    def add_input(self, topic: str, log_ns: int, data: bytes) -> None:
+        if self.count and (self.count >= WINDOW_MESSAGES or abs(log_ns - self.first_ns) >= self.span_ns):
+            self.write()
+        if not self.count:
+            self.first_ns = log_ns
+        self.count += 1
+        if not self.runs or self.runs[-1][0] != topic:
+            self.runs.append((topic, [], []))
+        _, times, payloads = self.runs[-1]
+        times.append(log_ns)
+        payloads.append(data)
+
+    def write(self) -> None:
+        groups: list[tuple[str, Any, Any]] = list(self.runs)
+        for o in OUTPUTS:
+            samples = self.samples if o.schedule == SAMPLE else self.tire
+            if samples:
+                groups.append((o.topic, [s.stamp_ns for s in samples], self.encoders[o.topic](samples)))
+        self.writer.write_block(groups)
+        self.runs, self.samples, self.tire, self.count = [], [], [], 0
+
+
+def _encoder(topic: OutputTopic, frame_id: str) -> Callable[[list[SampleOutput]], Any]:
+    """Rows of the topic's CDR for a list of samples; message by message where no column layout fits."""
+    try:
+        return ColumnEncoder(topic, frame_id).rows
+    except ValueError:
+        head = cdr.header_bytes
+        return lambda samples: [topic.encode(s, head(s.stamp_ns, frame_id), frame_id) for s in samples]
 
 
 def _wrong_types(reader: BagReader, present: dict[str, str]) -> dict[str, str]:
@@ -178,13 +244,10 @@ def _stored_as(present: dict[str, str], wrong_type: dict[str, str], topic: str) 
 
 def _decode(reader: BagReader, stored: str, topic: str, type_name: str,
             data: bytes) -> tuple[float, int | None]:
-    """(value, header.stamp in ns, None for a type without a header).
-
-    Anything but the contract's plain little-endian layout goes through the reader's decoder
-    (the bag's schema, else the installed definition), so a ROS-free install replays it too."""
-    fast = cdr.decode_value(type_name, data)
-    if fast is not None:
-        return fast
+    """(value, header.stamp in ns, None for a type without a header) of a message that is not in
+    the contract's plain little-endian layout (``cdr.decode_value`` reads those): through the
+    reader's decoder (the bag's schema, else the installed definition), so a ROS-free install
+    replays it too."""
     msg = reader.decode(stored, type_name, data)
     return message_value(topic, msg), stamp_ns(msg)
 
