@@ -26,6 +26,7 @@ from tire_start_ros.analysis.dataset import Dataset  # noqa: E402
 from tire_start_ros.analysis.load import LoadError, load_bag  # noqa: E402
 from tire_start_ros.bags import arrays as bag_arrays  # noqa: E402
 from tire_start_ros.bags.reader import BagError, BagReader  # noqa: E402
+from tire_start_ros.bags.schemas import schema_text  # noqa: E402
 from tire_start_ros.cli.main import main as cli_main  # noqa: E402
 
 TS = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
@@ -156,6 +157,34 @@ def test_variant_reads_back_identical(bags, name, monkeypatch, tmp_path) -> None
     monkeypatch.setattr(bag_arrays, "walk_chunks", lambda files, topics: None)  # the general path
     _same_arrays(path.read_arrays(ONE_FLOAT_TOPICS), plain.read_arrays(ONE_FLOAT_TOPICS))
     assert path.warnings == []
+
+
+@pytest.mark.parametrize("compression", ["lz4", "zstd", "none"])
+def test_chunks_written_by_the_mcap_library_read_back_identical(bags, compression, tmp_path) -> None:
+    """The plain bag's messages rewritten by ``mcap``'s own Writer in small chunks, lz4 among them
+    (our chunk walk reads zstd and none, lz4 goes through mcap's records): the same messages in the
+    same order, and the same arrays."""
+    from mcap.writer import CompressionType, Writer
+
+    plain = BagReader(bags["plain"])
+    path = tmp_path / f"{compression}.mcap"
+    with path.open("wb") as fh:
+        w = Writer(fh, chunk_size=4096, compression=CompressionType[compression.upper()])
+        w.start("ros2", "mcap")
+        schemas: dict[str, int] = {}
+        channels: dict[str, int] = {}
+        for topic, (type_name, _) in plain.topics().items():
+            if type_name not in schemas:
+                schemas[type_name] = w.register_schema(type_name, "ros2msg", schema_text(type_name).encode())
+            channels[topic] = w.register_channel(topic, "cdr", schemas[type_name])
+        for k, m in enumerate(plain.raw_messages()):
+            w.add_message(channels[m.topic], m.log_time_ns, m.message, m.log_time_ns, k)
+        w.finish()
+    got = BagReader(path)
+    assert got._files[0].sequential_chunks is not None  # noqa: SLF001 - the chunk-by-chunk path is taken
+    assert list(got.raw_messages()) == list(plain.raw_messages())
+    _same_arrays(got.read_arrays(ONE_FLOAT_TOPICS), plain.read_arrays(ONE_FLOAT_TOPICS))
+    assert got.warnings == []
 
 
 @pytest.mark.parametrize("name", ["message", "file"])
