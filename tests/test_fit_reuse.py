@@ -104,3 +104,24 @@ def test_a_jacobian_with_reuse_equals_one_computed_afresh(effect_id, record):
             x[j] += 1e-4 * max(1.0, abs(x[j]))
         fresh = fit.Problem(p, data, outputs)
         assert np.array_equal(reused.residual(m, x), fresh.residual(model(fresh), x)), j
+
+
+def test_a_diagnosis_fits_each_effect_once_per_input_hold(monkeypatch):
+    """The hold comparison and the candidates both need the sensor delay on the same
+    recalibration: it is fitted once per preparation (run._Front.fit_candidate), and named."""
+    from tire_start_ros.analysis.diagnosis import diagnose
+
+    p = load_model_params("normal")
+    data = synth.generate("sensor_delay", 1.2, seed=11, duration=8.0, rate=100.0, params=p).data
+    calls: list[tuple[int, str]] = []
+    plain = fit.fit_candidate
+
+    def counted(prob, eff, recal, nominal=None):
+        calls.append((id(prob), eff.id))
+        return plain(prob, eff, recal, nominal)
+
+    monkeypatch.setattr(fit, "fit_candidate", counted)
+    d = diagnose(data, p)
+    assert d.cause == "sensor_delay"
+    assert sum(1 for _, e in calls if e == "sensor_delay") >= 2  # held and linear holds
+    assert len(calls) == len(set(calls)), [c for c in calls if calls.count(c) > 1]

@@ -7,7 +7,7 @@ import ctypes
 import importlib
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -127,6 +127,24 @@ class _Front:
     recal: Recalibration
     y_rec: np.ndarray
     e_rec: score.Residuals
+    fits: dict[str, fit.Model | Exception] = field(default_factory=dict)
+
+    def fit_candidate(self, eff: Effect) -> fit.Model:
+        """``fit.fit_candidate`` of ``eff`` on this recalibration, computed once: the hold
+        comparison and the candidates both fit the sensor delay, with the same arguments."""
+        hit = self.fits.get(eff.id)
+        if hit is None:
+            try:
+                hit = fit.fit_candidate(self.prob, eff, self.recal_model, self.nominal_offsets)
+            except _FIT_ERRORS as exc:
+                hit = exc
+            self.fits[eff.id] = hit
+        if isinstance(hit, Exception):
+            raise hit
+        return hit
+
+
+_FIT_ERRORS = (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError)
 
 
 def _front(prep: prepare.Prepared, params: QuarterCarParams, report: Callable[[str, float], None]) -> _Front:
@@ -157,9 +175,9 @@ def _hold_score(front: _Front, common: score.Validation) -> float:
     if delay.unavailable(front.prep.fit) or delay.unavailable(front.prep.record):
         return best
     try:
-        m = fit.fit_candidate(front.prob, delay, recal, front.nominal_offsets)
+        m = front.fit_candidate(delay)
         _, e = front.val.simulate(m)
-    except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError):
+    except _FIT_ERRORS:
         return best
     return min(best, common.criterion(e, m.k, m.x))
 
@@ -252,8 +270,8 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
     baseline, residual_analysis = front.baseline, front.residual_analysis
     report("black-box reference", 0.13)
     ref = blackbox.reference(prep, val)
-    nom_off, recal_model, recal, y_rec, e_rec, y_nom = (front.nominal_offsets, front.recal_model,
-                                                        front.recal, front.y_rec, front.e_rec, front.y_nom)
+    recal_model, recal, y_rec, e_rec, y_nom = (front.recal_model, front.recal, front.y_rec, front.e_rec,
+                                               front.y_nom)
     notes = list(prep.notes)
     if recal.at_bound:
         notes.append(score.at_bound_note(recal.at_bound))
@@ -271,9 +289,9 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
     for k, eff in enumerate(usable):
         report(f"fitting {eff.id}", 0.15 + 0.6 * k / max(len(usable), 1))
         try:
-            m = fit.fit_candidate(prob, eff, recal_model, nom_off)
+            m = front.fit_candidate(eff)
             y_c, e_c = val.simulate(m)
-        except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
+        except _FIT_ERRORS as exc:
             notes.append(f"{eff.id} skipped: {exc}")
             continue
         fitted[eff.id] = (eff, m, y_c)
