@@ -161,5 +161,33 @@ def test_empty_payloads_and_a_lone_message_are_records_too(tmp_path):
         w.write_block([("a", [3, 1, 2], [b"", b"xyz", b""])])
         w.write_block([("a", [7], [b"q"])])
         w.write_block([("a", [], [])])
-    assert _records(tmp_path / "bag") == {"/a": [(1, 1, 1, b"xyz"), (2, 2, 2, b""), (0, 3, 3, b""),
-                                                 (3, 7, 7, b"q")]}
+    assert _records(tmp_path / "bag") == {"/a": [(0, 3, 3, b""), (1, 1, 1, b"xyz"), (2, 2, 2, b""),
+                                                 (3, 7, 7, b"q")]}  # one group keeps its order
+
+
+def test_a_group_that_goes_back_in_time_keeps_its_order(tmp_path):
+    """Outputs stamped after a clock reset: the group is merged by its running maximum, so its own
+    records keep the order given (sequence numbers rise in the file) and the other group's records
+    still interleave by log time."""
+    row = np.zeros((1, 12), dtype=np.uint8)
+    back = [10, 20, 30, 5, 6, 40]
+    with BagWriter(tmp_path / "bag", wall_clock=False) as w:
+        w.add_topic("a", "std_msgs/msg/Float64")
+        w.add_topic("b", "std_msgs/msg/Float64")
+        w.write_block([("a", back, np.repeat(row, len(back), axis=0)), ("b", [1, 25, 35], [b"x"] * 3)])
+    records = _records(tmp_path / "bag")
+    assert [(s, t) for s, t, _, _ in records["/a"]] == list(enumerate(back))
+    assert _file_order(tmp_path / "bag") == [1, 10, 20, 25, 30, 5, 6, 35, 40]
+
+
+def test_negative_log_times_are_refused_by_name(tmp_path):
+    with BagWriter(tmp_path / "bag", wall_clock=False) as w:
+        w.add_topic("a", "std_msgs/msg/Float64")
+        with pytest.raises(ValueError, match="a: log time -3 ns is negative"):
+            w.write_block([("a", [5, -3], [b"x", b"y"])])
+        with pytest.raises(ValueError, match="a: log time -1 ns is negative"):
+            w.write("a", b"x", -1)
+        with pytest.raises(ValueError, match="log time -1 ns is negative"):
+            w.write_many([("a", b"x")], -1)
+        w.write("a", b"ok", 7)
+    assert _records(tmp_path / "bag") == {"/a": [(0, 7, 7, b"ok")]}

@@ -56,38 +56,88 @@ def test_warm_up_replay_equals_the_model_fed_by_hand(tmp_path):
     assert c1[0] == pytest.approx(1.7e6, rel=1e-4) and c1[-1] < c1[0]
 
 
-def test_every_output_record_is_what_the_per_message_encoders_give(tmp_path):
-    """The replay writes its outputs in blocks (runtime/output_columns.py, BagWriter.write_block):
-    per topic the same payload bytes, sequence numbers and log times (the sample stamps) as the
-    node's per-message encoders (sample_cdr, tire_cdr) of the model fed by hand; the inputs copied
-    byte for byte with their log times."""
-    from mcap.reader import make_reader
-
+def _per_message_records(bag: Path, values: dict) -> dict[str, list[tuple[int, int, bytes]]]:
+    """topic → (sequence, log time, CDR) as writing message by message gives them: the model fed by
+    hand, each sample's outputs by the node's per-message encoders (sample_cdr, tire_cdr) at its
+    stamp, in sample order; the inputs copied with their log times."""
     from tire_start_ros.runtime.outputs import OutputSchedule, sample_cdr, tire_cdr
 
-    make_input_bag(tmp_path / "in", seconds=5.3)  # > 2 windows of 2048 messages
-    values = {"warmup": True, "tire_state_rate": 7.0, "output_decimation": 3, "frame_id": "rear_right"}
     settings = settings_from_values(values)
-    replay(tmp_path / "in", settings, tmp_path / "out")
+    frame = settings.node.frame_id
     expected: dict[str, list[tuple[int, int, bytes]]] = {}
     schedule = OutputSchedule.for_settings(settings.realtime)
-    for sample in fed_like_the_node(tmp_path / "in", values):
+    for sample in fed_like_the_node(bag, values):
         per_sample, tire = schedule(sample.stamp_ns)
-        encoded = (sample_cdr(sample, "rear_right") if per_sample else []) + (
-            tire_cdr(sample, "rear_right") if tire else [])
+        encoded = ((sample_cdr(sample, frame) if per_sample else [])
+                   + (tire_cdr(sample, frame) if tire else []))
         for topic, data in encoded:
             records = expected.setdefault("/" + topic, [])
             records.append((len(records), sample.stamp_ns, data))
-    for m in BagReader(tmp_path / "in").raw_messages():
+    for m in BagReader(bag).raw_messages():
         records = expected.setdefault(m.topic, [])
         records.append((len(records), m.log_time_ns, m.message))
+    return expected
+
+
+def _file_records(bag: Path) -> dict[str, list[tuple[int, int, bytes]]]:
+    """topic → (sequence, log time, data) in file order (mcap's reader, CRCs checked)."""
+    from mcap.reader import make_reader
+
     got: dict[str, list[tuple[int, int, bytes]]] = {}
-    with open(tmp_path / "out" / "out_0.mcap", "rb") as fh:
+    with open(bag / f"{bag.name}_0.mcap", "rb") as fh:
         for _, ch, msg in make_reader(fh, validate_crcs=True).iter_messages(log_time_order=False):
             got.setdefault(ch.topic, []).append((msg.sequence, msg.log_time, msg.data))
             assert msg.publish_time == msg.log_time
-    assert got == expected
+    return got
+
+
+def test_every_output_record_is_what_the_per_message_encoders_give(tmp_path):
+    """The replay writes its outputs in blocks (runtime/output_columns.py, BagWriter.write_block):
+    per topic the same payload bytes, sequence numbers and log times (the sample stamps), in the
+    same order, as message by message; the inputs copied byte for byte with their log times."""
+    make_input_bag(tmp_path / "in", seconds=5.3)  # > 2 windows of 2048 messages
+    values = {"warmup": True, "tire_state_rate": 7.0, "output_decimation": 3, "frame_id": "rear_right"}
+    replay(tmp_path / "in", settings_from_values(values), tmp_path / "out")
+    got = _file_records(tmp_path / "out")
+    assert got == _per_message_records(tmp_path / "in", values)
     assert len(got["/suspension/state"]) == 1767 and len(got["/tire/damping"]) == 38
+
+
+def _force_bag(path: Path, stamps: list[int]) -> None:
+    """wheel/force at 1 kHz of log time with the given header stamps, and one temperature first."""
+    with BagWriter(path, wall_clock=False) as w:
+        w.add_topic("ambient/temperature", "sensor_msgs/msg/Temperature")
+        w.add_topic("wheel/force", "geometry_msgs/msg/WrenchStamped")
+        w.write("ambient/temperature", cdr.temperature(T0, -30.0), T0)
+        for k, stamp in enumerate(stamps):
+            w.write("wheel/force", cdr.wrench_stamped(stamp, 500.0 * np.sin(0.05 * k)), T0 + k * 10**6)
+
+
+def test_outputs_of_a_clock_reset_stay_in_sample_order(tmp_path):
+    """Stamps that jump back 10 s (a sensor clock reset: the model resets) are the outputs' log times:
+    each topic's records stay in sample order, sequence numbers rising, as message by message
+    (found from outside: a block sorted by log time put the samples after the jump first)."""
+    stamps = [T0 + k * 10**6 for k in range(300)] + [T0 - 10**10 + k * 10**6 for k in range(300, 3000)]
+    _force_bag(tmp_path / "in", stamps)
+    values = {"warmup": True, "tire_state_rate": 0.0}
+    result = replay(tmp_path / "in", settings_from_values(values), tmp_path / "out")
+    assert result.counters["stamp_backwards"] == 1
+    got = _file_records(tmp_path / "out")
+    assert got == _per_message_records(tmp_path / "in", values)
+    assert [s for s, _, _ in got["/suspension/x1"]] == list(range(3000))
+
+
+def test_a_stamp_before_1970_stops_the_replay_in_one_line_keeping_what_came_before(tmp_path):
+    """An output's log time is its sample stamp, and MCAP's are unsigned: a negative stamp is
+    refused by name, and the bag of the samples before it is finished and readable."""
+    from tire_start_ros.bags.reader import BagError
+
+    _force_bag(tmp_path / "in", [T0 + k * 10**6 for k in range(2500)] + [-5 * 10**9 + k for k in range(3)])
+    with pytest.raises(BagError, match="before 1970"):
+        replay(tmp_path / "in", settings_from_values({}), tmp_path / "out")
+    with AnyReader([tmp_path / "out"]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/suspension/x1"] == 2500 and counts["/wheel/force"] == 2501
 
 
 def test_a_replayed_bag_replays_to_the_same_outputs_with_its_inputs_in_the_same_order(tmp_path):

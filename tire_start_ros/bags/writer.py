@@ -143,6 +143,9 @@ class BagWriter:
     def write(self, topic: str, message: Any, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Write one message's CDR bytes (the bag layer needs no ROS: serialise a message object first)."""
         log_time_ns = int(log_time_ns)
+        if log_time_ns < 0:
+            raise ValueError(f"{topic}: log time {log_time_ns} ns is negative (MCAP log times count from "
+                             "1970, unsigned)")
         with self._lock:
             if self._error is not None or self._closed:
                 self._check_open()
@@ -209,6 +212,9 @@ class BagWriter:
     def write_many(self, messages: list[tuple[str, bytes]], log_time_ns: int) -> None:
         """Several CDR messages with one log time (one sample's outputs), under one lock."""
         log_time_ns = int(log_time_ns)
+        if log_time_ns < 0:
+            raise ValueError(f"log time {log_time_ns} ns is negative (MCAP log times count from 1970, "
+                             "unsigned)")
         with self._lock:
             if self._error is not None or self._closed:
                 self._check_open()
@@ -236,15 +242,18 @@ class BagWriter:
         """Many messages at once (an offline writer's batch): per topic, log times in ns and CDR
         payloads, either an ``(n, size)`` uint8 array of fixed-size messages or a sequence of bytes.
 
-        Written in log-time order (ties keep the order given: group by group, then within a
-        group), each topic's sequence numbers in the order given; publish time = log time. The
-        block joins the open chunk if both together span less than ``chunk_interval_s`` of log
-        time, else the open chunk is closed first; a block that spans more is a chunk of its own.
+        The groups are merged by log time, each kept in the order given (a group whose times go
+        back, as outputs stamped after a clock reset, stays in its order: its running maximum is its
+        key); ties keep the order of the groups. Sequence numbers count each topic's messages in the
+        order given; publish time = log time. The block joins the open chunk if both together span
+        less than ``chunk_interval_s`` of log time, else the open chunk is closed first; a block
+        that spans more is a chunk of its own. Negative log times raise ValueError (MCAP's are
+        unsigned, from 1970).
         """
         with self._lock:
             if self._error is not None or self._closed:
                 self._check_open()
-            logs, channels, seqs, datas, offsets, sizes = [], [], [], [], [], []
+            logs, keys, channels, seqs, datas, offsets, sizes = [], [], [], [], [], [], []
             next_seq: dict[str, int] = {}
             base = 0
             for topic, log_times, payloads in groups:
@@ -253,6 +262,9 @@ class BagWriter:
                     raise ValueError(f"topic {topic} was not added to the bag (add_topic first)")
                 log = np.asarray(log_times, dtype=np.int64)
                 n = len(log)
+                if n and log.min() < 0:
+                    raise ValueError(f"{topic}: log time {int(log.min())} ns is negative (MCAP log times "
+                                     "count from 1970, unsigned)")
                 if isinstance(payloads, np.ndarray):
                     if payloads.dtype != np.uint8 or payloads.ndim != 2 or len(payloads) != n:
                         raise ValueError(f"{topic}: payload rows must be an (n, size) uint8 array, "
@@ -267,6 +279,7 @@ class BagWriter:
                 first = next_seq.get(name, self._seq[name])
                 next_seq[name] = first + n
                 logs.append(log)
+                keys.append(np.maximum.accumulate(log) if n else log)
                 channels.append(np.full(n, self._channels[name], dtype=np.int64))
                 seqs.append((first + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF)
                 datas.append(data)
@@ -276,9 +289,9 @@ class BagWriter:
             if not logs or not sum(map(len, logs)):
                 return
             log = np.concatenate(logs)
-            order = np.argsort(log, kind="stable")
+            order = np.argsort(np.concatenate(keys), kind="stable")
             ordered = log[order]
-            lo, hi = int(ordered[0]), int(ordered[-1])
+            lo, hi = int(log.min()), int(log.max())
             t0, t1 = self._chunk_t0, self._chunk_t1
             if t0 is not None and max(hi, t1) - min(lo, t0) >= self.chunk_interval_ns:
                 self._flush_locked()

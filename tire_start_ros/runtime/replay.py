@@ -139,6 +139,11 @@ def replay(
                 if name != "wheel/force":
                     handlers[name](value)
                     continue
+                if stamp < 0:
+                    raise BagError(f"{bag}: {topic} at log time {log_ns / 1e9:.9f} s has header.stamp "
+                                   f"{stamp / 1e9:.9f} s, before 1970: the replay writes each output at "
+                                   "its sample's stamp as log time, which MCAP counts from 1970 "
+                                   "(unsigned); the outputs up to here are written")
                 sample = model.on_force(stamp, value)
                 if sample is None:
                     continue
