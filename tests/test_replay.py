@@ -103,14 +103,16 @@ def test_every_output_record_is_what_the_per_message_encoders_give(tmp_path):
     assert len(got["/suspension/state"]) == 1767 and len(got["/tire/damping"]) == 38
 
 
-def _force_bag(path: Path, stamps: list[int]) -> None:
-    """wheel/force at 1 kHz of log time with the given header stamps, and one temperature first."""
+def _force_bag(path: Path, stamps: list[int], logs: list[int] | None = None) -> None:
+    """wheel/force with the given header stamps, logged at 1 kHz from T0 (or at ``logs``), and one
+    temperature first."""
+    logs = [T0 + k * 10**6 for k in range(len(stamps))] if logs is None else logs
     with BagWriter(path, wall_clock=False) as w:
         w.add_topic("ambient/temperature", "sensor_msgs/msg/Temperature")
         w.add_topic("wheel/force", "geometry_msgs/msg/WrenchStamped")
         w.write("ambient/temperature", cdr.temperature(T0, -30.0), T0)
-        for k, stamp in enumerate(stamps):
-            w.write("wheel/force", cdr.wrench_stamped(stamp, 500.0 * np.sin(0.05 * k)), T0 + k * 10**6)
+        for k, (stamp, log) in enumerate(zip(stamps, logs, strict=True)):
+            w.write("wheel/force", cdr.wrench_stamped(stamp, 500.0 * np.sin(0.05 * k)), log)
 
 
 def test_outputs_of_a_clock_reset_stay_in_sample_order(tmp_path):
@@ -127,13 +129,20 @@ def test_outputs_of_a_clock_reset_stay_in_sample_order(tmp_path):
     assert [s for s, _, _ in got["/suspension/x1"]] == list(range(3000))
 
 
-def test_a_stamp_before_1970_stops_the_replay_in_one_line_keeping_what_came_before(tmp_path):
-    """An output's log time is its sample stamp, and MCAP's are unsigned: a negative stamp is
-    refused by name, and the bag of the samples before it is finished and readable."""
+@pytest.mark.parametrize("late", [False, True], ids=["stamped before 1970", "unstamped, logged after 2038"])
+def test_a_stamp_a_bag_cannot_hold_stops_the_replay_in_one_line_keeping_what_came_before(tmp_path, late):
+    """An output's log time is its sample stamp (MCAP's are unsigned) and its header holds int32
+    seconds: a stamp outside is refused by name, and the bag of the samples before it is finished
+    and readable (found from outside: a bare struct.error, and a bag without metadata.yaml). An
+    unstamped sample's stamp is its log time, which can be later than a header can say."""
     from tire_start_ros.bags.reader import BagError
 
-    _force_bag(tmp_path / "in", [T0 + k * 10**6 for k in range(2500)] + [-5 * 10**9 + k for k in range(3)])
-    with pytest.raises(BagError, match="before 1970"):
+    good = [T0 + k * 10**6 for k in range(2500)]
+    if late:
+        _force_bag(tmp_path / "in", good + [0, 0, 0], good + [2**31 * 10**9 + k for k in range(3)])
+    else:
+        _force_bag(tmp_path / "in", good + [-5 * 10**9 + k for k in range(3)])
+    with pytest.raises(BagError, match="outside 1970 to 2038"):
         replay(tmp_path / "in", settings_from_values({}), tmp_path / "out")
     with AnyReader([tmp_path / "out"]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}

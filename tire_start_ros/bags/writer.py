@@ -22,7 +22,7 @@ import time
 import weakref
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import yaml
@@ -49,6 +49,18 @@ def _tick(ref: weakref.ref) -> None:
         if writer is None or not writer._tick_once():
             return
         del writer
+
+
+class _Block(NamedTuple):
+    """A block's messages as columns, in the order they are written (BagWriter.write_block)."""
+
+    channels: np.ndarray
+    log: np.ndarray  # log time = publish time, ns
+    sequences: np.ndarray
+    data: np.ndarray  # every payload, flat uint8; message i at offsets[i], sizes[i] bytes
+    offsets: np.ndarray
+    sizes: np.ndarray
+    next_seq: dict[str, int]  # topic → its sequence counter after the block
 
 
 class BagWriteError(OSError):
@@ -253,45 +265,10 @@ class BagWriter:
         with self._lock:
             if self._error is not None or self._closed:
                 self._check_open()
-            logs, keys, channels, seqs, datas, offsets, sizes = [], [], [], [], [], [], []
-            next_seq: dict[str, int] = {}
-            base = 0
-            for topic, log_times, payloads in groups:
-                name = topic if topic in self._channels else qualify(topic)
-                if name not in self._channels:
-                    raise ValueError(f"topic {topic} was not added to the bag (add_topic first)")
-                log = np.asarray(log_times, dtype=np.int64)
-                n = len(log)
-                if n and log.min() < 0:
-                    raise ValueError(f"{topic}: log time {int(log.min())} ns is negative (MCAP log times "
-                                     "count from 1970, unsigned)")
-                if isinstance(payloads, np.ndarray):
-                    if payloads.dtype != np.uint8 or payloads.ndim != 2 or len(payloads) != n:
-                        raise ValueError(f"{topic}: payload rows must be an (n, size) uint8 array, "
-                                         "one row per log time")
-                    size = np.full(n, payloads.shape[1], dtype=np.int64)
-                    data = payloads.ravel()
-                else:
-                    if len(payloads) != n:
-                        raise ValueError(f"{topic}: {len(payloads)} payloads for {n} log times")
-                    size = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
-                    data = np.frombuffer(b"".join(payloads), dtype=np.uint8)
-                first = next_seq.get(name, self._seq[name])
-                next_seq[name] = first + n
-                logs.append(log)
-                keys.append(np.maximum.accumulate(log) if n else log)
-                channels.append(np.full(n, self._channels[name], dtype=np.int64))
-                seqs.append((first + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF)
-                datas.append(data)
-                offsets.append(base + np.cumsum(size) - size)
-                sizes.append(size)
-                base += len(data)
-            if not logs or not sum(map(len, logs)):
+            block = self._block_of(groups)
+            if block is None:
                 return
-            log = np.concatenate(logs)
-            order = np.argsort(np.concatenate(keys), kind="stable")
-            ordered = log[order]
-            lo, hi = int(log.min()), int(log.max())
+            lo, hi = int(block.log.min()), int(block.log.max())
             t0, t1 = self._chunk_t0, self._chunk_t1
             if t0 is not None and max(hi, t1) - min(lo, t0) >= self.chunk_interval_ns:
                 self._flush_locked()
@@ -300,19 +277,61 @@ class BagWriter:
             self._t_min = lo if self._t_min is None else min(lo, self._t_min)
             self._t_max = hi if self._t_max is None else max(hi, self._t_max)
             try:
-                self._mcap.add_messages(np.concatenate(channels)[order], ordered, ordered,
-                                        np.concatenate(seqs)[order], np.concatenate(datas),
-                                        np.concatenate(offsets)[order], np.concatenate(sizes)[order])
+                self._mcap.add_messages(block.channels, block.log, block.log, block.sequences, block.data,
+                                        block.offsets, block.sizes)
             except OSError as exc:
                 self._fail(exc)
                 raise self._error from None  # type: ignore[misc]
-            for name, n in next_seq.items():
+            for name, n in block.next_seq.items():
                 self._counts[name] += n - self._seq[name]
                 self._seq[name] = n
             if hi - lo >= self.chunk_interval_ns:
                 self._flush_locked()
             else:
-                self._added(len(log))
+                self._added(len(block.log))
+
+    def _block_of(self, groups: Sequence[tuple[str, Any, np.ndarray | Sequence[bytes]]]) -> _Block | None:
+        """The groups' messages as columns in the order they are written (None: no message);
+        checks each group's topic, times and payloads first, so a bad block writes nothing."""
+        logs, keys, channels, seqs, datas, offsets, sizes = [], [], [], [], [], [], []
+        next_seq: dict[str, int] = {}
+        base = 0
+        for topic, log_times, payloads in groups:
+            name = topic if topic in self._channels else qualify(topic)
+            if name not in self._channels:
+                raise ValueError(f"topic {topic} was not added to the bag (add_topic first)")
+            log = np.asarray(log_times, dtype=np.int64)
+            n = len(log)
+            if n and log.min() < 0:
+                raise ValueError(f"{topic}: log time {int(log.min())} ns is negative (MCAP log times "
+                                 "count from 1970, unsigned)")
+            if isinstance(payloads, np.ndarray):
+                if payloads.dtype != np.uint8 or payloads.ndim != 2 or len(payloads) != n:
+                    raise ValueError(f"{topic}: payload rows must be an (n, size) uint8 array, "
+                                     "one row per log time")
+                size = np.full(n, payloads.shape[1], dtype=np.int64)
+                data = payloads.ravel()
+            else:
+                if len(payloads) != n:
+                    raise ValueError(f"{topic}: {len(payloads)} payloads for {n} log times")
+                size = np.fromiter(map(len, payloads), dtype=np.int64, count=n)
+                data = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+            first = next_seq.get(name, self._seq[name])
+            next_seq[name] = first + n
+            logs.append(log)
+            keys.append(np.maximum.accumulate(log) if n else log)
+            channels.append(np.full(n, self._channels[name], dtype=np.int64))
+            seqs.append((first + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF)
+            datas.append(data)
+            offsets.append(base + np.cumsum(size) - size)
+            sizes.append(size)
+            base += len(data)
+        if not sum(map(len, logs)):
+            return None
+        order = np.argsort(np.concatenate(keys), kind="stable")
+        return _Block(np.concatenate(channels)[order], np.concatenate(logs)[order],
+                      np.concatenate(seqs)[order], np.concatenate(datas), np.concatenate(offsets)[order],
+                      np.concatenate(sizes)[order], next_seq)
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS."""

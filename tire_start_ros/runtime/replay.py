@@ -5,8 +5,9 @@ same :class:`~tire_start_ros.runtime.realtime.RealtimeSuspension` the node uses;
 sample's outputs are written with log time = the sample stamp. The input messages are copied to
 the output bag unchanged, so it holds what the live node would record. The writing goes in
 blocks of about 2000 inputs (:class:`_Window`): the outputs encoded with numpy for the whole block
-(the same bytes as the node's per-message encoders, zero padding), the block's records in
-log-time order in one call (``BagWriter.write_block``); the same bag twice gives identical bytes.
+(the same bytes as the node's per-message encoders, zero padding), the block's records merged by
+log time, each topic in its own order, in one call (``BagWriter.write_block``); the same bag twice
+gives identical bytes.
 
 As in the node: a header.stamp of 0 is unstamped and the message's log time (when the recorder
 received it, what the node's clock would have read) takes its place, counted in
@@ -40,6 +41,8 @@ from tire_start_ros.runtime.realtime import RealtimeSuspension, SampleOutput
 PLOT_POINTS = 20_000
 # Input messages per block written to the output bag (with the outputs of their samples).
 WINDOW_MESSAGES = 2048
+# An output's stamp is its log time (unsigned ns from 1970) and its header's int32 seconds.
+_STAMP_END_NS = 2**31 * 1_000_000_000
 
 
 @dataclass
@@ -139,11 +142,11 @@ def replay(
                 if name != "wheel/force":
                     handlers[name](value)
                     continue
-                if stamp < 0:
+                if not 0 <= stamp < _STAMP_END_NS:
                     raise BagError(f"{bag}: {topic} at log time {log_ns / 1e9:.9f} s has header.stamp "
-                                   f"{stamp / 1e9:.9f} s, before 1970: the replay writes each output at "
-                                   "its sample's stamp as log time, which MCAP counts from 1970 "
-                                   "(unsigned); the outputs up to here are written")
+                                   f"{stamp / 1e9:.9f} s, outside 1970 to 2038: each output is written at "
+                                   "its sample's stamp as log time (MCAP's count from 1970, unsigned) and "
+                                   "carries it as int32 seconds; the outputs up to here are written")
                 sample = model.on_force(stamp, value)
                 if sample is None:
                     continue
