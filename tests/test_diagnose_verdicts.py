@@ -9,6 +9,7 @@ generator knowing those cases.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -16,7 +17,7 @@ import pytest
 from scipy import signal
 
 from tire_start_ros.analysis import stats
-from tire_start_ros.analysis.diagnosis import choose, diagnose, fit
+from tire_start_ros.analysis.diagnosis import choose, diagnose, fit, transients
 from tire_start_ros.analysis.diagnosis import result as R
 from tire_start_ros.config.params_file import load_model_params
 from tire_start_ros.model.params import MODEL_PARAMETER_NAMES
@@ -223,6 +224,24 @@ def test_two_hidden_effects_are_both_named():
     assert diag.cause == diag.causes[0] and diag.extended.effect == "+".join(diag.causes)
     assert [k.effect for k in diag.detail.causes] == diag.causes
     assert all(k.departure_z > choose.DETERMINED_Z for k in diag.detail.causes)
+
+
+def test_a_warm_up_over_before_the_validation_part_is_said_to_be_untested():
+    """The warm-up under a sensor delay in a short record: nearly all of its rise comes before the
+    validation part (the record's last 30 %), so the validation data cannot test it and the delay
+    alone is named; the notes say that the verdict says nothing about a warm-up (transients.py).
+    A warm-up that is named gets no such note."""
+    syn = synth.generate(effects=[("tire_warmup", 1.0), ("sensor_delay", 1.0)], seed=1, duration=DURATION,
+                         rate=RATE, params=NORMAL)
+    diag = diagnose(syn.data, NORMAL)
+    assert diag.causes == ["sensor_delay"], diag.causes
+    note = next((n for n in diag.notes if n.startswith("tire_warmup could not be tested")), None)
+    assert note is not None, diag.notes
+    share = float(re.search(r"\), (\d+) % of its", note).group(1))
+    assert share >= 100 * transients.FADED_SHARE and "t ≥ 14.0 s" in note
+    named = diagnose(synth.generate("tire_warmup", 1.0, 1, DURATION, RATE, NORMAL).data, NORMAL)
+    assert "tire_warmup" in named.causes
+    assert not any(n.startswith("tire_warmup could not be tested") for n in named.notes)
 
 
 def test_an_effect_masked_by_a_stronger_one_is_found_on_top_of_it():

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from tire_start_ros.analysis.dataset import Dataset
-from tire_start_ros.analysis.diagnosis import blackbox, choose, fit, prepare, score, select
+from tire_start_ros.analysis.diagnosis import blackbox, choose, fit, prepare, score, select, transients
 from tire_start_ros.analysis.diagnosis.result import (
     Baseline,
     Candidate,
@@ -346,6 +346,9 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
     ambiguous = _ambiguous_hold_note(kept, prep, hold_delta)
     if ambiguous:
         notes.append(ambiguous)
+    faded = transients.faded_warmup_note(candidates, kept, prep)
+    if faded:
+        notes.append(faded)
     remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     final = model if model is not None else recal_model
