@@ -244,6 +244,31 @@ def test_a_warm_up_over_before_the_validation_part_is_said_to_be_untested():
     assert not any(n.startswith("tire_warmup could not be tested") for n in named.notes)
 
 
+def test_a_flat_spot_that_fades_before_the_validation_part_is_said_to_be_untested():
+    """transients.faded_notes on a 20 s record, validation from 14 s: a fitted dip that fades within
+    the first seconds (recovery after 0.2 K of warming) gets the note with its share; one that
+    lasts (recovery after 1000 K) gets none; nor does a named, an undetermined one, or a
+    candidate judged on separate validation data."""
+    from types import SimpleNamespace
+
+    record = synth.generate("none", 0.0, 3, DURATION, RATE, NORMAL).data
+    prep = SimpleNamespace(record=record, validation_slice=slice(int(0.7 * record.n), record.n))
+
+    def flat(recovery: float, determined: bool = True) -> SimpleNamespace:
+        return SimpleNamespace(effect="flat_spot", determined=determined, params={
+            "amplitude": 5e-4, "recovery_rise": recovery, "width_factor": 1.0, "fade_exponent": 1.0,
+            "phase": 0.0})
+
+    notes = transients.faded_notes([flat(0.2)], [], prep)
+    assert len(notes) == 1 and notes[0].startswith("flat_spot could not be tested"), notes
+    assert "t ≥ 14.0 s" in notes[0] and "% of its depth's energy" in notes[0]
+    assert transients.faded_notes([flat(1000.0)], [], prep) == []
+    assert transients.faded_notes([flat(0.2)], [SimpleNamespace(effect="flat_spot")], prep) == []
+    assert transients.faded_notes([flat(0.2, determined=False)], [], prep) == []
+    separate = SimpleNamespace(record=record, validation_slice=slice(0, record.n))
+    assert transients.faded_notes([flat(0.2)], [], separate) == []
+
+
 def test_an_effect_masked_by_a_stronger_one_is_found_on_top_of_it():
     """A progressive tire under an asymmetric damper: alone the progressive fit is not significant
     (the damper's residual swamps it), on top of the damper it removes most of what is left, so

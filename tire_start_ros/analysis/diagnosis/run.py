@@ -346,9 +346,7 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
     ambiguous = _ambiguous_hold_note(kept, prep, hold_delta)
     if ambiguous:
         notes.append(ambiguous)
-    faded = transients.faded_warmup_note(candidates, kept, prep)
-    if faded:
-        notes.append(faded)
+    notes += transients.faded_notes(candidates, kept, prep)
     remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     final = model if model is not None else recal_model

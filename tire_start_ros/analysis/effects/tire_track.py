@@ -197,10 +197,15 @@ def _shape(data: Dataset, phase: float, width_factor: float, oversample: int,
 def _dip(dip: np.ndarray, rise: np.ndarray, amplitude: float, recovery_rise: float,
          fade_exponent: float) -> np.ndarray:
     """(F1)·(F2): the shape ``dip`` faded (see :func:`flat_spot_profile`)."""
+    return -amplitude * flat_spot_fade(rise, recovery_rise, fade_exponent) * dip
+
+
+def flat_spot_fade(rise: np.ndarray, recovery_rise: float, fade_exponent: float) -> np.ndarray:
+    """(F2) the flat spot's depth as a share of its soaked depth: max(0, 1 − ΔT/ΔT_rec)^exponent."""
     fade = np.clip(1.0 - rise / max(recovery_rise, 1e-9), 0.0, 1.0)
     if fade_exponent != 1.0:
         fade = fade ** float(fade_exponent)
-    return -amplitude * fade * dip
+    return fade
 
 
 def wheel_revolution_hz(speed: np.ndarray, data: Dataset | None = None) -> np.ndarray:
