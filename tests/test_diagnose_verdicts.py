@@ -259,7 +259,7 @@ def test_a_flat_spot_that_fades_before_the_validation_part_is_said_to_be_unteste
             "amplitude": 5e-4, "recovery_rise": recovery, "width_factor": 1.0, "fade_exponent": 1.0,
             "phase": 0.0})
 
-    notes = transients.faded_notes([flat(0.2)], [], prep)
+    notes = [n for _, n in transients.faded_notes([flat(0.2)], [], prep)]
     assert len(notes) == 1 and notes[0].startswith("flat_spot could not be tested"), notes
     assert "t ≥ 14.0 s" in notes[0] and "% of its depth's energy" in notes[0]
     assert transients.faded_notes([flat(1000.0)], [], prep) == []

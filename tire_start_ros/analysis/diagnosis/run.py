@@ -182,6 +182,20 @@ def _hold_score(front: _Front, common: score.Validation) -> float:
     return min(best, common.criterion(e, m.k, m.x))
 
 
+def _gains_on_fit_data(prob: fit.Problem, base: fit.Model,
+                       single: tuple[Effect, fit.Model, np.ndarray]) -> bool:
+    """Whether the effect, added to ``base`` (the final model, or the recalibration when nothing
+    is named), leaves at least ``choose.MIN_IMPROVEMENT`` less simulation error on the fit data:
+    a transient worth a note explains part of what the named causes leave where it can be seen
+    (beside a bump stop or dry friction, a flat spot that fades at once gained nothing there)."""
+    eff, alone, _ = single
+    try:
+        m = alone if base.effect is None else fit.fit_addition(prob, base, alone, eff)
+    except _FIT_ERRORS:
+        return False
+    return _fit_error(prob, m) <= (1.0 - choose.MIN_IMPROVEMENT) * _fit_error(prob, base)
+
+
 def _fit_error(prob: fit.Problem, m: fit.Model) -> float:
     """Sum of the squared scaled simulation errors of m on the fit data (no prior rows)."""
     return float(np.sum(prob.residual(m, m.x)[: prob.n_out * prob.n_rows] ** 2))
@@ -346,7 +360,8 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
     ambiguous = _ambiguous_hold_note(kept, prep, hold_delta)
     if ambiguous:
         notes.append(ambiguous)
-    notes += transients.faded_notes(candidates, kept, prep)
+    notes += [note for eff_id, note in transients.faded_notes(candidates, kept, prep)
+              if _gains_on_fit_data(prob, model if model is not None else recal_model, fitted[eff_id])]
     remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     final = model if model is not None else recal_model

@@ -29,13 +29,14 @@ FADED_SHARE = 0.8
 MIN_RISE_K = 0.5  # a smaller rise is no warm-up worth a note
 
 
-def faded_notes(candidates: Sequence[Candidate], kept: Sequence[Kept], prep: Prepared) -> list[str]:
+def faded_notes(candidates: Sequence[Candidate], kept: Sequence[Kept],
+                prep: Prepared) -> list[tuple[str, str]]:
     """A note for each transient effect (the tire's warm-up, the flat spot) that is distinguishable
     from none on the fit data but not named, and that had run ``FADED_SHARE`` or more of its
     course before the validation part of the same record began (none for separate validation
     data). The notes speak of the test's power, not of the effect being there: a candidate can be
-    distinguishable because it absorbs another effect's structure (seen: the warm-up beside speed
-    damping and a tire lift-off)."""
+    distinguishable because it absorbs another effect's structure (the caller also asks that it
+    explain part of what the named causes leave on the fit data). (effect id, note) each."""
     start = prep.validation_slice.start
     named = {k.effect for k in kept}
     out = []
@@ -51,10 +52,11 @@ def faded_notes(candidates: Sequence[Candidate], kept: Sequence[Kept], prep: Pre
         what, done_by = course
         done = float(done_by[start - 1])
         if done >= FADED_SHARE:
-            out.append(f"{c.effect} could not be tested on the validation data: as fitted on the fit data "
-                       f"({_fitted(c)}), {100 * done:.0f} % of {what} comes before the validation part "
-                       f"begins (t ≥ {start * prep.record.dt:.1f} s), so the verdict says nothing about "
-                       "it either way; validate on the start of another drive (--validate) to test it")
+            out.append((c.effect, (
+                f"{c.effect} could not be tested on the validation data: as fitted on the fit data "
+                f"({_fitted(c)}), {100 * done:.0f} % of {what} comes before the validation part "
+                f"begins (t ≥ {start * prep.record.dt:.1f} s), so the verdict says nothing about "
+                "it either way; validate on the start of another drive (--validate) to test it")))
     return out
 
 
