@@ -22,7 +22,7 @@ from tire_start_ros.analysis.diagnosis.select import Kept
 from tire_start_ros.analysis.effects.registry import get_effect
 from tire_start_ros.analysis.effects.tire_track import flat_spot_fade, warmup_trajectory
 
-# The share of a fitted transient's course (the warm-up's temperature rise, the flat spot's dip
+# The share of a fitted transient's course (the warm-up's temperature rise, the flat spot's depth
 # energy) done before the validation part from which the validation data are said to see only its
 # tail (an assumption: its last fifth or less).
 FADED_SHARE = 0.8
