@@ -17,7 +17,6 @@ WrenchStamped channel, or the other way round) raise BagError naming topic, type
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -25,12 +24,15 @@ from typing import Any
 import numpy as np
 
 from tire_start_ros.bags.cdr import STAMPED_VALUE_SKIP
-from tire_start_ros.bags.mcap_file import BagError, chunk_records
+from tire_start_ros.bags.mcap_file import (
+    MESSAGE_DATA,
+    MESSAGE_HEAD,
+    MESSAGE_OPCODE,
+    RECORD_LENGTH,
+    BagError,
+    chunk_records,
+)
 
-_MESSAGE_OPCODE = 0x05
-_MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
-_U64 = struct.Struct("<Q")
-_MESSAGE_DATA = 22  # bytes of the message record before its data (2 + 4 + 8 + 8)
 _FLOAT64 = "std_msgs/msg/Float64"
 _FLOAT64_SIZE = 12  # encapsulation + one double
 # Bytes after the 8-aligned end of the header: WrenchStamped's six doubles, Temperature's and
@@ -100,7 +102,7 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
                 # The walk of mcap_file.chunk_messages, appending straight into the per-channel
                 # lists: 10 % faster on a 10-minute bag than going through its tuples.
                 pos, end = 0, len(data)
-                unpack_len, unpack_head = _U64.unpack_from, _MESSAGE_HEAD.unpack_from
+                unpack_len, unpack_head = RECORD_LENGTH.unpack_from, MESSAGE_HEAD.unpack_from
                 before = [(lists, len(lists[0])) for lists in wanted.values()]
                 stray = None
                 while pos < end:
@@ -108,12 +110,12 @@ def walk_chunks(files: Iterable[Any], topics: set[str]) -> RawTopics | None:
                     (length,) = unpack_len(data, pos + 1)
                     body = pos + 9
                     pos = body + length
-                    if op == _MESSAGE_OPCODE:
+                    if op == MESSAGE_OPCODE:
                         cid, _, log = unpack_head(data, body)
                         lists = wanted.get(cid)
                         if lists is not None:
                             lists[0].append(log)
-                            stored = data[body + _MESSAGE_DATA:pos]
+                            stored = data[body + MESSAGE_DATA:pos]
                             lists[1].append(stored if unpack is None else unpack(stored))
                         elif cid not in channels:
                             stray = cid

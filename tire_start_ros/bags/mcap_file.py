@@ -34,10 +34,11 @@ _DECODE_ERRORS = (McapError, ValueError, EOFError, OSError, IndexError, KeyError
                   MemoryError, struct.error, zstandard.ZstdError)
 
 
-_MESSAGE_OPCODE = 0x05
-_U64 = struct.Struct("<Q")
-_MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
-_MESSAGE_DATA = 22  # bytes of a message record before its data (2 + 4 + 8 + 8)
+# The layout of a Message record inside a chunk (shared with arrays.walk_chunks).
+MESSAGE_OPCODE = 0x05
+RECORD_LENGTH = struct.Struct("<Q")  # after the opcode byte
+MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (then publish time, data)
+MESSAGE_DATA = 22  # bytes of a message record before its data (2 + 4 + 8 + 8)
 
 
 def chunk_records(fh: Any, index: Any) -> bytes | None:
@@ -63,7 +64,7 @@ def chunk_messages(data: bytes, wanted: Container[int],
     first channel id not in ``channels`` (garbage in a chunk without a CRC), else None."""
     out: list[tuple[int, int, bytes]] = []
     take = out.append
-    unpack_len, unpack_head = _U64.unpack_from, _MESSAGE_HEAD.unpack_from
+    unpack_len, unpack_head = RECORD_LENGTH.unpack_from, MESSAGE_HEAD.unpack_from
     pos, end = 0, len(data)
     while pos < end:
         op = data[pos]
@@ -72,10 +73,10 @@ def chunk_messages(data: bytes, wanted: Container[int],
         pos = body + length
         if pos > end:
             raise McapError("a record runs past the end of its chunk")
-        if op == _MESSAGE_OPCODE:
+        if op == MESSAGE_OPCODE:
             cid, _, log = unpack_head(data, body)
             if cid in wanted:
-                take((cid, log, data[body + _MESSAGE_DATA:pos]))
+                take((cid, log, data[body + MESSAGE_DATA:pos]))
             elif cid not in channels:
                 return out, cid
     return out, None
