@@ -196,6 +196,20 @@ def test_an_unmeasured_road_is_unexplained_not_none(clean_record):
     assert doc["unexplained"]["verdict"] == diag.remaining.verdict and doc["causes"] == []
 
 
+def test_a_zero_offset_of_a_sensor_is_none_with_a_note(clean_record):
+    """x2 read 0.3 × its RMS high: the seed model (no offsets) fits it below the noise floor, every
+    fitted model (one offset per output, a nuisance parameter) to the noise. Found from outside
+    (session 14): `unexplained`, "too large to be noise", beside a final model at 98.6 %."""
+    d = clean_record
+    offset = 0.3 * float(np.std(d.x2))
+    diag = diagnose(replace(d, x2=d.x2 + offset), NORMAL)
+    assert diag.baseline.fit_percent["x2"] < choose.NOISE_FIT_FLOOR  # what made it `unexplained`
+    assert diag.cause == "none", (diag.cause, diag.detail.to_json())
+    note = next(n for n in diag.notes if n.startswith("the measurements are offset"))
+    assert "x2 +" in note and "x1" not in note
+    assert diag.recalibrated.offsets["x2"] == pytest.approx(offset, rel=0.05)
+
+
 # --- edges and pairs, blind, through diagnose() ------------------------------------------------------
 EDGES = ["sensor_delay_-30ms", "input_gain_actuator_sign", "damper_asymmetry_ratio_3"]
 

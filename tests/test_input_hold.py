@@ -40,9 +40,11 @@ def _lsim(u: np.ndarray, t: np.ndarray, interp: bool) -> np.ndarray:
     return signal.lsim((A, B, C, np.zeros((2, 3))), u, t, interp=interp)[1]
 
 
-def point_sampled(seed: int, rate: float, duration: float, lag_fine: int = 0) -> synth.Synthetic:
+def point_sampled(seed: int, rate: float, duration: float, lag_fine: int = 0, ar: float = 0.0,
+                  noise: float = 0.01) -> synth.Synthetic:
     """The generator's inputs taken as point samples of signals linear between them, the outputs
-    from lsim on a grid FINE times finer, lagging by lag_fine fine steps, 1 % noise."""
+    from lsim on a grid FINE times finer, lagging by lag_fine fine steps; noise of ``noise`` × the
+    outputs' RMS, white or (``ar`` > 0) first-order autoregressive: coloured."""
     syn = synth.generate("none", 0.0, seed, duration, rate, NORMAL)
     d = syn.data
     t = d.t - d.t[0]
@@ -51,7 +53,11 @@ def point_sampled(seed: int, rate: float, duration: float, lag_fine: int = 0) ->
     idx = np.arange(len(t)) * FINE - lag_fine
     ok = np.flatnonzero((idx >= 0) & (idx < len(y)))
     y = y[idx[ok]]
-    y = y + np.random.default_rng(seed + 100).standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
+    w = np.random.default_rng(seed + 100).standard_normal(y.shape)
+    if ar:
+        w = signal.lfilter([1.0], [1.0, -ar], w, axis=0)
+        w /= np.std(w, axis=0)
+    y = y + w * noise * np.sqrt(np.mean(y**2, axis=0))
     data = d.slice(int(ok[0]), int(ok[-1]) + 1)
     return replace(syn, data=replace(data, x1=y[:, 0], x2=y[:, 1]))
 
@@ -131,6 +137,18 @@ def test_clean_point_sampled_data_in_a_rosbags_bag_is_none_and_says_so(tmp_path,
     assert any("linear between their samples" in n for n in doc["notes"])
 
 
+def test_coloured_noise_on_point_sampled_inputs_is_not_a_delay_of_minus_half_a_sample():
+    """Clean point-sampled data at 400 Hz under 2 % low-pass (AR(1), 0.95) sensor noise: the noise
+    hides most of the holds' difference, and held, a sensor delay of −dt/2 was named (an outside
+    simulator's record, session 14: −1.27 ms at 400 Hz, the linear hold 7.5 lower, not 10). A held
+    model that needs minus half a sample of delay is the linear one with a parameter more, so the
+    lower criterion decides there."""
+    d = diagnose(point_sampled(14, 400.0, 20.0, ar=0.95, noise=0.02).data, NORMAL)
+    assert "sensor_delay" not in d.causes, (d.causes, d.detail)
+    assert d.input_hold.hold == FIRST_ORDER, d.input_hold
+    assert any("minus half a sample, which is how such inputs look held" in n for n in d.notes), d.notes
+
+
 def test_a_lag_of_point_sampled_data_is_measured_whole():
     """A true lag of 2.5 ms at 200 Hz is half a sample: held, it cancels the hold's own half sample
     (was `unexplained`, then a delay of 0 with the hold chosen before the delay)."""
@@ -171,17 +189,23 @@ def rk4_liftoff(d, static_load: float, sub: int = 8) -> np.ndarray:
 
 
 def test_a_lift_off_from_another_simulator_with_point_sampled_inputs():
-    """The tire lifting off (1.5 × the RMS dynamic tire force as the static load) in an RK4
-    simulation of its own: named alone with its load within 2 %. With the inputs only held (session
-    10's code), four such RK4 records (a lift-off and a strut friction, 200 and 500 Hz, 60 s) all had
-    `sensor_delay` among their causes, three of them first (README, method item 7)."""
-    d = synth.generate("tire_liftoff", 1.0, 5, 20.0, 200.0, NORMAL).data  # for its inputs only
+    """The tire lifting off (static load 2100 N) in an RK4 simulation of its own, 12 s at 200 Hz:
+    named alone, with the inputs linear between samples and its load within 2 %. With the inputs
+    only held (session 10's code), four such RK4 records (a lift-off and a strut friction, 200 and
+    500 Hz, 60 s) all had `sensor_delay` among their causes. This record's recalibrations are only
+    4.1 apart under the two holds (the lift-off the recalibration lacks hides their difference), so
+    until session 14 the linear hold was not tried and it was named `sensor_delay` (−2.5 ms) and
+    `tire_liftoff`; a named delay now tries it too (README, method item 7)."""
+    d = synth.generate("tire_liftoff", 1.0, 7, 12.0, 200.0, NORMAL).data  # for its inputs only
     load = 2100.0
     y = rk4_liftoff(d, load)
     y = y + np.random.default_rng(105).standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
     diag = diagnose(replace(d, x1=y[:, 0], x2=y[:, 1]), NORMAL)
     assert diag.causes == ["tire_liftoff"], diag.causes
-    assert diag.input_hold.hold == FIRST_ORDER
+    hold = diag.input_hold
+    assert hold.hold == FIRST_ORDER and -10 < hold.delta_criterion_first_order < 0  # the new trigger
+    assert hold.delta_criterion_with_causes < -10
+    assert any("4.1 lower for the recalibrated model" in n for n in diag.notes), diag.notes
     assert diag.detail.params["static_load"] == pytest.approx(load, rel=0.02)
 
 

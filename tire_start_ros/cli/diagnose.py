@@ -229,7 +229,8 @@ def _print_text(d: Diagnosis, data: dict[str, Any]) -> None:
     if d.remaining is not None:
         print(f"left over: {d.remaining.verdict}")
     if d.candidates:
-        print("candidates (best first; delta criterion < 0 beats the recalibrated model):")
+        print("candidates (the significant and determined first, then by delta criterion; < 0 beats the "
+              "recalibrated model):")
         for c in d.candidates:
             dc = c.delta_criterion
             params = ", ".join(f"{k}={v:.4g}" for k, v in c.params.items() if math.isfinite(v))

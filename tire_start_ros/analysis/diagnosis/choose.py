@@ -126,12 +126,16 @@ def choose(
     recal: Recalibration,
     baseline: Structure,
     recalibrated: Structure,
-    baseline_fit: PerOutput,
+    nominal_fit: PerOutput,
     trimmed: tuple[list[Kept], float] | None = None,
 ) -> tuple[str, Detail]:
     """The cause and its detail; ``candidates`` ranked (:func:`rank`), ``kept`` from the forward
-    selection (empty: no effect passed). ``trimmed``: the effects the forward selection kept, with
-    the share of the structure they removed, when that share was too small (:func:`explains`)."""
+    selection (empty: no effect passed). ``nominal_fit``: the fit % of the nominal constants with
+    the outputs' offsets (nuisance parameters of every model), for the noise floor when the
+    recalibration does not help (found from outside: a pure x2 offset of 0.3 × its RMS left the
+    seed model at 73 % and was called too large to be noise beside models at 98.6 %).
+    ``trimmed``: the effects the forward selection kept, with the share of the structure they
+    removed, when that share was too small (:func:`explains`)."""
     best = candidates[0] if candidates else None
     best_effect = best.effect if best else None
     best_delta = best.delta_criterion if best else None
@@ -152,7 +156,7 @@ def choose(
                       "moved": moved_constants(recal) if recal_helps else [],
                       "excess": recalibrated.excess,
                       "fit_below_noise_floor": below_floor(recal.fit_percent if recal_helps
-                                                           else baseline_fit),
+                                                           else nominal_fit),
                       "trimmed_by": [k.effect for k in effects],
                       "explained_share": share},
             best_effect=effects[0].effect,
@@ -177,7 +181,7 @@ def choose(
             causes=kept,
         )
     recal_helps = significant(recal.delta_criterion_vs_nominal, recal.residual_power_ratio_vs_nominal)
-    low = below_floor(recal.fit_percent if recal_helps else baseline_fit)
+    low = below_floor(recal.fit_percent if recal_helps else nominal_fit)
     if recal_helps and not recalibrated.left and not low:
         names = moved_constants(recal)
         return PARAMETER_MISMATCH, MismatchCause(
@@ -191,8 +195,8 @@ def choose(
     if left.left or low:
         what = []
         if left.left:
-            what.append(f"the residual still correlates with the inputs beyond the colour-aware bound "
-                        f"({_worst(left)})")
+            what.append(f"the {'recalibrated' if recal_helps else 'seed'} model's residual still correlates "
+                        f"with the inputs beyond the colour-aware bound ({_worst(left)})")
         if low:
             what.append("the residual is too large to be noise (fit " + ", ".join(
                 f"{o} {v:.1f} %" for o, v in low.items()) + f", below {NOISE_FIT_FLOOR:g} %) although "

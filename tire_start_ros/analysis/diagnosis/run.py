@@ -35,6 +35,10 @@ Progress = Callable[[str, float], None]
 # validation records disagree (found from outside: a delayed fit bag validated on an undelayed one
 # was called `none` beside a final x1 of -0.5 %, with no word that the two differ).
 DISAGREE_POINTS = 10.0
+# A named sensor delay within this many samples of minus half a sample is taken as what held
+# inputs make of inputs sampled at points (to first order in dt they are the same model; second-
+# order terms and noise moved it up to 0.21 samples in the records that found it: assumption).
+HALF_SAMPLE_TOLERANCE = 0.25
 
 
 @contextlib.contextmanager
@@ -196,6 +200,26 @@ def _gains_on_fit_data(prob: fit.Problem, base: fit.Model,
     return _fit_error(prob, m) <= (1.0 - choose.MIN_IMPROVEMENT) * _fit_error(prob, base)
 
 
+def _offset_note(prob: fit.Problem, nominal_offsets: fit.Model, seed_fit: dict[str, float],
+                 nominal_fit: dict[str, float]) -> str | None:
+    """For a `none`: say so where an output's zero offset alone costs the seed model DISAGREE_POINTS
+    or more of fit: every model fits the offsets as nuisance parameters, so an offset is no cause
+    (beside a named effect the mean may be the effect's, as a bump stop's; found from
+    outside: x2 0.3 × its RMS off, the seed model at 73 %, the nominal constants with the offset at
+    98.6 %)."""
+    parts = []
+    for j, o in enumerate(prob.outputs):
+        seed, with_offset = seed_fit.get(o, math.nan), nominal_fit.get(o, math.nan)
+        if math.isfinite(seed) and math.isfinite(with_offset) and with_offset - seed >= DISAGREE_POINTS:
+            offset = float(nominal_offsets.x[6 + j] * prob.scale[o])
+            parts.append(f"{o} {1e3 * offset:+.3g} mm (the seed model's fit {seed:.1f} %, "
+                         f"{with_offset:.1f} % with it)")
+    if not parts:
+        return None
+    return ("the measurements are offset: " + "; ".join(parts) + ". Every model fits one offset per output "
+            "as a nuisance parameter, so a sensor's zero offset is not named as a cause")
+
+
 def _fit_error(prob: fit.Problem, m: fit.Model) -> float:
     """Sum of the squared scaled simulation errors of m on the fit data (no prior rows)."""
     return float(np.sum(prob.residual(m, m.x)[: prob.n_out * prob.n_rows] ** 2))
@@ -217,24 +241,48 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
             f"{d - half if linear else d + half:.2f} ms the other way (half a sample)")
 
 
-def _hold_note(hold: InputHold) -> str | None:
-    """Say which hold was taken when the linear one looked better for the recalibrated model."""
+def _half_sample_delay(answer: Diagnosis, dt: float) -> bool:
+    """Whether the named sensor delay is minus half a sample, within a quarter of one
+    (``HALF_SAMPLE_TOLERANCE``): what inputs sampled at points look like when held, to first order
+    in dt, rather than a lag of the sensors."""
+    kept = getattr(answer.detail, "causes", None) or []
+    delay = next((k.params.get("delay") for k in kept if k.effect == "sensor_delay"), None)
+    return delay is not None and abs(float(delay) + 0.5 * dt) <= HALF_SAMPLE_TOLERANCE * dt
+
+
+def _hold_note(hold: InputHold, half_sample: bool) -> str | None:
+    """Say which hold was taken when the linear one was tried with the causes, and why it was tried."""
     with_causes = hold.delta_criterion_with_causes
     if with_causes is None:
         return None
+    first = hold.delta_criterion_first_order
+    recal = (f"{-first:.1f} lower" if first < 0.0 else f"{first:.1f} higher") + " for the recalibrated model"
     if hold.hold == FIRST_ORDER:
+        rule = ""
+        if half_sample and with_causes >= -choose.SIGNIFICANCE:
+            rule = ("; held, the model needed a sensor delay of minus half a sample, which is how such "
+                    "inputs look held, so any lower criterion decides")
         return (f"inputs taken as linear between their samples (first-order hold: a logger that sampled "
-                f"smooth signals at points), not held over each step: the criterion is "
-                f"{-hold.delta_criterion_first_order:.1f} lower so for the recalibrated model (a sensor "
-                f"delay free under both) and {-with_causes:.1f} lower for the final model; every model "
-                "here is simulated so (held, such inputs show as a sensor delay of about minus half a "
-                "sample)")
-    why = (f"with the causes it is {with_causes:+.1f} against held, not lower by the "
-           f"{choose.SIGNIFICANCE:g} that counts" if with_causes >= -choose.SIGNIFICANCE else
+                f"smooth signals at points), not held over each step: the criterion is {recal} (a "
+                f"sensor delay free under both) and {-with_causes:.1f} lower for the final model{rule}; "
+                "every model here is simulated so (held, such inputs show as a sensor delay of about minus "
+                "half a sample)")
+    if first < -choose.SIGNIFICANCE:
+        tried = ""
+    elif half_sample:
+        tried = (" (tried because the named sensor delay is minus half a sample, which is how such inputs "
+                 "look held)")
+    else:
+        tried = (" (tried because a sensor delay was named and the recalibrations are less than "
+                 f"{choose.SIGNIFICANCE:g} apart: such inputs, held, look like a delay)")
+    need = "at all" if half_sample else f"by the {choose.SIGNIFICANCE:g} that counts"
+    final = f"{-with_causes:.1f} lower" if with_causes < 0.0 else f"{with_causes:.1f} higher"
+    why = (f"with the causes it is {final}, not lower {need}"
+           if with_causes >= (0.0 if half_sample else -choose.SIGNIFICANCE) else
            f"with the causes it is {-with_causes:.1f} lower too, but the fit data's error is not: the "
            "fit and validation data do not agree on it")
-    return (f"inputs held over each step (the convention): taken as linear between samples the "
-            f"recalibrated model's criterion was {-hold.delta_criterion_first_order:.1f} lower, but {why}")
+    return (f"inputs held over each step (the convention): taken as linear between samples{tried} the "
+            f"criterion was {recal}, but {why}")
 
 
 def _with_settings(d: Dataset, warmup: WarmupParams | None, soak_hours: float | None) -> Dataset:
@@ -256,15 +304,28 @@ def _diagnose(
     first_delta = _hold_score(linear, held.val) - _hold_score(held, held.val)
     answer, (e, m) = _explain(held, params, report, first_delta)
     hold = InputHold(ZERO_ORDER, first_delta, None)
-    if first_delta < -choose.SIGNIFICANCE:  # the linear hold looks better: does it with the causes too?
+    # The linear hold with the causes too: when it looks better for the recalibrated model, or when
+    # a sensor delay is named and either the recalibrations cannot tell the holds apart or the delay
+    # is minus half a sample. Point-sampled inputs, held, look like that delay, and an effect the
+    # recalibration lacks can hide the holds' difference (found: an RK4 lift-off at 200 Hz named
+    # `sensor_delay` -2.5 ms and `tire_liftoff`, the recalibrations 4-8 apart; an outside simulator's
+    # clean, coloured-noise and friction records named a delay of -dt/2 within 0.2 samples).
+    named_delay = "sensor_delay" in answer.causes
+    half_sample = named_delay and _half_sample_delay(answer, prep.fit.dt)
+    if first_delta < -choose.SIGNIFICANCE or (named_delay and (abs(first_delta) < choose.SIGNIFICANCE
+                                                               or half_sample)):
         other, (e_lin, m_lin) = _explain(linear, params, _silent, first_delta)
         with_causes = held.val.criterion(e_lin, m_lin.k, m_lin.x) - held.val.criterion(e, m.k, m.x)
         hold.delta_criterion_with_causes = with_causes
-        # and on the fit data too (found: a delayed fit record validated on a clean one chose the
-        # linear hold by the validation criterion alone, and hid that the two records disagree)
-        if with_causes < -choose.SIGNIFICANCE and _fit_error(linear.prob, m_lin) < _fit_error(held.prob, m):
+        # A held model that needs minus half a sample of delay is, to first order, the linear one
+        # with a parameter more: there any lower criterion decides. Else held, the convention, wins
+        # unless the linear hold is lower by SIGNIFICANCE. And on the fit data too (found: a
+        # delayed fit record validated on a clean one chose the linear hold by the validation
+        # criterion alone, and hid that the two records disagree).
+        lower = with_causes < (0.0 if half_sample else -choose.SIGNIFICANCE)
+        if lower and _fit_error(linear.prob, m_lin) < _fit_error(held.prob, m):
             answer, hold.hold = other, FIRST_ORDER
-    note = _hold_note(hold)
+    note = _hold_note(hold, half_sample)
     if note:
         answer.notes.insert(len(prep.notes), note)
     answer.input_hold = hold
@@ -326,10 +387,15 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
             trimmed = (kept, share)
             kept, model, y_ext = [], None, None
     e_ext = val.residuals(y_ext if model is not None else y_rec)
+    nominal_fit = val.fit_percent(val.simulate(front.nominal_offsets)[0])
     cause, detail = choose.choose(candidates, kept, recal, baseline.structure, recal_structure,
-                                  baseline.fit_percent, trimmed)
+                                  nominal_fit, trimmed)
     if model is None:
         y_ext = y_rec
+    offset_note = cause == choose.NONE and _offset_note(prob, front.nominal_offsets, baseline.fit_percent,
+                                                         nominal_fit)
+    if offset_note:
+        notes.append(offset_note)
     if cause == choose.PARAMETER_MISMATCH:
         scaled = choose.common_scale_note(recal, [n for n in ("force", "actuator_force") if n in val.inputs])
         if scaled:

@@ -180,7 +180,8 @@ class TireWarmupEffect(Effect):
         The warm-up changes c1 most early in a drive, before the held-out part, so this uses the
         whole record: the points are c1 estimated per window with the other constants fixed
         (:func:`signatures.windowed_tire_stiffness`), ``y_model`` the candidate's c1(T),
-        ``y_reference`` the constant c1 of the seed's model."""
+        ``y_reference`` the constant c1 of ``params``: the candidate's own fitted level, which
+        the windows are estimated around (not the preset's c1)."""
         h = 1.0 if self.measured(record) else float(theta[1])
         try:
             c1f, _, tr = self.factors(record, theta, None, reference=fit if fit is not None else record)
