@@ -47,12 +47,13 @@ def _stamp(t: float) -> tuple[int, int]:
 
 
 def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=(), input_offset: float = 0.0,
-                    seed: int = 0):
+                    seed: int = 0, x2_late: float = 0.0):
     """``data`` as an MCAP bag written by rosbags, stamped from float seconds near 1.7e9.
 
     ``jitter``: stamps moved by uniform ±jitter of the interval (the samples stay uniform);
     ``drop``: sample indices not written (all topics); ``repeat``: indices written twice;
-    ``input_offset``: inputs stamped this many intervals after the outputs (another clock).
+    ``input_offset``: inputs stamped this many intervals after the outputs (another clock);
+    ``x2_late``: measured/x2 logged this many intervals after measured/x1 (Float64 has no header).
     """
     rng = np.random.default_rng(seed)
     types = TS.types
@@ -78,7 +79,7 @@ def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=()
             ("/road/height", log_in, float64(float(data.road_height[k]))),
             ("/wheel/force", log_in, wrench_stamped(header(stamp_t(si, ni), ""), force)),
             ("/measured/x1", log_out, float64(float(data.x1[k]))),
-            ("/measured/x2", log_out, float64(float(data.x2[k]))),
+            ("/measured/x2", log_out + int(round(x2_late * dt * 1e9)), float64(float(data.x2[k]))),
         ]
         if k % every_1hz == 0:
             msgs.append(("/ambient/temperature", log_in,
@@ -147,6 +148,17 @@ def test_jitter_of_three_percent(record, exact, tmp_path):
     np.testing.assert_array_equal(d.x1, exact.x1)
     np.testing.assert_array_equal(d.force, exact.force)
     _same_fit(d, exact)
+
+
+def test_outputs_logged_a_fraction_of_a_sample_apart_are_said_so_with_the_numbers(record, tmp_path):
+    """x2 logged 0.3 of a sample after x1 (no header: the log time is its stamp). The grid keeps
+    the samples both cover, and the note gives the offsets (was "cover different times", which an
+    outside check read as a loss when only log-time jitter did it)."""
+    d = load_bag(write_float_bag(record, tmp_path / "bag", x2_late=0.3))
+    assert d.n == record.n - 1
+    note = next(n for n in d.notes if "do not start and end together" in n)
+    assert "x2's first stamp +0.30 and its last +0.30 samples from x1's" in note, note
+    assert f"spans the {d.n} samples both cover" in note
 
 
 def test_a_few_dropped_samples_are_bridged_and_said(record, exact, tmp_path):

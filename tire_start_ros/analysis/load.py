@@ -224,8 +224,10 @@ def _output_notes(outputs: list[str], ref: str, lines: dict, full: dict, pos: di
     j0, j1 = span
     if len(outputs) == 2 and (abs(pos[OUTPUTS[0]][0] - pos[OUTPUTS[1]][0]) > SNAP_TOLERANCE
                               or abs(pos[OUTPUTS[0]][-1] - pos[OUTPUTS[1]][-1]) > SNAP_TOLERANCE):
-        notes.append(f"measured/x1 and measured/x2 cover different times: the grid spans the {j1 - j0 + 1} "
-                     "samples both cover")
+        first, last = (float(pos[OUTPUTS[1]][i] - pos[OUTPUTS[0]][i]) for i in (0, -1))
+        notes.append(f"measured/x1 and measured/x2 do not start and end together (x2's first stamp "
+                     f"{first:+.2f} and its last {last:+.2f} samples from x1's; a jitter of the log times "
+                     f"does this too): the grid spans the {j1 - j0 + 1} samples both cover")
     return notes
 
 
