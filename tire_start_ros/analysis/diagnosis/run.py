@@ -392,8 +392,8 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
                                   nominal_fit, trimmed)
     if model is None:
         y_ext = y_rec
-    offset_note = cause == choose.NONE and _offset_note(prob, front.nominal_offsets, baseline.fit_percent,
-                                                         nominal_fit)
+    offset_note = (_offset_note(prob, front.nominal_offsets, baseline.fit_percent, nominal_fit)
+                   if cause == choose.NONE else None)
     if offset_note:
         notes.append(offset_note)
     if cause == choose.PARAMETER_MISMATCH:
