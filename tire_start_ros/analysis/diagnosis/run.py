@@ -39,6 +39,8 @@ DISAGREE_POINTS = 10.0
 # inputs make of inputs sampled at points (to first order in dt they are the same model; second-
 # order terms and noise moved it up to 0.21 samples in the records that found it: assumption).
 HALF_SAMPLE_TOLERANCE = 0.25
+# For a `none`: an output's offset alone costing the seed model this many points of fit is noted.
+OFFSET_NOTE_POINTS = 10.0
 
 
 @contextlib.contextmanager
@@ -131,6 +133,7 @@ class _Front:
     recal: Recalibration
     y_rec: np.ndarray
     e_rec: score.Residuals
+    nominal_fit: dict[str, float]  # fit % of the nominal constants with the outputs' offsets
     fits: dict[str, fit.Model | Exception] = field(default_factory=dict)
 
     def fit_candidate(self, eff: Effect) -> fit.Model:
@@ -160,9 +163,9 @@ def _front(prep: prepare.Prepared, params: QuarterCarParams, report: Callable[[s
     baseline, residual_analysis = val.baseline(y_nom, e_nom)
     report("recalibrating the six constants", 0.05)
     nom_off, recal_model = fit.recalibrate(prob)
-    recal, y_rec, e_rec = score.recalibration(val, params, recal_model, nom_off)
+    recal, y_rec, e_rec, nominal_fit = score.recalibration(val, params, recal_model, nom_off)
     return _Front(prep, prob, val, y_nom, baseline, residual_analysis, nom_off, recal_model, recal, y_rec,
-                  e_rec)
+                  e_rec, nominal_fit)
 
 
 def _hold_score(front: _Front, common: score.Validation) -> float:
@@ -202,15 +205,15 @@ def _gains_on_fit_data(prob: fit.Problem, base: fit.Model,
 
 def _offset_note(prob: fit.Problem, nominal_offsets: fit.Model, seed_fit: dict[str, float],
                  nominal_fit: dict[str, float]) -> str | None:
-    """For a `none`: say so where an output's zero offset alone costs the seed model DISAGREE_POINTS
-    or more of fit: every model fits the offsets as nuisance parameters, so an offset is no cause
-    (beside a named effect the mean may be the effect's, as a bump stop's; found from
-    outside: x2 0.3 × its RMS off, the seed model at 73 %, the nominal constants with the offset at
-    98.6 %)."""
+    """For a `none`: say so where an output's zero offset alone costs the seed model
+    OFFSET_NOTE_POINTS or more of fit: every model fits the offsets as nuisance parameters, so an
+    offset is no cause (beside a named effect the mean may be the effect's, as a bump stop's; found
+    from outside: x2 0.3 × its RMS off, the seed model at 73 %, the nominal constants with the
+    offset at 98.6 %)."""
     parts = []
     for j, o in enumerate(prob.outputs):
         seed, with_offset = seed_fit.get(o, math.nan), nominal_fit.get(o, math.nan)
-        if math.isfinite(seed) and math.isfinite(with_offset) and with_offset - seed >= DISAGREE_POINTS:
+        if math.isfinite(seed) and math.isfinite(with_offset) and with_offset - seed >= OFFSET_NOTE_POINTS:
             offset = float(nominal_offsets.x[6 + j] * prob.scale[o])
             parts.append(f"{o} {1e3 * offset:+.3g} mm (the seed model's fit {seed:.1f} %, "
                          f"{with_offset:.1f} % with it)")
@@ -387,7 +390,7 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
             trimmed = (kept, share)
             kept, model, y_ext = [], None, None
     e_ext = val.residuals(y_ext if model is not None else y_rec)
-    nominal_fit = val.fit_percent(val.simulate(front.nominal_offsets)[0])
+    nominal_fit = front.nominal_fit
     cause, detail = choose.choose(candidates, kept, recal, baseline.structure, recal_structure,
                                   nominal_fit, trimmed)
     if model is None:

@@ -29,6 +29,7 @@ from tire_start_ros.analysis.diagnosis.result import (
     Baseline,
     Candidate,
     MovedConstant,
+    PerOutput,
     Predictions,
     Recalibration,
     ResidualAnalysis,
@@ -154,12 +155,12 @@ class Validation:
 
 def recalibration(
     val: Validation, nominal: QuarterCarParams, recal: Model, nominal_offsets: Model
-) -> tuple[Recalibration, np.ndarray, Residuals]:
-    """The recalibrated model's scores (its residual sets the effective sample sizes), and its
-    validation outputs and residuals."""
+) -> tuple[Recalibration, np.ndarray, Residuals, PerOutput]:
+    """The recalibrated model's scores (its residual sets the effective sample sizes), its
+    validation outputs and residuals, and the fit % of the nominal constants with the offsets."""
     prob = val.prob
     y_rec, e_rec = val.simulate(recal)
-    _, e_noff = val.simulate(nominal_offsets)
+    y_noff, e_noff = val.simulate(nominal_offsets)
     val.set_effective_samples(e_rec)
     crit_rec = val.criterion(e_rec, recal.k, recal.x)
     crit_noff = val.criterion(e_noff, nominal_offsets.k, nominal_offsets.x)
@@ -185,7 +186,7 @@ def recalibration(
         residual_power_ratio_vs_nominal=val.power(e_rec) / max(val.power(e_noff), 1e-300),
         at_bound=at_bound(prob, recal),
     )
-    return result, y_rec, e_rec
+    return result, y_rec, e_rec, val.fit_percent(y_noff)
 
 
 def at_bound_note(names: list[str]) -> str:
