@@ -22,6 +22,7 @@ from tire_start_ros.analysis.diagnosis import result as R
 from tire_start_ros.config.params_file import load_model_params
 from tire_start_ros.model.params import MODEL_PARAMETER_NAMES
 from tire_start_ros.testing import synth
+from tire_start_ros.testing.truth import truth_simulate
 
 NORMAL = load_model_params("normal")
 # The end-to-end records: 20 s at 100 Hz name the same causes as 40 s at 200 Hz at a quarter of the cost.
@@ -256,6 +257,26 @@ def test_a_warm_up_over_before_the_validation_part_is_said_to_be_untested():
     named = diagnose(synth.generate("tire_warmup", 1.0, 1, DURATION, RATE, NORMAL).data, NORMAL)
     assert "tire_warmup" in named.causes
     assert not any(n.startswith("tire_warmup could not be tested") for n in named.notes)
+
+
+def test_a_tire_that_stiffens_as_it_warms_is_a_warm_up_of_the_opposite_trend():
+    """An all-pneumatic tire (c1 ∝ the measured gauge pressure, no rubber softening: not the law's
+    shape) stiffens as it warms, the law's net change runs the other way and is smaller: a scale
+    below −1, inside the range that reaches that tire (coefficients.pneumatic_scale), not at it."""
+    # the generator's warm-up at scale 0: its fast-warming tire's TPMS, c1 and k1 constant
+    syn = synth.generate("tire_warmup", 1.0, 4, DURATION, RATE, NORMAL, tpms=True,
+                         effect_params={"scale": 0.0})
+    d = syn.data
+    pressure = np.asarray(d.tire_pressure_pa, float)
+    c1 = NORMAL.c1 * pressure / np.mean(pressure)
+    assert np.ptp(c1) / NORMAL.c1 > 0.02  # the record warms: c1 rises by more than 2 %
+    y = truth_simulate(NORMAL, d.dt, d.inputs, {}, c1=c1)
+    noise = np.random.default_rng(4).standard_normal(y.shape) * 0.01 * np.std(y, axis=0)
+    diag = diagnose(d.with_signals(x1=y[:, 0] + noise[:, 0], x2=y[:, 1] + noise[:, 1]), NORMAL)
+    assert diag.causes == ["tire_warmup"], (diag.causes, diag.notes)
+    scale = diag.detail.causes[0].params["scale"]
+    assert scale < -1.1, scale
+    assert "scale" not in diag.extended.effect_params_at_bound
 
 
 def test_a_flat_spot_that_fades_before_the_validation_part_is_said_to_be_untested():

@@ -116,7 +116,12 @@ def test_friction_progressive_warmup_and_gain_ranges(record):
     assert b2_hi + 0.0 >= 1.0 and b2_hi + b3_hi >= 1.0  # a doubling at the static deflection
     assert E.ProgressiveStiffnessEffect().params[0].magnitude
     (s_lo, s_hi), _ = _bounds("tire_warmup", record, NORMAL)
-    assert -1.0 <= s_lo < 0.0 < 1.0 < s_hi <= 3.0
+    assert -E.coefficients.SCALE_LIMIT <= s_lo <= -1.0 < 0.0 < 1.0 < s_hi <= 3.0
+    # the all-pneumatic tire: a law whose net change is half the pressure's, the other way, is −2
+    p = np.linspace(2.0e5, 2.3e5, 50)
+    law = 0.01 - 0.5 * (p / p.mean() - 1.0)
+    assert E.coefficients.pneumatic_scale({"dc1": law, "pressure": p}) == pytest.approx(-2.0)
+    assert E.coefficients.pneumatic_scale({"dc1": np.zeros(50), "pressure": p}) == 0.0
     for eid in ("input_gain", "sensor_gain"):
         eff = E.get_effect(eid)
         ctx = eff.prepare(record, NORMAL)

@@ -31,6 +31,8 @@ from tire_start_ros.tire.coefficients import FORMULA_1_SPEED_RANGE, formula_1_sp
 from tire_start_ros.tire.warmup import TireWarmup
 
 MAX_SEGMENTS = 160
+# tire_warmup's scale never beyond this either way (TireWarmupEffect: the law's shape then says nothing).
+SCALE_LIMIT = 10.0
 MIN_SEGMENT_S = 0.02
 # Formula (1)'s speed exponent at tire/'s default reference frequency (39 Hz): 0.114 ln f − 1.196.
 SPEED_EXPONENT = formula_1_speed_exponent(39.0)
@@ -56,6 +58,20 @@ def segments(c1: np.ndarray, k1: np.ndarray, min_len: int, max_segments: int = M
             return list(range(0, n, max(1, n // max_segments)))
 
 
+def pneumatic_scale(trajectory: dict[str, np.ndarray]) -> float:
+    """The warm-up scale s closest (least squares) to an all-pneumatic tire over a trajectory.
+
+    That tire's c1 ∝ gauge pressure: c1(t)/c̄1 − 1 = p(t)/p̄ − 1. Projected onto the law's net
+    change dc1(t) (both about their means); 0 when the trajectory has no change."""
+    d = trajectory["dc1"] - np.mean(trajectory["dc1"])
+    p = np.asarray(trajectory["pressure"], float)
+    mean_p = float(np.mean(p))
+    dd = float(np.dot(d, d))
+    if not (dd > 0.0 and mean_p > 0.0):
+        return 0.0
+    return float(np.dot(p / mean_p - 1.0, d) / dd)
+
+
 def uniform_segments(n: int, dt: float, length_s: float = 0.5) -> list[int]:
     return list(range(0, n, max(int(round(length_s / dt)), int(math.ceil(n / MAX_SEGMENTS)), 1)))
 
@@ -71,11 +87,18 @@ class TireWarmupEffect(Effect):
     that the *shape* of the first-order warm-up holds). Parameters: s (dimensionless, 1 = the laws
     of tire/ exactly), h (dimensionless, log-scaled, only without TPMS).
 
-    Ranges: s ∈ [−1, 3]: the laws of tire/ up to three times as strong (their coefficients come
-    from few measurements: assumption), or a tire whose stiffness follows the opposite trend of
-    the laws (pressure rise winning over rubber softening) as strong as the laws; beyond that
-    the factor c1(t)/c1 would leave the range tire/'s laws describe, and a scale of 8 with a
-    1σ of 1000 (what the old bound allowed) says only that the warm-up is not in the record.
+    Ranges: s up to 3: the laws of tire/ up to three times as strong (their coefficients come
+    from few measurements: assumption). Below 0, a tire whose stiffness follows the opposite
+    trend (its pressure rise wins over its rubber's softening): down to −1, or further, down to
+    the *all-pneumatic* tire of the record (:func:`pneumatic_scale`: c1 ∝ gauge pressure, a
+    pressure sensitivity d ln c1/d ln p = 1, i.e. MF-Swift's PFZ1 = 1 against its typical
+    identified 0.7, Besselink et al. 2010, and rubber that does not soften; assumption: no tire
+    is more sensitive to pressure). The law's net change is a difference of its two
+    parts (a warm-up from −5 °C with the pressure following the gas law: −3.5 % net, +16 %
+    pressure), so that tire can lie several law-widths the other way (without TPMS: the widest
+    over five heat capacities of h's range). Never beyond
+    ±``SCALE_LIMIT``: where the law's net change vanishes its shape says nothing, and a scale
+    of 8 with a 1σ of 1000 says only that the warm-up is not in the record.
     h ∈ [0.005, 20]: a warm-up time constant from seconds (a test record) to hours.
 
     ``TireWarmupEffect(node_update_period=P)``: the node's schedule instead (the tire stepped at
@@ -123,7 +146,28 @@ class TireWarmupEffect(Effect):
         return out
 
     def prepare(self, data: Dataset, params: QuarterCarParams) -> dict[str, Any]:
-        return {"cache": {}, "fit": data}
+        """The trajectory cache, and the all-pneumatic tire's scales over the heat capacities the
+        fit may choose (a faster warm-up spans more temperature, where the law's two parts part
+        further): the bounds' (least, greatest)."""
+        ctx: dict[str, Any] = {"cache": {}, "fit": data}
+        h_lo, h_hi = self.params[1].lower, self.params[1].upper
+        fixed = self.measured(data) or self.node_update_period is not None  # the node's: per sample, dear
+        heats = [1.0] if fixed else np.geomspace(h_lo, h_hi, 5).tolist()
+        try:
+            scales = [pneumatic_scale(self._trajectory(data, h, ctx)) for h in heats]
+        except ValueError:  # no warm-up inputs: unavailable() says so
+            scales = [0.0]
+        ctx["pneumatic_scales"] = (min(scales), max(scales))
+        return ctx
+
+    def bounds(self, ctx: dict[str, Any], data: Dataset) -> list[tuple[float, float]]:
+        """The scale's range widened to the record's all-pneumatic tire (class docstring), a
+        quarter beyond it, so that such a tire is fitted inside the range, not at its bound."""
+        out = super().bounds(ctx, data)
+        least, greatest = ctx.get("pneumatic_scales", (0.0, 0.0))
+        lo, hi = out[0]
+        out[0] = (max(-SCALE_LIMIT, min(lo, 1.25 * least)), min(SCALE_LIMIT, max(hi, 1.25 * greatest)))
+        return out
 
     def _trajectory(self, data: Dataset, h: float, ctx: dict[str, Any] | None) -> dict[str, np.ndarray]:
         cache = ctx.setdefault("cache", {}) if ctx is not None else {}
@@ -141,15 +185,22 @@ class TireWarmupEffect(Effect):
         c_ref, k_ref = TireWarmup(warmup_settings(data, h)).reference_coefficients
         applied = np.column_stack([tr.applied_stiffness, tr.applied_damping])
         changes = np.flatnonzero(np.any(np.diff(applied, axis=0) != 0.0, axis=1)) + 1
-        return {"temperature": tr.temperature_c, "dc1": tr.applied_stiffness / c_ref - 1.0,
+        return {"temperature": tr.temperature_c, "pressure": tr.pressure_pa,
+                "dc1": tr.applied_stiffness / c_ref - 1.0,
                 "dk1": tr.applied_damping / k_ref - 1.0 if k_ref > 0.0 else 0.0 * tr.applied_damping,
                 "starts": np.concatenate([[0], changes])}
 
     def starts(self, ctx: dict[str, Any], data: Dataset) -> list[np.ndarray]:
+        """A grid on the law's side; on the opposite side one start at the all-pneumatic tire
+        when the range reaches beyond −1 (from the law's side a fit may stop at s ≈ 0)."""
+        scales = [0.5, 1.0, 2.0]
+        sp = float(ctx.get("pneumatic_scales", (0.0, 0.0))[0])
+        if sp < -1.0:
+            scales.append(max(sp, -SCALE_LIMIT))
         if self.measured(data):
-            return [np.array([s]) for s in (0.0, 0.5, 1.0, 2.0)]
+            return [np.array([s]) for s in (0.0, *scales)]
         return [np.array([0.0, 1.0])] + [
-            np.array([s, h]) for s in (0.5, 1.0, 2.0) for h in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+            np.array([s, h]) for s in scales for h in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
         ]
 
     def factors(self, data: Dataset, theta: np.ndarray, ctx: dict[str, Any] | None,
