@@ -128,6 +128,10 @@ def test_remaining_says_structure_is_left_against_the_reference():
     assert left.verdict.startswith("structure remains") and left.below_reference["x1"] == pytest.approx(7.0)
     clean = choose.remaining(_structure(0.5), {"x1": 91.5}, ref)
     assert clean.verdict.startswith("no structure left")
+    # a clean residual from constants at their bound: not "no structure left"
+    pushed = choose.remaining(_structure(0.5), {"x1": 91.5}, ref, ["tire_damping"])
+    assert pushed.verdict == ("structure remains: it needs tire damping at the bound of the refit range "
+                              "(0.01..100 × nominal)"), pushed.verdict
 
 
 # --- the prior -------------------------------------------------------------------------------------

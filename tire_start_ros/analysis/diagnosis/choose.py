@@ -43,6 +43,7 @@ import math
 
 import numpy as np
 
+from tire_start_ros.analysis.diagnosis.fit import FACTOR_BOUNDS
 from tire_start_ros.analysis.diagnosis.result import (
     Candidate,
     Detail,
@@ -268,8 +269,11 @@ def _worst(st: Structure) -> str:
             f"{r:.1f} × its bound {st.cross_correlation_bounds[o][i]:.3f}")
 
 
-def remaining(structure: Structure, extended: PerOutput, reference: Reference | None) -> Remaining:
-    """What the extended model leaves, in numbers and in words."""
+def remaining(structure: Structure, extended: PerOutput, reference: Reference | None,
+              at_bound: list[str] | None = None) -> Remaining:
+    """What the extended model leaves, in numbers and in words. ``at_bound``: the final model's
+    constants at the bound of their refit range (the explanation needs one the data push past
+    what the range allows: the model is not the data's, even where its residual looks clean)."""
     below = {}
     if reference is not None:
         ref = reference.fit_percent
@@ -286,6 +290,11 @@ def remaining(structure: Structure, extended: PerOutput, reference: Reference | 
     if short:
         parts.append("the black-box linear reference fits better (" + ", ".join(
             f"{o} {extended[o]:.1f} % against {reference.fit_percent[o]:.1f} %" for o in short) + ")")
+    if at_bound:
+        parts.append("it needs " + ", ".join(n.replace("_", " ") for n in at_bound)
+                     + " at the bound of the refit range (" + ", ".join(
+                         f"{FACTOR_BOUNDS[n][0]:g}..{FACTOR_BOUNDS[n][1]:g}" for n in at_bound)
+                     + " × nominal)")
     if parts:
         verdict = "structure remains: " + "; ".join(parts)
     else:

@@ -431,7 +431,7 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         notes.append(ambiguous)
     notes += [note for eff_id, note in transients.faded_notes(candidates, kept, prep)
               if _gains_on_fit_data(prob, model if model is not None else recal_model, fitted[eff_id])]
-    remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref)
+    remaining = choose.remaining(val.structure(e_ext), extended.fit_percent, ref, extended.at_bound)
     notes.append(choose.criterion_note(val.n_eff, val.n))
     final = model if model is not None else recal_model
     return Diagnosis(
