@@ -96,9 +96,10 @@ class TireWarmupEffect(Effect):
     is more sensitive to pressure). The law's net change is a difference of its two
     parts (a warm-up from −5 °C with the pressure following the gas law: −3.5 % net, +16 %
     pressure), so that tire can lie several law-widths the other way (without TPMS: the widest
-    over five heat capacities of h's range). Never beyond
-    ±``SCALE_LIMIT``: where the law's net change vanishes its shape says nothing, and a scale
-    of 8 with a 1σ of 1000 says only that the warm-up is not in the record.
+    over five heat capacities of h's range). Where the law's net change has the pressure's sign
+    (a warm start), that tire lies on the law's side and the upper bound reaches it instead.
+    Never beyond ±``SCALE_LIMIT``: where the law's net change vanishes its shape says nothing,
+    and a scale of 8 with a 1σ of 1000 says only that the warm-up is not in the record.
     h ∈ [0.005, 20]: a warm-up time constant from seconds (a test record) to hours.
 
     ``TireWarmupEffect(node_update_period=P)``: the node's schedule instead (the tire stepped at
@@ -151,7 +152,8 @@ class TireWarmupEffect(Effect):
         further): the bounds' (least, greatest)."""
         ctx: dict[str, Any] = {"cache": {}, "fit": data}
         h_lo, h_hi = self.params[1].lower, self.params[1].upper
-        fixed = self.measured(data) or self.node_update_period is not None  # the node's: per sample, dear
+        # one h with TPMS; one on the node's schedule too (it steps the tire per sample: five are dear)
+        fixed = self.measured(data) or self.node_update_period is not None
         heats = [1.0] if fixed else np.geomspace(h_lo, h_hi, 5).tolist()
         try:
             scales = [pneumatic_scale(self._trajectory(data, h, ctx)) for h in heats]
