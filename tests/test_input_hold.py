@@ -18,6 +18,8 @@ from scipy.linalg import expm
 from test_outside_bags import _types, write_rosbags
 
 from tire_start_ros.analysis.diagnosis import diagnose
+from tire_start_ros.analysis.diagnosis.result import InputHold
+from tire_start_ros.analysis.diagnosis.run import _hold_note
 from tire_start_ros.analysis.effects.nonlinear import StrutFriction
 from tire_start_ros.bags.topics import FLOAT64, TEMPERATURE, WRENCH
 from tire_start_ros.cli.main import main as cli_main
@@ -215,3 +217,18 @@ def test_the_generators_held_inputs_stay_held():
     assert d.input_hold.hold == ZERO_ORDER and d.input_hold.delta_criterion_first_order > 10
     assert d.causes == ["sensor_delay"]
     assert d.detail.params["delay"] == pytest.approx(syn.truth["delay"], abs=0.1e-3)
+
+
+def test_the_hold_note_says_why_the_held_inputs_stay():
+    """Held kept although the linear hold's criterion is lower with the causes: the note names the
+    two passes' causes where they differ (an outside bump stop: the linear pass dropped the stop),
+    and the records' disagreement only where the causes are the same."""
+    hold = InputHold(ZERO_ORDER, 21.5, -455.0)
+    differ = _hold_note(hold, False, ["bump_stop"], [])
+    assert "name different causes (held: bump_stop; linear: none)" in differ, differ
+    assert "do not agree" not in differ
+    same = _hold_note(hold, False, ["bump_stop"], ["bump_stop"])
+    assert same.endswith("the fit and validation data do not agree on it"), same
+    higher = _hold_note(InputHold(ZERO_ORDER, 21.5, 30.3), True, ["sensor_delay"], [])
+    assert "with the causes it is 30.3 higher, not lower at all" in higher, higher
+    assert _hold_note(InputHold(ZERO_ORDER, 3.0, None), False) is None

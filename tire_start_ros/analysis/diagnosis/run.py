@@ -253,8 +253,12 @@ def _half_sample_delay(answer: Diagnosis, dt: float) -> bool:
     return delay is not None and abs(float(delay) + 0.5 * dt) <= HALF_SAMPLE_TOLERANCE * dt
 
 
-def _hold_note(hold: InputHold, half_sample: bool) -> str | None:
-    """Say which hold was taken when the linear one was tried with the causes, and why it was tried."""
+def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None = None,
+               linear_causes: list[str] | None = None) -> str | None:
+    """Say which hold was taken when the linear one was tried with the causes, and why it was tried.
+    ``held_causes``, ``linear_causes``: each pass's causes; where they differ and the held inputs
+    stay for the fit data's error, the note names both (found: an outside bump stop whose linear
+    pass dropped the stop, so its fit-data error was higher; "the records disagree" was not it)."""
     with_causes = hold.delta_criterion_with_causes
     if with_causes is None:
         return None
@@ -280,10 +284,17 @@ def _hold_note(hold: InputHold, half_sample: bool) -> str | None:
                  f"{choose.SIGNIFICANCE:g} apart: such inputs, held, look like a delay)")
     need = "at all" if half_sample else f"by the {choose.SIGNIFICANCE:g} that counts"
     final = f"{-with_causes:.1f} lower" if with_causes < 0.0 else f"{with_causes:.1f} higher"
-    why = (f"with the causes it is {final}, not lower {need}"
-           if with_causes >= (0.0 if half_sample else -choose.SIGNIFICANCE) else
-           f"with the causes it is {-with_causes:.1f} lower too, but the fit data's error is not: the "
-           "fit and validation data do not agree on it")
+    if with_causes >= (0.0 if half_sample else -choose.SIGNIFICANCE):
+        why = f"with the causes it is {final}, not lower {need}"
+    else:
+        why = (f"with the causes it is {-with_causes:.1f} lower too, yet its error on the fit data is "
+               "not lower: ")
+        if held_causes is not None and linear_causes is not None and held_causes != linear_causes:
+            why += (f"the two holds name different causes (held: {', '.join(held_causes) or 'none'}; "
+                    f"linear: {', '.join(linear_causes) or 'none'}), and the linear one fits the fit "
+                    "data worse")
+        else:
+            why += "the fit and validation data do not agree on it"
     return (f"inputs held over each step (the convention): taken as linear between samples{tried} the "
             f"criterion was {recal}, but {why}")
 
@@ -315,9 +326,11 @@ def _diagnose(
     # clean, coloured-noise and friction records named a delay of -dt/2 within 0.2 samples).
     named_delay = "sensor_delay" in answer.causes
     half_sample = named_delay and _half_sample_delay(answer, prep.fit.dt)
+    held_causes = linear_causes = None
     if first_delta < -choose.SIGNIFICANCE or (named_delay and (abs(first_delta) < choose.SIGNIFICANCE
                                                                or half_sample)):
         other, (e_lin, m_lin) = _explain(linear, params, _silent, first_delta)
+        held_causes, linear_causes = list(answer.causes), list(other.causes)
         with_causes = held.val.criterion(e_lin, m_lin.k, m_lin.x) - held.val.criterion(e, m.k, m.x)
         hold.delta_criterion_with_causes = with_causes
         # A held model that needs minus half a sample of delay is, to first order, the linear one
@@ -328,7 +341,7 @@ def _diagnose(
         lower = with_causes < (0.0 if half_sample else -choose.SIGNIFICANCE)
         if lower and _fit_error(linear.prob, m_lin) < _fit_error(held.prob, m):
             answer, hold.hold = other, FIRST_ORDER
-    note = _hold_note(hold, half_sample)
+    note = _hold_note(hold, half_sample, held_causes, linear_causes)
     if note:
         answer.notes.insert(len(prep.notes), note)
     answer.input_hold = hold
