@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from tire_start_ros.analysis.diagnosis.fit import FACTOR_BOUNDS
+from tire_start_ros.analysis.diagnosis.fit import factor_ranges
 from tire_start_ros.analysis.diagnosis.result import (
     Candidate,
     Detail,
@@ -292,9 +292,7 @@ def remaining(structure: Structure, extended: PerOutput, reference: Reference | 
             f"{o} {extended[o]:.1f} % against {reference.fit_percent[o]:.1f} %" for o in short) + ")")
     if at_bound:
         parts.append("it needs " + ", ".join(n.replace("_", " ") for n in at_bound)
-                     + " at the bound of the refit range (" + ", ".join(
-                         f"{FACTOR_BOUNDS[n][0]:g}..{FACTOR_BOUNDS[n][1]:g}" for n in at_bound)
-                     + " × nominal)")
+                     + " at the bound of the refit range (" + factor_ranges(at_bound) + " × nominal)")
     if parts:
         verdict = "structure remains: " + "; ".join(parts)
     else:

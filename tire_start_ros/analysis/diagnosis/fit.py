@@ -82,6 +82,11 @@ FAILED_RESIDUAL = 1e3  # the residual of a simulation that fails or diverges
 SIM_MEMO_SIZE = N_CONSTANTS + 4
 
 
+def factor_ranges(names: list[str]) -> str:
+    """The refit ranges of constants, for the reader: "0.01..100, 0.1..10" (factors of nominal)."""
+    return ", ".join(f"{FACTOR_BOUNDS[n][0]:g}..{FACTOR_BOUNDS[n][1]:g}" for n in names)
+
+
 @dataclass
 class Model:
     """A point in the fit: the constants' log factors, the offsets, the effect's internal parameters."""

@@ -16,12 +16,12 @@ import numpy as np
 from tire_start_ros.analysis import stats
 from tire_start_ros.analysis.dataset import Dataset
 from tire_start_ros.analysis.diagnosis.fit import (
-    FACTOR_BOUNDS,
     Model,
     Problem,
     at_bound,
     effect_at_bound,
     effect_estimates,
+    factor_ranges,
     sd,
 )
 from tire_start_ros.analysis.diagnosis.prepare import INPUT_NAMES, OUTPUT_NAMES, Prepared
@@ -194,7 +194,7 @@ def at_bound_note(names: list[str]) -> str:
         "recalibration: "
         + ", ".join(names)
         + " at the bound of its range (factor "
-        + ", ".join(f"{FACTOR_BOUNDS[n][0]:g}..{FACTOR_BOUNDS[n][1]:g}" for n in names)
+        + factor_ranges(names)
         + " of nominal): the data do not pin it down (e.g. a common scale of masses, springs and "
         "dampers is only fixed by a force input), or the nominal value is far off"
     )
