@@ -39,9 +39,11 @@ demo: $(STAMP)
 # Both cores: one pytest-xdist worker each, with its own DDS domain; the modules whose fixtures must
 # be built once (tests/conftest.py, ONE_WORKER_MODULES) stay on one worker (--dist loadgroup). The
 # 15 slowest tests are listed at the end (issue 15: the developer loop; keep an eye on them).
+# PYTHONDONTWRITEBYTECODE (set on this machine) is cleared for pytest: with it, each worker rewrote
+# the asserts of every test module on every run (collection 9 s of CPU a worker instead of 4.4 s).
 test: $(STAMP)
 	$(VENV)/bin/ruff check tire_start_ros tests bench
-	$(PY) -m pytest -q -m "not slow" -n 2 --dist loadgroup --durations=15
+	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -m "not slow" -n 2 --dist loadgroup --durations=15
 
 test-sweep: $(STAMP)
 	$(PY) -m pytest -q -m slow

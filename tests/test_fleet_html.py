@@ -335,7 +335,7 @@ def test_end_to_end_fleet_page(chromium: str, tmp_path: Path) -> None:
 
     bags = tmp_path / "bags"
     for i, effect in enumerate(("tire_warmup", "none")):  # short: the page is under test, not the method
-        data = synth.generate(effect=effect, strength=1.5, seed=i, duration=10.0, rate=200.0, tpms=True).data
+        data = synth.generate(effect=effect, strength=1.5, seed=i, duration=6.0, rate=100.0, tpms=True).data
         write_bag(data, bags / f"car_{i}")
     (bags / "corrupt.mcap").write_bytes(b"\x89MCAP0\r\n garbage")
     out = tmp_path / "results"

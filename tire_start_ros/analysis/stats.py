@@ -22,7 +22,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats as sps
+
+# scipy.special, not scipy.stats: the same functions (scipy.stats' norm.isf is −ndtri, chi2.sf is
+# chdtrc), and scipy.stats' import cost 0.6 s of every `tire-start diagnose` and fleet worker start.
+from scipy import special
 
 BOUND_99 = 2.576  # two-sided 99 % quantile of the standard normal
 
@@ -60,7 +63,7 @@ def ccf_bound(u: np.ndarray, e: np.ndarray, tests: int, alpha: float = 0.01, win
     ru, re_ = acf(u, lag), acf(e, lag)
     taper = 1.0 - np.arange(lag + 1) / (lag + 1)
     var = (1.0 + 2.0 * float(np.sum((taper * ru * re_)[1:]))) / n
-    z = float(sps.norm.isf(alpha / (2.0 * max(int(tests), 1))))
+    z = float(-special.ndtri(alpha / (2.0 * max(int(tests), 1))))
     return z * math.sqrt(max(var, 1.0 / n))
 
 
@@ -154,7 +157,7 @@ def ljung_box(e: np.ndarray, lags: int = 20) -> tuple[float, float]:
         return float("nan"), float("nan")
     rho = acf(e, h)[1:]
     q = n * (n + 2) * float(np.sum(rho**2 / (n - np.arange(1, h + 1))))
-    return q, float(sps.chi2.sf(q, h))
+    return q, float(special.chdtrc(h, q))
 
 
 def effective_samples(e: np.ndarray) -> float:
