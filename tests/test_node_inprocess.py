@@ -368,3 +368,28 @@ def test_an_unknown_parameter_is_refused_in_the_nodes_own_name():
     finally:
         node.close()
         node.destroy_node()
+
+
+def test_a_start_up_value_the_node_does_not_have_is_named_not_dropped_silently():
+    """Found from outside: `tire_dampning: 12.0` in a parameter file left k1 at its default of 10
+    without a word (rclpy ignores undeclared overrides). The node lists what it ignored and keeps
+    the values it does have."""
+    from rclpy.parameter import Parameter
+
+    from tire_start_ros.node.suspension_node import SuspensionNode
+
+    node = SuspensionNode(namespace="/typo", parameter_overrides=[
+        Parameter("tire_dampning", value=12.0), Parameter("tire_stiffness", value=1.6e6),
+        Parameter("use_sim_time", value=False)])
+    try:
+        assert node.ignored_parameters == ["tire_dampning"]  # use_sim_time is rclpy's own: declared
+        assert node.model.base.c1 == 1.6e6
+    finally:
+        node.close()
+        node.destroy_node()
+    plain = SuspensionNode(namespace="/no_typo")
+    try:
+        assert plain.ignored_parameters == []
+    finally:
+        plain.close()
+        plain.destroy_node()

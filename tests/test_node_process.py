@@ -18,7 +18,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from node_helpers import NodeProcess, ros2_run_executable, set_stamp, wait_for  # noqa: E402
+from node_helpers import REPO, NodeProcess, ros2_run_executable, set_stamp, wait_for  # noqa: E402
 
 from tire_start_ros.config.params_file import load_params_file  # noqa: E402
 from tire_start_ros.config.settings import settings_from_values  # noqa: E402
@@ -341,4 +341,33 @@ def test_impossible_start_up_parameter_exits_with_a_reason(tmp_path):
     out = subprocess.run([str(exe), "--ros-args", "-p", "tire_stiffness:=-1.0"], env=dict(os.environ),
                          cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stderr
-    assert "tire_stiffness" in out.stderr and "Traceback" not in out.stderr
+    assert "Traceback" not in out.stderr
+    # the reason alone, which names the parameter (rclpy's wrapper said "Invalid parameter value
+    # (-1.0) for parameter. Reason: tire_stiffness: ...: tire_stiffness", found from outside)
+    assert "suspension_node: error: tire_stiffness: must be > 0 N/m, got -1.0\n" in out.stderr, out.stderr
+    assert "Invalid parameter value" not in out.stderr
+
+
+def test_a_misspelt_name_in_a_parameter_file_is_named_at_start_up(tmp_path):
+    """Found from outside: the node started on its default k1 when the file said `tire_dampning`."""
+    typo = tmp_path / "typo.yaml"
+    preset = (REPO / "msg_config" / "adverse.yaml").read_text()
+    typo.write_text(preset.replace("tire_damping:", "tire_dampning:"))
+    exe = ros2_run_executable("suspension_node")
+    log = tmp_path / "node.log"
+    with open(log, "wb") as fh:
+        proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(typo)], env=dict(os.environ),
+                                cwd=tmp_path, stdout=fh, stderr=subprocess.STDOUT)
+    try:
+        wait_for(lambda: "ready:" in log.read_text(errors="replace") or proc.poll() is not None,
+                 lambda: time.sleep(0.1), timeout=60.0, what="the node's ready line")
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    text = log.read_text(errors="replace")
+    assert "ignored start-up parameter(s) this node does not have: tire_dampning" in text, text
+    assert "k1=10 N*s/m" in text  # the default: the misspelt value really did not arrive

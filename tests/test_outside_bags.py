@@ -17,6 +17,7 @@ wrong type, by our BagWriter (it takes bytes as they are).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -198,6 +199,24 @@ def test_replay_of_a_float64_wheel_force_says_why_there_is_none(tmp_path, capsys
     assert cli_main(["replay", str(bag), "--params", "normal", "--out", str(tmp_path / "cli")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "stored as std_msgs/msg/Float64" in err, err
+
+
+def test_the_loader_says_when_it_reads_a_float64_wheel_force(tmp_path):
+    """Found from outside: replay refuses a wheel/force stored as std_msgs/Float64, while the
+    analysis read its value as the force without a word; it now says so in the load notes."""
+    header, stamp_t, float64, *_ = _types()
+    events = []
+    for k in range(400):
+        log = T0_NS + k * 10_000_000
+        events += [("/wheel/force", log, FLOAT64, float64(100.0 * math.sin(k / 7.0))),
+                   ("/measured/x1", log, FLOAT64, float64(1e-4 * math.sin(k / 7.0))),
+                   ("/measured/x2", log, FLOAT64, float64(1e-5 * math.sin(k / 7.0)))]
+    data = load_bag(write_rosbags(tmp_path / "in", events))
+    assert np.allclose(data.force[:50], 100.0 * np.sin(np.arange(50) / 7.0))  # read as the force
+    notes = [n for n in data.notes if n.startswith("wheel/force: stored as")]
+    assert notes == [f"wheel/force: stored as {FLOAT64}, not the contract's {WRENCH}: its value is read "
+                     "as the signal"], data.notes
+    assert not [n for n in data.notes if n.startswith("measured/x1: stored as")]  # its own type: quiet
 
 
 def _misfit_bag(path: Path, topic: str, declared: str, payload) -> Path:

@@ -52,6 +52,7 @@ import numpy as np
 from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, Dataset
 from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE, StampLine, fit_line
 from tire_start_ros.bags.reader import BagError, BagReader
+from tire_start_ros.bags.topics import TOPIC_TYPES
 
 MAX_BAD_FRACTION = 0.05
 # Two streams are at the same rate when their fitted intervals agree to this fraction.
@@ -97,6 +98,10 @@ def _read(reader: BagReader, names: dict[str, str],
         a = arrays.get(name)
         if a is None:
             continue
+        contract = TOPIC_TYPES.get(key)
+        if contract is not None and a.type_name != contract:  # replay refuses it; the analysis says so
+            notes.append(f"{key}: stored as {a.type_name}, not the contract's {contract}: its value is "
+                         "read as the signal")
         if a.unstamped:
             notes.append(f"{key}: {a.unstamped} of {len(a)} messages had header.stamp 0 (unstamped): their "
                          "log time is used, as the node uses its clock for them")

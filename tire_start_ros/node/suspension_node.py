@@ -130,6 +130,15 @@ class SuspensionNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         # Validated once: the typed settings are what the model and the node are built from.
         self._settings: Settings = settings_for(declare_all(self), {})  # ParameterError: main() exits
+        # rclpy drops a start-up value (--params-file, -p) whose name the node does not declare
+        # without a word: a misspelt tire_dampning left k1 at its default. Say so (not refused: a
+        # shared `/**` section may hold other nodes' parameters).
+        self.ignored_parameters = sorted(name for name in getattr(self, "_parameter_overrides", {})
+                                         if not self.has_parameter(name))
+        if self.ignored_parameters:
+            self.get_logger().warn(
+                f"ignored start-up parameter(s) this node does not have: {', '.join(self.ignored_parameters)}"
+                " (misspelt in --params-file or -p? `ros2 param list` shows the node's)")
         self._validated: tuple[tuple, Settings] | None = None  # on-set callback -> post-set callback
         self.model = RealtimeSuspension(*self._settings.model)
         self._schedule = OutputSchedule.for_settings(self._settings.realtime)
@@ -482,6 +491,17 @@ def _ignore_signal(signum: int, frame: Any) -> None:
     """Python-level handler under rclpy's: the shutdown itself is rclpy's."""
 
 
+def _start_up_error(exc: Exception) -> str:
+    """A refused start-up value in one plain line: rclpy's exceptions end in ": <name>" and wrap a
+    refused value as "Invalid parameter value (-1.0) for parameter. Reason: <reason>", where our
+    reason names the parameter already."""
+    text = str(exc)
+    if isinstance(exc, ParameterException):
+        text = text.rpartition(": ")[0] or text
+        text = text.partition(" for parameter. Reason: ")[2] or text
+    return text
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run tire_start_ros suspension_node`` (ROS arguments after --ros-args)."""
     # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down and spin() raises
@@ -513,7 +533,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParameterError, ParameterException, OSError) as exc:
-        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
+        print(f"{NODE_NAME}: error: {_start_up_error(exc)}", file=sys.stderr)
         code = 2
     finally:
         if node is not None:
