@@ -336,16 +336,21 @@ def test_disk_full_while_recording_keeps_the_node_up_and_says_so(tmp_path):
     assert stamps == sorted(stamps)
 
 
-def test_impossible_start_up_parameter_exits_with_a_reason(tmp_path):
+@pytest.mark.parametrize(("value", "reason"), [
+    ("tire_stiffness:=-1.0", "tire_stiffness: must be > 0 N/m, got -1.0"),
+    ("soak_hours:=long", "soak_hours: expected a number (h), got 'long'"),
+])
+def test_impossible_start_up_parameter_exits_with_a_reason(tmp_path, value, reason):
     exe = ros2_run_executable("suspension_node")
-    out = subprocess.run([str(exe), "--ros-args", "-p", "tire_stiffness:=-1.0"], env=dict(os.environ),
+    out = subprocess.run([str(exe), "--ros-args", "-p", value], env=dict(os.environ),
                          cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stderr
     assert "Traceback" not in out.stderr
     # the reason alone, which names the parameter (rclpy's wrapper said "Invalid parameter value
-    # (-1.0) for parameter. Reason: tire_stiffness: ...: tire_stiffness", found from outside)
-    assert "suspension_node: error: tire_stiffness: must be > 0 N/m, got -1.0\n" in out.stderr, out.stderr
-    assert "Invalid parameter value" not in out.stderr
+    # (-1.0) for parameter. Reason: tire_stiffness: ...: tire_stiffness", and for a wrong type
+    # "Trying to set parameter 'soak_hours' to 'long' of type 'STRING', ...": found from outside)
+    assert f"suspension_node: error: {reason}\n" in out.stderr, out.stderr
+    assert "Invalid parameter value" not in out.stderr and "Trying to set" not in out.stderr
 
 
 def test_a_misspelt_name_in_a_parameter_file_is_named_at_start_up(tmp_path):

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 # scipy.special, not scipy.stats: the same functions (scipy.stats' norm.isf is −ndtri, chi2.sf is
-# chdtrc), and scipy.stats' import cost 0.6 s of every `tire-start diagnose` and fleet worker start.
+# chdtrc), and scipy.stats' import cost about 0.4 s of every `tire-start diagnose` and fleet worker.
 from scipy import special
 
 BOUND_99 = 2.576  # two-sided 99 % quantile of the standard normal

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import functools
 import gc
+import re
 import signal
 import sys
 import time
@@ -34,7 +35,12 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+    ParameterNotDeclaredException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
@@ -496,9 +502,13 @@ def _start_up_error(exc: Exception) -> str:
     refused value as "Invalid parameter value (-1.0) for parameter. Reason: <reason>", where our
     reason names the parameter already."""
     text = str(exc)
-    if isinstance(exc, ParameterException):
+    if isinstance(exc, (InvalidParameterValueException, InvalidParameterTypeException)):  # one name each
         text = text.rpartition(": ")[0] or text
         text = text.partition(" for parameter. Reason: ")[2] or text
+    # a value of the wrong type: "Trying to set parameter 'soak_hours' to 'long' of type 'STRING', ..."
+    wrong_type = re.match(r"Trying to set parameter '([^']+)' to '(.*)' of type '[A-Z_]+'", text)
+    if wrong_type:
+        return refusal_reason(*wrong_type.groups()) or text
     return text
 
 
