@@ -83,3 +83,29 @@ def segmented_modal_filter(u: np.ndarray, bounds: np.ndarray, modal_gamma: np.nd
             acc += V[last, r, c] * q[c]
         z[r] = acc.real
     return z
+
+
+@numba.njit(cache=True)
+def partial_steps(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, model_of: np.ndarray,
+                  Phi: np.ndarray, Gamma0: np.ndarray, Gamma1: np.ndarray, z: np.ndarray, u: np.ndarray,
+                  u_next: np.ndarray, linear: bool, frac: float) -> None:
+    """out[targets[i]] = Phi[g] z[r] + Gamma0[g] u[r] (+ Gamma1[g] (u[r] + (u_next[r] − u[r])·frac)
+    when ``linear``) with r = rows[i], g = model_of[r]: the sensor delay's fractional step of every
+    sample by the matrices of its own step model (Phi (M, p, 4), Gamma0 and Gamma1 (M, p, m): the p
+    output rows only). Per sample in Python (a product per model) it cost more than the simulation."""
+    p = Phi.shape[1]
+    ns = Phi.shape[2]
+    m = Gamma0.shape[2]
+    for i in range(len(targets)):
+        r = rows[i]
+        g = model_of[r]
+        for k in range(p):
+            acc = 0.0
+            for j in range(ns):
+                acc += Phi[g, k, j] * z[r, j]
+            for j in range(m):
+                acc += Gamma0[g, k, j] * u[r, j]
+            if linear:
+                for j in range(m):
+                    acc += Gamma1[g, k, j] * (u[r, j] + (u_next[r, j] - u[r, j]) * frac)
+            out[targets[i], k] = acc

@@ -14,6 +14,7 @@ from tire_start_ros.core.specs import ParamSpec
 
 # Fastest mode accepted, rad/s (see QuarterCarParams._check_time_scales).
 MAX_RATE = 2.5e7
+_MAX_RATE_SQ = MAX_RATE**2
 # Largest constant accepted, SI units (kg, N/m, N*s/m): products of four stay far from overflow.
 MAX_MAGNITUDE = 1e15
 # The fields of QuarterCarParams in order (checked below the class).
@@ -37,7 +38,17 @@ class QuarterCarParams:
     suspension_damping: float
 
     def __post_init__(self) -> None:
-        for name in _FIELD_NAMES:  # (a fit builds tens of thousands: no dataclasses.fields() here)
+        values = (self.wheel_mass, self.body_mass, self.tire_stiffness, self.suspension_stiffness,
+                  self.tire_damping, self.suspension_damping)
+        m1, m2, c1, c2, k1, k2 = values
+        # A fit builds tens of thousands: plain floats in range pass with one test, the rest
+        # (another type, out of range, NaN) go through the checks below that name the field.
+        if (all(type(v) is float for v in values) and 0.0 < m1 <= MAX_MAGNITUDE and 0.0 < m2 <= MAX_MAGNITUDE
+                and 0.0 < c1 <= MAX_MAGNITUDE and 0.0 < c2 <= MAX_MAGNITUDE and 0.0 <= k1 <= MAX_MAGNITUDE
+                and 0.0 <= k2 <= MAX_MAGNITUDE):
+            self._check_time_scales()
+            return
+        for name in _FIELD_NAMES:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"{name}: expected a number, got {value!r}")
@@ -65,12 +76,18 @@ class QuarterCarParams:
         250 rad/s; MAX_RATE is 1e5 times that. Beyond it the constants are a unit error (grams
         for kilograms, say), and the characteristic polynomial overflows long before 1e300.
         """
+        m1, m2, c1, c2, k1, k2 = (self.wheel_mass, self.body_mass, self.tire_stiffness,
+                                  self.suspension_stiffness, self.tire_damping, self.suspension_damping)
+        inside = 1.0 - 1e-9  # clearly inside the limit: no need for the exact test below (a fit asks often)
+        if (c1 + c2 <= _MAX_RATE_SQ * m1 * inside and c2 <= _MAX_RATE_SQ * m2 * inside
+                and k1 + k2 <= MAX_RATE * m1 * inside and k2 <= MAX_RATE * m2 * inside):
+            return
         rates = {
             "wheel_mass, tire_stiffness, suspension_stiffness": math.sqrt(
-                (self.c1 + self.c2) / self.m1) if self.m1 > 0 else math.inf,
-            "body_mass, suspension_stiffness": math.sqrt(self.c2 / self.m2),
-            "wheel_mass, tire_damping, suspension_damping": (self.k1 + self.k2) / self.m1,
-            "body_mass, suspension_damping": self.k2 / self.m2,
+                (c1 + c2) / m1) if m1 > 0 else math.inf,
+            "body_mass, suspension_stiffness": math.sqrt(c2 / m2),
+            "wheel_mass, tire_damping, suspension_damping": (k1 + k2) / m1,
+            "body_mass, suspension_damping": k2 / m2,
         }
         for names, rate in rates.items():
             if not rate <= MAX_RATE:  # also catches inf and nan

@@ -178,57 +178,52 @@ def physical_states(p: QuarterCarParams, z: np.ndarray, zr: np.ndarray) -> np.nd
 # --- the sensor delay ------------------------------------------------------------------------------
 
 
-# A step's matrices for a fraction tau of it: (tau, first_order) -> (Phi, Gamma) or (Phi, Gamma0, Gamma1)
-StepMatrices = Callable[[float, bool], tuple[np.ndarray, ...]]
+# Every step model's matrices for a fraction tau of a step, stacked (M, 4, ·): (tau, first_order) ->
+# (Phi, Gamma) or (Phi, Gamma0, Gamma1); the models are a record's segments (and the loop's flight).
+StepModels = Callable[[float, bool], tuple[np.ndarray, ...]]
 
 
-def _of_constants(q: QuarterCarParams) -> StepMatrices:
-    """The matrices of constants ``q`` (cached in model/state_space.py)."""
-    return lambda tau, first_order: discretize_first_order(q, tau) if first_order else discretize(q, tau)
+def _of_constants(qs: list[QuarterCarParams]) -> StepModels:
+    """The matrices of each of the constants ``qs`` (cached in model/state_space.py), stacked."""
+
+    def stacked(tau: float, first_order: bool) -> tuple[np.ndarray, ...]:
+        one = discretize_first_order if first_order else discretize
+        return tuple(np.stack(m) for m in zip(*(one(q, tau) for q in qs), strict=True))
+
+    return stacked
 
 
-def _of_modes(forms: tuple[np.ndarray, ...]) -> list[StepMatrices]:
+def _of_modes(forms: tuple[np.ndarray, ...]) -> StepModels:
     """The matrices of every segment of :func:`~tire_start_ros.model.state_space.batched_modal_forms`,
-    computed for all of them at once the first time a step length is asked."""
-    stacks: dict[tuple[float, bool], tuple[np.ndarray, ...]] = {}
-
-    def segment(s: int, tau: float, first_order: bool) -> tuple[np.ndarray, ...]:
-        key = (tau, first_order)
-        if key not in stacks:
-            stacks[key] = modal_matrices(forms, tau, first_order)
-        return tuple(a[s] for a in stacks[key])
-
-    return [lambda tau, first_order, s=s: segment(s, tau, first_order) for s in range(len(forms[1]))]
+    all at once."""
+    return lambda tau, first_order: modal_matrices(forms, tau, first_order)
 
 
-def _partial(matrices: StepMatrices, tau: float, h: float, z: np.ndarray, u: np.ndarray,
-             u_next: np.ndarray | None) -> np.ndarray:
-    """States a time tau (< h) after states z under inputs u held over the step, or linear from u
-    to ``u_next`` over the whole step h (so at u + (u_next − u)·tau/h after tau)."""
-    if u_next is None:
-        Phi, Gamma = matrices(tau, False)
-        return z @ Phi.T + u @ Gamma.T
-    Phi, Gamma0, Gamma1 = matrices(tau, True)
-    return z @ Phi.T + u @ Gamma0.T + (u + (u_next - u) * (tau / h)) @ Gamma1.T
+def _joined(first: StepModels, then: StepModels) -> StepModels:
+    """The models of ``first``, then those of ``then``, in one stack."""
+    return lambda tau, fo: tuple(np.concatenate(ab) for ab in zip(first(tau, fo), then(tau, fo), strict=True))
 
 
 def _partials_into(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, model_of: np.ndarray,
-                   models: list[StepMatrices], tau: float, h: float, z: np.ndarray, u: np.ndarray,
+                   models: StepModels, tau: float, h: float, z: np.ndarray, u: np.ndarray,
                    u_next: np.ndarray | None) -> None:
-    """out[targets] = [x1, x2] a time tau after the states z[rows], each row by the matrices of
-    its own step model (``model_of[row]``: an index into ``models``): one product per model."""
-    g = model_of[rows]
-    order = np.argsort(g, kind="stable")
-    edges = np.searchsorted(g[order], np.arange(len(models) + 1))
-    for k, matrices in enumerate(models):
-        sel = order[edges[k] : edges[k + 1]]
-        if len(sel):
-            r = rows[sel]
-            zz = _partial(matrices, tau, h, z[r], u[r], None if u_next is None else u_next[r])
-            out[targets[sel]] = zz[:, [0, 2]]
+    """out[targets] = [x1, x2] a time tau (< h) after the states z[rows] under the inputs u[rows]
+    held over the step (or linear to ``u_next[rows]`` over the whole step h, so at
+    u + (u_next − u)·tau/h after tau), each row by the matrices of its own step model
+    (``model_of[row]``: an index into ``models``' stack), in one compiled pass."""
+    from tire_start_ros.model.compiled_modal import partial_steps  # numba: loaded by the first call
+
+    mats = models(tau, u_next is not None)
+    outputs = [0, 2]  # x1, x2 of the state
+    Phi, Gamma0 = (np.ascontiguousarray(m[:, outputs]) for m in mats[:2])
+    Gamma1 = np.ascontiguousarray(mats[2][:, outputs]) if u_next is not None else Gamma0
+    index = [np.ascontiguousarray(i, dtype=np.int64) for i in (targets, rows, model_of)]
+    z, u = np.ascontiguousarray(z, dtype=float), np.ascontiguousarray(u, dtype=float)
+    end = u if u_next is None else np.ascontiguousarray(u_next, dtype=float)
+    partial_steps(out, *index, Phi, Gamma0, Gamma1, z, u, end, u_next is not None, tau / h)
 
 
-def _delayed(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: list[StepMatrices],
+def _delayed(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: StepModels,
              h: float, delay: float, u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] at t_j − delay from the states z_j and inputs u_j on a grid of step h (held, or
     linear to ``u_next``).
@@ -251,7 +246,7 @@ def _delayed(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: list[St
     return out
 
 
-def _advanced(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: list[StepMatrices],
+def _advanced(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: StepModels,
               h: float, lead: float, u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] at t_j + lead (lead > 0: the outputs lead the inputs), exact for held inputs:
     Φ(f) z_{j+m} + Γ(f) u_{j+m} with lead = m·h + f. The record ends at t_{N−1} + h under the last
@@ -371,9 +366,9 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, bounds: list[int],
            kinds, pars, roles, on_wheel, through_tire, keep, out, zs, us, flying)
     if not keep:
         return out
-    models = _of_modes(modes) if modes is not None else [_of_constants(q) for q in one_by_one]
+    models = _of_modes(modes) if modes is not None else _of_constants(one_by_one)
     model_of = np.where(flying, len(c1), _segment_of(bounds, sub))  # the flight model last
-    return _delayed(zs, us, model_of, [*models, _of_constants(flight)], h, delay)[::sub]
+    return _delayed(zs, us, model_of, _joined(models, _of_constants([flight])), h, delay)[::sub]
 
 
 # --- the one entry -------------------------------------------------------------------------------
@@ -411,7 +406,7 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
         else:  # few segments, or one not safe in modal form: one by one
             segments = _segments(params, bounds, c1, k1)
             y = _linear(segments, dt, u, C, u_next)
-            models = [_of_constants(q) for _, _, q in segments]
+            models = _of_constants([q for _, _, q in segments])
         if delay != 0.0:
             y = _delayed(y, u, _segment_of(bounds), models, dt, delay, u_next)
     for t in terms.outputs:

@@ -118,11 +118,30 @@ def modal_form(A: np.ndarray, B: np.ndarray) -> Modal | None:
     poles (ill-conditioned V) or a pole at 0 use :func:`zoh_discretize`.
     """
     lam, V = np.linalg.eig(A)
-    tiny_pole = np.min(np.abs(lam)) < 1e-9 * max(1.0, np.max(np.abs(lam)))
-    if tiny_pole or np.linalg.cond(V) > MODAL_CONDITION_LIMIT:
+    if np.min(np.abs(lam)) < 1e-9 * max(1.0, np.max(np.abs(lam))):  # a pole at 0
         return None
-    Vinv = np.linalg.inv(V)
+    try:
+        Vinv = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return None
+    if np.any(ill_conditioned(V, Vinv)):
+        return None
     return V, lam, Vinv, Vinv @ B
+
+
+def ill_conditioned(V: np.ndarray, Vinv: np.ndarray) -> np.ndarray:
+    """cond₂(V) > MODAL_CONDITION_LIMIT for each matrix of a stack (..., 4, 4), given its inverse.
+
+    ‖V‖_F·‖V⁻¹‖_F bounds cond₂(V) = σ_max/σ_min from above, so where that product is below the
+    limit the matrix passes without the SVD :func:`numpy.linalg.cond` takes (a fit asks tens of
+    thousands of times, nearly always for well-conditioned modes); only the others are decided by
+    the exact condition number, so the answer is that of ``np.linalg.cond(V) > limit``."""
+    bound_sq = np.sum(np.abs(V) ** 2, axis=(-2, -1)) * np.sum(np.abs(Vinv) ** 2, axis=(-2, -1))
+    out = np.zeros(bound_sq.shape, dtype=bool)
+    doubt = ~(bound_sq < MODAL_CONDITION_LIMIT**2 * (1.0 - 1e-9))
+    if np.any(doubt):
+        out[doubt] = np.linalg.cond(V[doubt]) > MODAL_CONDITION_LIMIT
+    return out
 
 
 def continuous(p: QuarterCarParams) -> tuple[np.ndarray, np.ndarray, Modal | None]:
@@ -168,9 +187,9 @@ def prefetch_continuous(params: list[QuarterCarParams]) -> None:
         absl = np.abs(lam_g)
         tiny = np.min(absl, axis=1) < 1e-9 * np.maximum(1.0, np.max(absl, axis=1))
         try:
-            safe = ~tiny & ~(np.linalg.cond(V_g) > MODAL_CONDITION_LIMIT)
-            V_s, lam_s = V_g[safe], lam_g[safe]
-            Vinv = np.linalg.inv(V_s) if len(V_s) else V_s
+            Vinv_g = np.linalg.inv(V_g)
+            safe = ~tiny & ~ill_conditioned(V_g, Vinv_g)
+            V_s, lam_s, Vinv = V_g[safe], lam_g[safe], Vinv_g[safe]
             VinvB = Vinv @ np.stack([AB[i][1] for i in group[safe]]) if len(V_s) else V_s
         except np.linalg.LinAlgError:
             continue
@@ -197,11 +216,11 @@ def batched_modal_forms(p: QuarterCarParams, c1: np.ndarray, k1: np.ndarray) -> 
         absl = np.abs(lam)
         if np.any(np.min(absl, axis=1) < 1e-9 * np.maximum(1.0, np.max(absl, axis=1))):
             return None
-        if np.any(np.linalg.cond(V) > MODAL_CONDITION_LIMIT):
-            return None
         V = V.astype(complex, copy=False)
         lam = lam.astype(complex, copy=False)
         Vinv = np.linalg.inv(V)
+        if np.any(ill_conditioned(V, Vinv)):
+            return None
     except np.linalg.LinAlgError:
         return None
     return V, lam, Vinv, Vinv @ B

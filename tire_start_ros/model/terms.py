@@ -71,18 +71,29 @@ class Coefficients:
         """The bounds (S + 1 sample indices) of the non-empty segments of an n-sample record and each
         segment's c1 and k1 (N/m, N·s/m): the numbers of :meth:`segments` without a constants
         object per segment (the simulator's batched path builds its matrices from these)."""
-        bounds = [s for s in self.starts if s < n] or [0]
-        # each segment's mean of c1·factor (add.reduce / length: np.mean's own sum, without its overhead)
-        c1s = None if self.c1_factor is None else params.c1 * self.c1_factor
-        k1s = None if self.k1_factor is None else params.k1 * self.k1_factor
-        c1 = np.full(len(bounds), params.c1)
-        k1 = np.full(len(bounds), params.k1)
-        for j, (a, b) in enumerate(zip(bounds, [*bounds[1:], n], strict=True)):
-            if c1s is not None:
-                c1[j] = max(float(np.add.reduce(c1s[a:b])) / (b - a), 1.0)
-            if k1s is not None:
-                k1[j] = max(float(np.add.reduce(k1s[a:b])) / (b - a), 0.0)
+        bounds, c1_mean, k1_mean = self._factor_means(n)
+        c1 = np.full(len(bounds), params.c1) if c1_mean is None else np.maximum(params.c1 * c1_mean, 1.0)
+        k1 = np.full(len(bounds), params.k1) if k1_mean is None else np.maximum(params.k1 * k1_mean, 0.0)
         return [*bounds, n], c1, k1
+
+    def _factor_means(self, n: int) -> tuple[list[int], np.ndarray | None, np.ndarray | None]:
+        """The segment starts below n and each segment's mean factor, kept per n: they do not
+        depend on the constants, which a fit varies many times over the same coefficients."""
+        memo = self.__dict__.setdefault("_means", {})
+        hit = memo.get(n)
+        if hit is None:
+            bounds = [s for s in self.starts if s < n] or [0]
+            lengths = np.diff([*bounds, n])
+
+            def mean(f: np.ndarray | None) -> np.ndarray | None:
+                if f is None:
+                    return None
+                if len(f) < n:
+                    raise ValueError(f"a coefficient factor has {len(f)} samples, the record {n}")
+                return np.add.reduceat(np.asarray(f[:n], dtype=float), bounds) / lengths
+
+            hit = memo[n] = (bounds, mean(self.c1_factor), mean(self.k1_factor))
+        return hit
 
     def segments(self, params: QuarterCarParams, n: int) -> list[tuple[int, int, QuarterCarParams]]:
         """(start, stop, constants) of every non-empty segment of an n-sample record."""

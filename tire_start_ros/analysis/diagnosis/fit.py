@@ -150,7 +150,7 @@ class Problem:
         return N_CONSTANTS + self.n_out
 
     def params(self, x: np.ndarray) -> QuarterCarParams:
-        return QuarterCarParams(*(self.ref * np.exp(np.clip(x[:6], self.lb - 1e-9, self.ub + 1e-9))))
+        return QuarterCarParams(*(self.ref * np.exp(np.clip(x[:6], self.lb - 1e-9, self.ub + 1e-9))).tolist())
 
     def effect_theta(self, effect: Effect, data: Dataset, xe: np.ndarray) -> np.ndarray:
         ps = effect.parameters(data)
