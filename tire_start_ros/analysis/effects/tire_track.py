@@ -119,6 +119,9 @@ def _warmup_blocks(data: Dataset, memo: dict | None) -> tuple[float, list[tuple[
     return float(amb[0]), blocks
 
 
+FLAT_SPOT_SHAPES_KEPT = 4  # a Jacobian's point and its phase and width steps, and one more
+
+
 def record_stamps_ns(data: Dataset) -> np.ndarray:
     """The samples' stamps (ns) from the record's start, as the node's integer stamps."""
     return np.round((np.asarray(data.t, float) - float(data.t[0])) * 1e9).astype(np.int64)
@@ -168,14 +171,26 @@ def flat_spot_profile(
 
 def _shape(data: Dataset, phase: float, width_factor: float, oversample: int,
            rows: np.ndarray | None, memo: dict | None) -> np.ndarray:
-    """(F1) averaged over ``oversample`` points inside each sample (of ``rows``, or all)."""
+    """(F1) averaged over ``oversample`` points inside each sample (of ``rows``, or all).
+
+    With ``memo``, the last few shapes are kept (a Jacobian perturbs the phase and the width one at a
+    time and comes back to the same point between them) and so are the phase's integral and the
+    tire, which do not depend on the parameters."""
     key = (float(phase), float(width_factor), int(oversample))
-    last = memo.get("flat_spot_shape") if memo is not None else None
-    if last is not None and last[0] is data and last[1] is rows and last[2] == key:
-        return last[3]
-    warm = TireWarmup(warmup_settings(data))
-    dphi = np.clip(np.asarray(data.speed, float), *SPEED_RANGE_MPS) * data.dt / warm.rolling_radius
-    phi0 = np.concatenate([[0.0], np.cumsum(dphi)[:-1]])
+    shapes = memo.setdefault("flat_spot_shapes", {}) if memo is not None else {}
+    base = memo.get("flat_spot_base") if memo is not None else None
+    if base is None or base[0] is not data or base[1] is not rows:
+        shapes.clear()
+        warm = TireWarmup(warmup_settings(data))
+        dphi = np.clip(np.asarray(data.speed, float), *SPEED_RANGE_MPS) * data.dt / warm.rolling_radius
+        phi0 = np.concatenate([[0.0], np.cumsum(dphi)[:-1]])
+        base = (data, rows, warm, phi0, dphi)
+        if memo is not None:
+            memo["flat_spot_base"] = base
+    hit = shapes.get(key)
+    if hit is not None:
+        return hit
+    _, _, warm, phi0, dphi = base
     if phase != 0.0:
         phi0 = phi0 + float(phase)
     if rows is not None:
@@ -190,7 +205,9 @@ def _shape(data: Dataset, phase: float, width_factor: float, oversample: int,
         psi = np.remainder(phi + math.pi, 2.0 * math.pi) - math.pi
         dip = np.where(np.abs(psi) < half, 0.5 * (1.0 + np.cos(psi * (math.pi / half))), 0.0).mean(axis=1)
     if memo is not None:
-        memo["flat_spot_shape"] = (data, rows, key, dip)
+        if len(shapes) >= FLAT_SPOT_SHAPES_KEPT:
+            shapes.pop(next(iter(shapes)))
+        shapes[key] = dip
     return dip
 
 
