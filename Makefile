@@ -36,14 +36,19 @@ demo: $(STAMP)
 	$(VENV)/bin/tire-start diagnose bags/measured_demo --params normal --report demo_out/diagnose \
 	    --predictions demo_out/diagnose/predictions.csv
 
-# Both cores: one pytest-xdist worker each, with its own DDS domain; the modules whose fixtures must
-# be built once (tests/conftest.py, ONE_WORKER_MODULES) stay on one worker (--dist loadgroup). The
-# 15 slowest tests are listed at the end (issue 15: the developer loop; keep an eye on them).
+# Three pytest-xdist workers on the two cores, each with its own DDS domain: the ROS tests spend much
+# of their time waiting for discovery and other processes, and a third worker fills that time
+# (measured side by side: 3:56 against 4:08 with two; README, Development). The modules whose
+# fixtures must be built once (tests/conftest.py, ONE_WORKER_MODULES) stay on one worker
+# (--dist loadgroup). BLAS on one thread, as the CLI and the node run it (cli/main.py): with
+# several workers its second thread only competes with them (-n 2: 4:08 against 4:26).
+# The 15 slowest tests are listed at the end (issue 15: the developer loop; keep an eye on them).
 # PYTHONDONTWRITEBYTECODE (set on this machine) is cleared for pytest: with it, each worker rewrote
 # the asserts of every test module on every run (collection 9 s of CPU a worker instead of 4.4 s).
 test: $(STAMP)
 	$(VENV)/bin/ruff check tire_start_ros tests bench
-	PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -m "not slow" -n 2 --dist loadgroup --durations=15
+	OPENBLAS_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -m "not slow" -n 3 --dist loadgroup \
+	    --durations=15
 
 test-sweep: $(STAMP)
 	$(PY) -m pytest -q -m slow
