@@ -441,3 +441,67 @@ def test_fleet_bad_command_lines_are_one_line_errors(tmp_path, capsys):
     assert "no such file or directory" in capsys.readouterr().err
     assert main(["fleet", "summary", str(tmp_path / "r")]) == 2
     assert "no fleet.duckdb" in capsys.readouterr().err
+
+
+def test_an_address_that_is_not_a_scheduler_is_a_one_line_error(cluster, tmp_path, capsys, monkeypatch):
+    """Found from outside (session 17): ``--address`` at a server that accepts and never answers as
+    Dask (an HTTP server, the scheduler's dashboard port) hung ``fleet diagnose`` for over 11
+    minutes, and a peer sending other bytes ended in a traceback (distributed tried to allocate
+    3 EiB). Now: Dask's handshake and the scheduler's identity within the connect timeout, else one
+    line and exit 2; a worker's address is named as one."""
+    import socket
+
+    from tire_start_ros.fleet import engine
+
+    def server(answer: bytes | None) -> socket.socket:
+        sock = socket.socket()
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        if answer is not None:  # accept, send these bytes, keep the connection open
+            def serve() -> None:
+                conn, _ = sock.accept()
+                conn.sendall(answer)
+                time.sleep(30)
+                conn.close()
+
+            threading.Thread(target=serve, daemon=True).start()
+        return sock
+
+    silent, garbage = server(None), server(b"\xff" * 64 + b"HTTP/1.0 400 Bad Request\r\n\r\n")
+    try:
+        engine.probe_scheduler(cluster.scheduler_address, timeout=5)  # the scheduler passes
+        worker = next(iter(cluster.scheduler_info["workers"]))
+        with pytest.raises(ConnectionError, match="a Dask Worker answered, not a scheduler"):
+            engine.probe_scheduler(worker, timeout=5)
+        with pytest.raises(ConnectionError, match="cannot reach a Dask scheduler there"):
+            engine.probe_scheduler(f"tcp://127.0.0.1:{garbage.getsockname()[1]}", timeout=5)
+        monkeypatch.setattr(engine, "CONNECT_TIMEOUT_S", 2.0)
+        bags = tmp_path / "bags"
+        write_bag(generate("none", 0.0, seed=1, duration=2.0, rate=RATE).data, bags / "one")
+        t0 = time.monotonic()
+        code = main(["fleet", "diagnose", str(bags), "--params", "normal", "--out", str(tmp_path / "r"),
+                     "--address", f"tcp://127.0.0.1:{silent.getsockname()[1]}"])
+        err = capsys.readouterr().err
+        assert code == 2 and time.monotonic() - t0 < 20
+        assert "no Dask scheduler answered within 2 s (give the scheduler's own address" in err, err
+        assert "Traceback" not in err
+    finally:
+        silent.close()
+        garbage.close()
+
+
+def test_replay_of_a_truncated_file_gives_the_worst_instant_from_its_start(recorded, tmp_path):
+    """Found from outside (session 17): a truncated .mcap (no summary, no metadata) had its worst
+    instant stored as an epoch time (1767003608.6 s) where every other bag has seconds from its
+    start; without a known start it is taken from the first recorded output."""
+    from tire_start_ros.config.params_file import load_params_file
+    from tire_start_ros.fleet.jobs import replay_bag
+
+    (mcap,) = Path(recorded["bags"]["c"]).glob("*.mcap")
+    data = mcap.read_bytes()
+    cut = tmp_path / "truncated.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    out = replay_bag(str(cut), load_params_file("normal"), None, 1e-6)
+    assert out["status"] == "ok", out
+    worst = [t["worst_time"] for t in out["topics"] if not t["passed"]]
+    assert worst and all(0.0 <= w <= 3.0 for w in worst), worst

@@ -22,3 +22,40 @@ def test_bag_directories_loose_mcaps_and_zstd_compressed_files_are_found(tmp_pat
     assert names == ["drive_a", "drive_b", "loose.mcap", "loose2.mcap.zstd"]
     assert any("notes.txt: neither a bag directory nor an .mcap file" in p for p in problems)
     assert any("nothing: no such file or directory" in p for p in problems)
+
+
+def test_loose_mcaps_named_like_their_folder_are_bags_each_and_split_files_one(tmp_path):
+    """Found from outside (session 17): three loose files loose_clean/_delay/_heavy.mcap in a folder
+    ``loose`` were read as one bag (their names start with the folder's). Only rosbag2's split
+    files NAME_<n>.mcap make a directory without metadata.yaml one bag."""
+    loose = tmp_path / "fleet" / "loose"
+    loose.mkdir(parents=True)
+    for name in ("loose_clean.mcap", "loose_delay.mcap", "loose_2b.mcap.zstd"):
+        (loose / name).write_bytes(b"x")
+    crashed = tmp_path / "fleet" / "crashed"  # a recorder killed before metadata.yaml: split files
+    crashed.mkdir()
+    for name in ("crashed_0.mcap", "crashed_1.mcap"):
+        (crashed / name).write_bytes(b"x")
+    bags, problems = find_bags([tmp_path / "fleet"])
+    assert not problems
+    assert sorted(str(b.path.relative_to(tmp_path / "fleet")) for b in bags) == [
+        "crashed", "loose/loose_2b.mcap.zstd", "loose/loose_clean.mcap", "loose/loose_delay.mcap"]
+
+
+def test_a_glob_over_mcap_files_names_each_bag_directory_once(tmp_path):
+    """'fleet/**/*.mcap' (the README's glob form) matches the files inside rosbag2 directories too:
+    each stands for its directory (with its metadata), so a bag is not diagnosed twice under two
+    hashes (found from outside, session 17)."""
+    drive = tmp_path / "fleet" / "car_b" / "drive01"
+    drive.mkdir(parents=True)
+    (drive / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    (drive / "drive01_0.mcap").write_bytes(b"x")
+    (drive / "drive01_1.mcap").write_bytes(b"x")
+    (tmp_path / "fleet" / "other.mcap").write_bytes(b"x")
+    by_glob, problems = find_bags([f"{tmp_path}/fleet/**/*.mcap"])
+    by_folder, _ = find_bags([tmp_path / "fleet"])
+    assert not problems
+    assert [b.path for b in by_glob] == [b.path for b in by_folder] == [
+        drive.resolve(), (tmp_path / "fleet" / "other.mcap").resolve()]
+    named, _ = find_bags([drive / "drive01_1.mcap"])  # one of its files, named alone: the bag
+    assert [b.path for b in named] == [drive.resolve()]

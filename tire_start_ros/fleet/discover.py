@@ -2,7 +2,8 @@
 
 BAGS arguments (``tire-start fleet diagnose BAGS...``) are rosbag2 directories (a ``metadata.yaml``
 or ``.mcap`` files inside), bare ``.mcap`` files, folders searched recursively for those, or glob
-patterns (``'runs/**/*.mcap'``, expanded here so a quoted pattern works the same as the shell's).
+patterns (``'runs/**/*.mcap'``, expanded here so a quoted pattern works the same as the shell's; an
+``.mcap`` file inside a rosbag2 directory stands for that directory, so each bag is named once).
 The content hash is the sha256 of the bag's files (name and bytes, in name order), so a bag that is
 moved or renamed is still the same bag, and a changed byte is a new one.
 """
@@ -39,7 +40,21 @@ def is_bag_dir(path: Path) -> bool:
     if (path / "metadata.yaml").is_file():
         return True
     mcaps = [p.name for p in path.iterdir() if is_mcap_name(p.name)]
-    return bool(mcaps) and all(n.startswith(path.name + "_") for n in mcaps)
+    return bool(mcaps) and all(_split_index(n, path.name) is not None for n in mcaps)
+
+
+def _split_index(name: str, bag: str) -> int | None:
+    """n of rosbag2's split file ``BAG_<n>.mcap`` (or its zstd form), else None: ``loose_clean.mcap``
+    in a folder ``loose`` is a bag of its own, not part of one."""
+    stem = name[: -len(next(s for s in MCAP_SUFFIXES if name.endswith(s)))] if is_mcap_name(name) else ""
+    digits = stem.removeprefix(bag + "_") if stem.startswith(bag + "_") else ""
+    return int(digits) if digits.isdigit() else None
+
+
+def bag_of(path: Path) -> Path:
+    """The bag a path stands for: an ``.mcap`` file inside a rosbag2 directory stands for the
+    directory (so ``'runs/**/*.mcap'`` names each bag once, with its metadata), anything else for itself."""
+    return path.parent if path.is_file() and is_bag_dir(path.parent) else path
 
 
 MCAP_SUFFIXES = (".mcap", *ZSTD_MCAP_SUFFIXES)
@@ -94,7 +109,7 @@ def find_bags(args: Sequence[str | os.PathLike[str]]) -> tuple[list[BagPath], li
                 found.update((b.resolve(), None) for b in inside)
             elif p.is_file():
                 if is_mcap_name(p.name):
-                    found[p.resolve()] = None
+                    found[bag_of(p).resolve()] = None
                 elif not glob.has_magic(text):
                     problems.append(f"{p}: neither a bag directory nor an .mcap file")
             elif not glob.has_magic(text):

@@ -66,6 +66,45 @@ def local_cluster(workers: int, **kwargs: Any) -> Any:
                             **kwargs)
 
 
+CONNECT_TIMEOUT_S = 30.0  # s for a scheduler to answer, as distributed's own connect timeout
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """A ConnectionError (one line, exit 2) unless a Dask *scheduler* answers at ``address`` within
+    ``timeout`` (default CONNECT_TIMEOUT_S): Dask's handshake, then its ``identity``.
+
+    ``Client(address)`` alone waits for ever on a server that accepts the connection and never
+    answers as Dask does (an HTTP server; the scheduler's dashboard port, an easy mistake), and a
+    peer that sends other bytes can make it try to allocate exabytes; a worker's address would be
+    taken for a scheduler's."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
+
+    async def identity() -> dict:
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout + 1.0)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await asyncio.wait_for(comm.read(), timeout)
+        finally:
+            await comm.close()
+
+    try:
+        info = asyncio.run(identity())
+    except asyncio.TimeoutError:
+        raise ConnectionError(f"{address}: no Dask scheduler answered within {timeout:g} s (give the "
+                              "scheduler's own address, e.g. tcp://HOST:8786, not its dashboard's)") from None
+    except Exception as exc:  # a refused or unroutable address, or bytes that are not Dask's
+        raise ConnectionError(f"{address}: cannot reach a Dask scheduler there ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else 'no reason given'})") from None
+    kind = info.get("type") if isinstance(info, dict) else None
+    if kind != "Scheduler":
+        raise ConnectionError(f"{address}: a Dask {kind or 'endpoint'} answered, not a scheduler (give the "
+                              "scheduler's address)")
+
+
 def dashboard_note(cluster: Any) -> str:
     """The dashboard link, or why there is none (the dashboard needs bokeh)."""
     try:
@@ -108,7 +147,8 @@ class Engine(AbstractContextManager):
         from distributed import Client
 
         if self.address:
-            self.client = Client(self.address)
+            probe_scheduler(self.address)
+            self.client = Client(self.address, timeout=CONNECT_TIMEOUT_S)
             n = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
             self.log(f"Dask cluster at {self.address}: {n} worker(s); dashboard {self.client.dashboard_link}")
         else:

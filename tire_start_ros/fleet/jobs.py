@@ -210,6 +210,9 @@ def replay_bag(path: str, params_values: dict[str, Any], against: list[str] | No
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     start_ns = None if info["start_time"] is None else round(info["start_time"] * 1e9)
+    if start_ns is None:  # no metadata and no summary (a truncated file): from its first recorded output
+        firsts = [int(a.stamps_ns[0]) for a in rec.values() if len(a.stamps_ns)]
+        start_ns = min(firsts) if firsts else None
     topics = []
     for topic in sorted(set(wanted) if against else set(recorded)):
         name = recorded.get(topic)
