@@ -505,3 +505,26 @@ def test_replay_of_a_truncated_file_gives_the_worst_instant_from_its_start(recor
     assert out["status"] == "ok", out
     worst = [t["worst_time"] for t in out["topics"] if not t["passed"]]
     assert worst and all(0.0 <= w <= 3.0 for w in worst), worst
+
+
+def test_summary_of_a_store_of_replays_only_counts_them_and_their_errors(recorded, cluster, capsys):
+    """Found from outside (session 17): ``fleet summary`` of a store holding only replays printed
+    "bags: 0, diagnosed 0, failed 0", left out the bag that could not be replayed, and gave the
+    differences with 17 digits and without the tolerance they failed."""
+    out = recorded["root"] / "replays_only"
+    bags = recorded["bags"]
+    assert main(["fleet", "replay", bags["a"], bags["c"], recorded["inputs"], "--params", "normal",
+                 "--out", str(out), "--address", cluster.scheduler_address]) == 1
+    capsys.readouterr()
+    assert main(["fleet", "summary", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)["replays"]
+    assert (doc["bags"], doc["passed"], doc["failed"]) == (2, 1, 1)
+    assert [(Path(e["path"]).name, e["reason"]) for e in doc["errors"]] == [("in_a", "no recorded outputs")]
+    assert main(["fleet", "summary", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "bags: 0" not in text
+    assert "replays: 2 bag(s) compared, 1 within tolerance, 1 not; 1 could not be replayed" in text, text
+    worst = [line for line in text.splitlines() if "suspension/x1" in line]
+    m = re.search(r"max \|diff\| (\S+) \(tolerance 1e-06, parameters \w{8}\)", worst[0]) if worst else None
+    assert m and len(m.group(1)) <= 8 and float(m.group(1)) > 1e-6, worst  # {:.3g}, not 17 digits
+    assert "no recorded outputs" in text

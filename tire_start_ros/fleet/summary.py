@@ -96,17 +96,31 @@ def summarize(store: Store, worst: int = WORST) -> dict[str, Any]:
 
 
 def _replays(store: Store) -> dict[str, Any]:
+    """The latest replay per bag and topic (with the tolerance and the parameters it ran with), and
+    the bags whose latest replay was an error (no outputs to compare, an unreadable file)."""
     rows = store.con.execute("""
         WITH ranked AS (SELECT *, row_number() OVER (PARTITION BY bag_hash, topic ORDER BY finished_at DESC)
                         AS k FROM replays)
-        SELECT b.path, r.topic, r.passed, r.max_abs_diff FROM ranked r JOIN bags b USING (bag_hash)
-        WHERE k = 1 ORDER BY b.path, r.topic""").fetchall()
+        SELECT b.path, r.topic, r.passed, r.max_abs_diff, r.tolerance, r.params_hash
+        FROM ranked r JOIN bags b USING (bag_hash) WHERE k = 1 ORDER BY b.path, r.topic""").fetchall()
+    errors = store.con.execute("""
+        WITH e AS (SELECT *, row_number() OVER (PARTITION BY path ORDER BY finished_at DESC) AS k
+                   FROM errors WHERE job = 'replay')
+        SELECT e.path, e.reason, e.error FROM e WHERE k = 1 AND NOT EXISTS (
+            SELECT 1 FROM replays r WHERE r.bag_hash = e.bag_hash AND r.finished_at > e.finished_at)
+        ORDER BY e.path""").fetchall()
     bags: dict[str, bool] = {}
-    for path, _, passed, _ in rows:
+    for path, _, passed, *_ in rows:
         bags[path] = bags.get(path, True) and bool(passed)
-    failing = [{"path": p, "topic": t, "max_abs_diff": d} for p, t, ok, d in rows if not ok]
+    failing = [{"path": p, "topic": t, "max_abs_diff": d, "tolerance": tol, "params_hash": ph}
+               for p, t, ok, d, tol, ph in rows if not ok]
     return {"bags": len(bags), "passed": sum(bags.values()), "failed": len(bags) - sum(bags.values()),
-            "failing_topics": failing}
+            "failing_topics": failing, "parameter_sets": len({r[5] for r in rows}),
+            "errors": [{"path": p, "reason": r, "error": e} for p, r, e in errors]}
+
+
+def _g(x: Any) -> str:
+    return "–" if x is None else f"{x:.3g}"
 
 
 def _f(x: Any) -> str:
@@ -115,7 +129,10 @@ def _f(x: Any) -> str:
 
 def format_text(doc: dict[str, Any]) -> str:
     """The summary as plain tables for a terminal."""
-    lines = [f"bags: {doc['bags']}, diagnosed {doc['diagnosed']}, failed {doc['failed']}"]
+    rep = doc["replays"]
+    replay_only = not doc["bags"] and (rep["bags"] or rep["errors"])
+    head = f"bags: {doc['bags']}, diagnosed {doc['diagnosed']}, failed {doc['failed']}"
+    lines = [] if replay_only else [head]
     if doc["failures_by_reason"]:
         lines.append("failures by reason:")
         lines += [f"  {k:<24} {v}" for k, v in doc["failures_by_reason"].items()]
@@ -137,9 +154,12 @@ def format_text(doc: dict[str, Any]) -> str:
             lines.append(f"  {r['path']}  {r['cause']}  x1 {_f(r['baseline_fit_x1'])} -> "
                          f"{_f(r['extended_fit_x1'])}, x2 {_f(r['baseline_fit_x2'])} -> "
                          f"{_f(r['extended_fit_x2'])}")
-    rep = doc["replays"]
-    if rep["bags"]:
-        lines.append(f"replays: {rep['bags']} bag(s), {rep['passed']} within tolerance, {rep['failed']} not")
-        lines += [f"  {f['path']}  {f['topic']}  max |diff| {f['max_abs_diff']}"
+    if rep["bags"] or rep["errors"]:
+        sets = f" (latest of {rep['parameter_sets']} parameter sets)" if rep["parameter_sets"] > 1 else ""
+        lines.append(f"replays{sets}: {rep['bags']} bag(s) compared, {rep['passed']} within tolerance, "
+                     f"{rep['failed']} not; {len(rep['errors'])} could not be replayed")
+        lines += [f"  {f['path']}  {f['topic']}  max |diff| {_g(f['max_abs_diff'])} (tolerance "
+                  f"{_g(f['tolerance'])}, parameters {str(f['params_hash'])[:8]})"
                   for f in rep["failing_topics"]]
+        lines += [f"  {e['path']}  {e['reason']}: {e['error']}" for e in rep["errors"]]
     return "\n".join(lines)
