@@ -441,6 +441,10 @@ def test_fleet_bad_command_lines_are_one_line_errors(tmp_path, capsys):
     assert "no such file or directory" in capsys.readouterr().err
     assert main(["fleet", "summary", str(tmp_path / "r")]) == 2
     assert "no fleet.duckdb" in capsys.readouterr().err
+    (tmp_path / "truth.json").write_text("{}")  # --out at a file (found from outside, session 17)
+    assert main(["fleet", "diagnose", str(tmp_path), "--params", "normal", "--out",
+                 str(tmp_path / "truth.json")]) == 2
+    assert "truth.json: a file, not a folder (--out names the results folder)" in capsys.readouterr().err
 
 
 def test_an_address_that_is_not_a_scheduler_is_a_one_line_error(cluster, tmp_path, capsys, monkeypatch):

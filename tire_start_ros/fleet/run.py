@@ -99,6 +99,8 @@ def run_fleet(job: str, bag_args: Sequence[str], params: str, out: Path, *, work
         raise FleetError(f"--workers must be at least 1, got {workers}")
     if not tolerance >= 0:
         raise FleetError(f"--tolerance must be >= 0, got {tolerance}")
+    if Path(out).exists() and not Path(out).is_dir():
+        raise FleetError(f"--out {out}: a file, not a folder (--out names the results folder)")
     if against:
         bad = [t for t in against if t.strip("/") not in jobs.COMPARABLE_OUTPUTS]
         if bad:
