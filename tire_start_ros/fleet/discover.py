@@ -10,9 +10,11 @@ moved or renamed is still the same bag, and a changed byte is a new one.
 
 from __future__ import annotations
 
+import functools
 import glob
 import hashlib
 import os
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,21 +42,14 @@ def is_bag_dir(path: Path) -> bool:
     if (path / "metadata.yaml").is_file():
         return True
     mcaps = [p.name for p in path.iterdir() if is_mcap_name(p.name)]
-    return bool(mcaps) and all(_split_index(n, path.name) is not None for n in mcaps)
+    return bool(mcaps) and all(_is_split_file(n, path.name) for n in mcaps)
 
 
-def _split_index(name: str, bag: str) -> int | None:
-    """n of rosbag2's split file ``BAG_<n>.mcap`` (or its zstd form), else None: ``loose_clean.mcap``
-    in a folder ``loose`` is a bag of its own, not part of one."""
-    stem = name[: -len(next(s for s in MCAP_SUFFIXES if name.endswith(s)))] if is_mcap_name(name) else ""
-    digits = stem.removeprefix(bag + "_") if stem.startswith(bag + "_") else ""
-    return int(digits) if digits.isdigit() else None
-
-
-def bag_of(path: Path) -> Path:
-    """The bag a path stands for: an ``.mcap`` file inside a rosbag2 directory stands for the
-    directory (so ``'runs/**/*.mcap'`` names each bag once, with its metadata), anything else for itself."""
-    return path.parent if path.is_file() and is_bag_dir(path.parent) else path
+def _is_split_file(name: str, bag: str) -> bool:
+    """rosbag2's split file ``BAG_<n>.mcap`` (or its zstd form): ``loose_clean.mcap`` in a folder
+    ``loose`` is a bag of its own, not part of one."""
+    suffixes = "|".join(re.escape(s) for s in MCAP_SUFFIXES)
+    return re.fullmatch(rf"{re.escape(bag)}_\d+(?:{suffixes})", name) is not None
 
 
 MCAP_SUFFIXES = (".mcap", *ZSTD_MCAP_SUFFIXES)
@@ -91,6 +86,11 @@ def find_bags(args: Sequence[str | os.PathLike[str]]) -> tuple[list[BagPath], li
     names nothing (a missing path, a glob without matches, a file that is not ``.mcap``)."""
     found: dict[Path, None] = {}
     problems: list[str] = []
+
+    @functools.cache
+    def in_bag_dir(folder: Path) -> bool:  # once per folder: a glob may match thousands of its files
+        return is_bag_dir(folder)
+
     for arg in args:
         text = os.fspath(arg)
         if glob.has_magic(text):
@@ -108,8 +108,8 @@ def find_bags(args: Sequence[str | os.PathLike[str]]) -> tuple[list[BagPath], li
                     problems.append(f"{p}: a folder with no bag in it")
                 found.update((b.resolve(), None) for b in inside)
             elif p.is_file():
-                if is_mcap_name(p.name):
-                    found[bag_of(p).resolve()] = None
+                if is_mcap_name(p.name):  # a file inside a rosbag2 directory stands for the directory
+                    found[(p.parent if in_bag_dir(p.parent) else p).resolve()] = None
                 elif not glob.has_magic(text):
                     problems.append(f"{p}: neither a bag directory nor an .mcap file")
             elif not glob.has_magic(text):
