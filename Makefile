@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # Each test session gets its own DDS domain so parallel runs never cross (see tests/conftest.py).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: venv demo test test-sweep bench lint clean
+.PHONY: venv ros2cli demo test test-sweep bench lint clean
 
 venv: $(STAMP)
 
@@ -36,6 +36,13 @@ demo: $(STAMP)
 	$(VENV)/bin/tire-start diagnose bags/measured_demo --params normal --report demo_out/diagnose \
 	    --predictions demo_out/diagnose/predictions.csv
 
+# The real `ros2` command line for tests/test_ros2cli.py, installed from ../shared/tools/ros2cli when
+# that is there (it has no wheels). It is set-up, like the venv, so it runs before pytest, not inside
+# a test worker (issue 15: in a clean clone it held the first worker for 44 s). Without ../shared it
+# prints why, and those tests skip with that message. Not part of `make demo`, which needs only PyPI.
+ros2cli: $(STAMP)
+	@PYTHONPATH=tests $(PY) -c "from node_helpers import ensure_ros2cli as e; p, how = e(); print('ros2 CLI:', how)"
+
 # Three pytest-xdist workers on the two cores, each with its own DDS domain: the ROS tests spend much
 # of their time waiting for discovery and other processes, and a third worker fills that time
 # (measured side by side: 3:56 against 4:08 with two; README, Development). The modules whose
@@ -45,7 +52,7 @@ demo: $(STAMP)
 # The 15 slowest tests are listed at the end (issue 15: the developer loop; keep an eye on them).
 # PYTHONDONTWRITEBYTECODE (set on this machine) is cleared for pytest: with it, each worker rewrote
 # the asserts of every test module on every run (collection 9 s of CPU a worker instead of 4.4 s).
-test: $(STAMP)
+test: $(STAMP) ros2cli
 	$(VENV)/bin/ruff check tire_start_ros tests bench
 	OPENBLAS_NUM_THREADS=1 PYTHONDONTWRITEBYTECODE= $(PY) -m pytest -q -m "not slow" -n 3 --dist loadgroup \
 	    --durations=15
