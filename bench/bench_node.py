@@ -2,7 +2,7 @@
 
     python -m bench.bench_node [--quick]          # this section, printed as JSON
     python -m bench.bench_node corners [SECONDS] [ROUNDS]   # four corners: nodes vs relays
-    python -m bench.bench_node ceiling [SECONDS] [RATES [PRIO]]  # one node vs one relay, rate sweep
+    python -m bench.bench_node ceiling [SECONDS] [RATES [PRIO]]  # one node vs one relay (and the floor)
     python -m bench.bench_node tail [RUNS] [SECONDS] [NODE_PRIO [HARNESS_PRIO]]  # 1 kHz, SCHED_FIFO prios
     python -m bench.run --only node               # as a section of bench/RESULTS.md
 
@@ -14,7 +14,9 @@ same machine; their ratios are per round. Times are CLOCK_REALTIME in all proces
 
 - one node: the adverse preset, default QoS, ``record`` on; four corners: the launch file's graph
   (``tire_start_ros.node.vehicle.corner_nodes`` with msg_config/vehicle.yaml and a record_dir),
-  each corner at the rate. The relay: ``rclpy.spin``, republish each sample once.
+  each corner at the rate. The relay: ``rclpy.spin``, republish each sample once. The floor
+  (four corners only, bench/floor_node.py): the node's executor and its five per-sample outputs
+  published raw, with no model and no recording: what the contract's outputs cost in rclpy.
 - drops: samples sent minus samples the node received (its own bag's /wheel/force count) or the
   relay received (its own count).
 - latency: receive time of the sample's tire_wrench at the listener (it carries the sample stamp)
@@ -43,6 +45,8 @@ GOAL_P99_MS = 2.0
 GOAL_CPU = 0.50
 RATES = (1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0, 8000.0, 10000.0)
 CORNERS = ("front_left", "front_right", "rear_left", "rear_right")
+# The yardsticks beside the node: the plain relay (the issue's) and the floor of the node's outputs
+PLAIN = {"relay": "bench.relay_node", "floor": "bench.floor_node"}
 LOOKUP = ("import os\nfrom ament_index_python.packages import get_package_prefix\n"
           "print(os.path.join(get_package_prefix('tire_start_ros'), 'lib', 'tire_start_ros'))\n")
 # geometry_msgs/WrenchStamped, frame_id "": encapsulation, stamp, frame length 1, "\0", pad, 6 doubles
@@ -210,9 +214,9 @@ def _commands(kind: str, namespaces: list[str], work: Path, record: bool,
               params: tuple[str, ...]) -> list[tuple[list[str], dict[str, str]]]:
     """(command line, extra environment) of each process under test."""
     cmds = []
-    if kind == "relay":
+    if kind in PLAIN:
         for i, ns in enumerate(namespaces):
-            args = [sys.executable, "-m", "bench.relay_node", "--ros-args"]
+            args = [sys.executable, "-m", PLAIN[kind], "--ros-args"]
             if ns:
                 args += ["-r", f"__ns:={ns}"]
             cmds.append((args, {"RELAY_COUNT_FILE": str(work / f"relay_count{i}")}))
@@ -260,7 +264,7 @@ def measure(kind: str, rate: float, duration: float, work: Path, namespaces: lis
         log = open(work / f"{kind}{i}.log", "wb")  # noqa: SIM115 - closed below
         logs.append(log)
         procs.append(subprocess.Popen(_realtime(args, rt_node), env={**env, **extra},
-                                      cwd=REPO if kind == "relay" else work,
+                                      cwd=REPO if kind in PLAIN else work,
                                       stdout=log, stderr=subprocess.STDOUT))
     ready, stop = work / "ready", work / "stop"
     lout, dout = work / "listener.json", work / "driver.json"
@@ -312,7 +316,7 @@ def measure(kind: str, rate: float, duration: float, work: Path, namespaces: lis
                if s in send_of]
         lat_x1 = [(r - send_of[s]) / 1e6 for r, s in zip(rec["x1_recv_ns"], stamps_rx, strict=False)
                   if s in send_of]
-        if kind == "relay":
+        if kind in PLAIN:
             count_file = work / f"relay_count{i}"
             received = int(count_file.read_text()) if count_file.exists() else len(rec["wrench_recv_ns"])
         elif record:
@@ -359,14 +363,18 @@ HEADER = ["process", "rate Hz (each)", "processes", "sent", "dropped", "p50 ms",
 
 
 def compare(rate: float, duration: float, rounds: int, work: Path, namespaces: list[str] | None = None,
-            **kw: Any) -> list[tuple[dict, dict]]:
-    """(relay, node) summaries, round by round, alternating which starts."""
+            floors: list[dict] | None = None, **kw: Any) -> list[tuple[dict, dict]]:
+    """(relay, node) summaries, round by round, rotating which starts; with ``floors`` (a list) the
+    floor (bench/floor_node.py) runs in every round too, its summaries appended there."""
     pairs = []
+    kinds = ("relay", "node", "floor") if floors is not None else ("relay", "node")
     for r in range(rounds):
-        order = ("relay", "node") if r % 2 == 0 else ("node", "relay")
+        order = kinds[r % len(kinds):] + kinds[:r % len(kinds)]
         got = {k: summary(measure(k, rate, duration, work / f"{k}_{rate:.0f}_{r}", namespaces, **kw))
                for k in order}
         pairs.append((got["relay"], got["node"]))
+        if floors is not None:
+            floors.append(got["floor"])
         print(json.dumps({"round": r, "rate": rate, **{k: {x: v for x, v in s.items() if x != "threads"}
                                                         for k, s in got.items()},
                           "node_threads": got["node"]["threads"]}), file=sys.stderr)
@@ -390,14 +398,18 @@ def run(quick: bool = False) -> dict[str, Any]:
     main_s = 5.0 if quick else 60.0
     with tempfile.TemporaryDirectory(prefix="bench_node_") as tmp:
         work = Path(tmp)
-        corners = compare(1000.0, corner_s, rounds, work / "corners", [f"/{c}" for c in CORNERS])
+        floors: list[dict] = []
+        corners = compare(1000.0, corner_s, rounds, work / "corners", [f"/{c}" for c in CORNERS], floors)
         main = summary(measure("node", 1000.0, main_s, work / "main"))
         wall = summary(measure("node", 1000.0, min(5.0, main_s), work / "wall", stamps="wall"))
         sweep = []
         for rate in RATES[:3] if quick else RATES:
             for relay, node in compare(rate, sweep_s, 1, work / "sweep"):
                 sweep += [relay, node]
-    corner_rows = [_row(s) for pair in corners for s in pair]
+    corner_rows = [_row(s) for (relay, node), floor in zip(corners, floors, strict=True)
+                   for s in (relay, node, floor)]
+    floor_ratios = [(f["cpu_mean"] / r["cpu_mean"], n["cpu_mean"] / f["cpu_mean"])
+                    for (r, n), f in zip(corners, floors, strict=True)]
     ratios = [(n["cpu_mean"] / r["cpu_mean"], n["p50_ms"] / r["p50_ms"], n["p99_ms"] / r["p99_ms"])
               for r, n in corners]
     node_corner_ok = all(n["dropped"] == 0 and n["p50_ms"] <= r["p50_ms"] and n["p99_ms"] <= r["p99_ms"]
@@ -427,6 +439,11 @@ def run(quick: bool = False) -> dict[str, Any]:
              "value": "; ".join(f"CPU {c:.2f}×, p50 {a:.2f}×, p99 {b:.2f}× the relay's"
                                 for c, a, b in ratios),
              "passed": node_corner_ok},
+            {"goal": "the floor of the node's outputs (bench/floor_node.py) against the relay: what no "
+                     "code of the node can remove (informative)",
+             "value": "; ".join(f"floor CPU {a:.2f}× the relay's, node {b:.2f}× the floor's"
+                                for a, b in floor_ratios),
+             "passed": None},
             {"goal": "one node's ceiling (0 drops, p99 ≤ 2 ms) ≥ 5 kHz",
              "value": f"node {node_best:.0f} Hz, relay {relay_best:.0f} Hz", "passed": node_best >= 5000},
             {"goal": f"one node, 1 kHz for {main_s:.0f} s: zero dropped, p99 ≤ 2 ms, CPU ≤ 50 %",
@@ -476,16 +493,18 @@ if __name__ == "__main__":
             if cmd == "corners":
                 secs = float(sys.argv[2]) if len(sys.argv) > 2 else 30.0
                 rounds = int(sys.argv[3]) if len(sys.argv) > 3 else 2
-                res = compare(1000.0, secs, rounds, Path(tmp), [f"/{c}" for c in CORNERS])
-                print(json.dumps([[r, n] for r, n in res], default=str))
+                floors: list[dict] = []
+                res = compare(1000.0, secs, rounds, Path(tmp), [f"/{c}" for c in CORNERS], floors)
+                print(json.dumps([[r, n, f] for (r, n), f in zip(res, floors, strict=True)], default=str))
             elif cmd == "ceiling":
                 secs = float(sys.argv[2]) if len(sys.argv) > 2 else 5.0
                 rates = [float(x) for x in sys.argv[3].split(",")] if len(sys.argv) > 3 else RATES
                 rt = int(sys.argv[4]) if len(sys.argv) > 4 else None  # SCHED_FIFO, node and relay alike
-                res = [s for rate in rates for pair in compare(rate, secs, 1, Path(tmp), rt_node=rt)
-                       for s in pair]
+                floors = []
+                res = [s for rate in rates for pair in compare(rate, secs, 1, Path(tmp), None, floors,
+                                                                rt_node=rt) for s in pair]
                 print(json.dumps({"node": ceiling(res, "node"), "relay": ceiling(res, "relay"),
-                                  "runs": res}, default=str))
+                                  "floor": ceiling(floors, "floor"), "runs": res + floors}, default=str))
             else:
                 n = int(sys.argv[2]) if len(sys.argv) > 2 else 10
                 secs = float(sys.argv[3]) if len(sys.argv) > 3 else 60.0

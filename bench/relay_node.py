@@ -42,6 +42,13 @@ class Relay(Node):
         self._pub.publish(msg)
 
 
+def write_count(received: int) -> None:
+    """How many messages came in, to ``$RELAY_COUNT_FILE`` (bench_node's drop count)."""
+    out = os.environ.get("RELAY_COUNT_FILE")
+    if out:
+        Path(out).write_text(str(received))
+
+
 def main() -> int:
     rclpy.init(args=sys.argv)
     node = Relay()
@@ -50,9 +57,7 @@ def main() -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        out = os.environ.get("RELAY_COUNT_FILE")
-        if out:
-            Path(out).write_text(str(node.received))
+        write_count(node.received)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -46,6 +46,7 @@ def test_play_with_clock_is_recorded(tmp_path):
                               cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=60)
         assert play.returncode == 0, play.stderr
         assert "Traceback" not in play.stderr and "[play]" in play.stderr and "rate" in play.stderr
+        assert "no subscriber has matched yet" not in play.stderr  # it waited for the recorder
         import json
 
         doc = json.loads(play.stdout)
@@ -96,6 +97,70 @@ def test_record_duration_and_sigterm(tmp_path):
     assert again.returncode == 2 and "already exists" in again.stderr
 
 
+LATE_BEST_EFFORT_PUBLISHER = """
+import sys, time
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import qos_profile_sensor_data
+rclpy.init()
+node = rclpy.create_node("late_publisher")
+node.create_subscription(WrenchStamped, "/wheel/force", lambda m: None, 10)  # a node waiting for input
+time.sleep(float(sys.argv[1]))  # the recorder sees /wheel/force with a subscriber and no publisher
+
+
+def send(qos, count, matched):
+    pub = node.create_publisher(WrenchStamped, "/wheel/force", qos)
+    t_end = time.monotonic() + 30
+    while pub.get_subscription_count() < matched and time.monotonic() < t_end:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    msg = WrenchStamped()
+    for i in range(count):
+        msg.wrench.force.z = float(i)
+        pub.publish(msg)
+        time.sleep(0.005)
+    time.sleep(0.5)
+    return pub.get_subscription_count()
+
+
+if sys.argv[2] == "reliable_first":  # matched by its own node's subscription and the recorder's
+    print(send(10, 50, 2))
+print(send(qos_profile_sensor_data, 100, 1))
+"""
+
+
+@pytest.mark.parametrize("first", ["best_effort", "reliable_first"])
+def test_record_matches_a_best_effort_publisher_that_comes_after_a_subscriber(tmp_path, first):
+    """Found from outside: with the node already subscribed to /wheel/force, `tire-start record`
+    subscribed at once, reliable (no publisher to match), and a sensor-data publisher started later
+    was never matched: "/wheel/force: 0 messages" while the node took all of them. Now it waits for a
+    publisher, and subscribes again, best effort, when a best-effort one joins a reliable one."""
+    import json
+
+    out = tmp_path / "rec"
+    rec = subprocess.Popen(cmd("record", str(out), "/wheel/force", "--json"), cwd=ROOT, env=ENV,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "recording to" in rec.stderr.readline()
+        pub = subprocess.run([sys.executable, "-c", LATE_BEST_EFFORT_PUBLISHER, "2.0", first], cwd=ROOT,
+                             env=ENV, capture_output=True, text=True, timeout=120)
+        assert pub.returncode == 0, pub.stderr
+        # the recorder matched the best-effort publisher (and the reliable one, with the node's subscription)
+        assert pub.stdout.split() == (["2", "1"] if first == "reliable_first" else ["1"]), pub.stdout
+    finally:
+        rec.send_signal(signal.SIGINT)
+        stdout, stderr = rec.communicate(timeout=30)
+    assert rec.returncode == 0, stderr
+    counts = json.loads(stdout)["counts"]
+    expected = 150 if first == "reliable_first" else 100
+    assert expected - 10 <= counts.get("/wheel/force", 0) <= expected, (counts, stderr)  # best effort
+    if first == "reliable_first":
+        assert "a best-effort publisher appeared; subscribed best effort from now on" in stderr, stderr
+    else:
+        profiles = BagReader(out).offered_qos("/wheel/force")
+        assert profiles and profiles[0]["reliability"] == "best_effort", profiles
+
+
 def test_play_loop_topics_and_ctrl_c(tmp_path):
     import json
 
@@ -115,6 +180,7 @@ def test_play_loop_topics_and_ctrl_c(tmp_path):
     assert p.returncode == 0 and "Traceback" not in err
     doc = json.loads(out)
     assert doc["stopped"] and doc["loops"] >= 2 and doc["published"] >= 40
+    assert "no subscriber has matched yet and playing starts at once" in err, err  # nobody listens
     bad = subprocess.run(cmd("play", str(src), "--topics", "no/such"), cwd=ROOT, env=ENV,
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "no topic" in bad.stderr

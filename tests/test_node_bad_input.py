@@ -130,23 +130,32 @@ def test_bad_temperature_speed_and_held_inputs(h):
     assert all(math.isfinite(x.data) for x in h.got["suspension/x1"])
 
 
-def test_stamps_far_behind_the_node_clock_are_another_clock_not_overload(h):
+@pytest.mark.parametrize("offset_s", [-100, 3600])
+def test_stamps_far_from_the_node_clock_are_another_clock_not_overload(h, offset_s):
     """A bag played without --clock: every stamp 100 s old. More than the input queue could ever
-    hold, so it is a clock offset (WARN saying so), not "falling behind" overload."""
+    hold, so it is a clock offset (WARN saying so), not "falling behind" overload. Stamps an hour
+    ahead too (found from outside: stamps of sec 2147483646 left the timing OK with "lag
+    -349358747221.924 ms"; only stamps behind the clock were called another clock)."""
     import time
 
     h.temperature(-5.0)
-    old = time.time_ns() - 100 * 10**9
+    first = time.time_ns() + offset_s * 10**9
+    side = "behind" if offset_s < 0 else "ahead of"
     messages = []
     for k in range(6):  # a batch in each diagnostics period
-        h.forces([(old + (40 * k + j) * 5 * MS, 500.0) for j in range(40)])
+        h.forces([(first + (40 * k + j) * 5 * MS, 500.0) for j in range(40)])
         status, values = diag_values(h.next_diagnostics(), ": timing")
         messages.append(status.message)
-        if "behind the node's clock" in status.message:
+        if f"{side} the node's clock" in status.message:
             break
-    assert "behind the node's clock, more than its input queue holds" in status.message, messages
-    assert "another clock, not overload" in status.message and status.level == b"\x01"
-    assert values["overloaded"] == "no" and not any("falling behind" in m for m in messages)
+    assert status.level == b"\x01" and values["overloaded"] == "no", messages
+    assert not any("falling behind" in m for m in messages)
+    if offset_s < 0:
+        assert "behind the node's clock, more than its input queue holds" in status.message, messages
+        assert "another clock, not overload" in status.message
+    else:
+        assert "s ahead of the node's clock: another clock" in status.message, messages
+        assert float(values["max lag in period (ms)"]) < -3.5e6, values
 
 
 def test_a_batch_split_across_periods_is_still_a_clock_offset():

@@ -353,6 +353,26 @@ def test_impossible_start_up_parameter_exits_with_a_reason(tmp_path, value, reas
     assert "Invalid parameter value" not in out.stderr and "Trying to set" not in out.stderr
 
 
+@pytest.mark.parametrize(("args", "reason"), [
+    (("--params-file", "missing.yaml"), "Couldn't parse params file: '--params-file missing.yaml'. "
+                                        "Error: Error opening YAML file"),
+    (("--params-file", "broken.yaml"), "Couldn't parse params file: '--params-file broken.yaml'. "
+                                       "Error: Error parsing a event near line 3"),
+    (("-r", "wheel/force"), "Couldn't parse remap rule: '-r wheel/force'."),
+])
+def test_an_unreadable_command_line_exits_with_rcls_reason_in_one_line(tmp_path, args, reason):
+    """Found from outside: a missing or malformed params file, or a remap rule without its target,
+    made rclpy.init raise, and the node printed a 15-line traceback and exited 1."""
+    (tmp_path / "broken.yaml").write_text("suspension_node:\n  ros__parameters:\n    tire_stiffness: [1,\n")
+    exe = ros2_run_executable("suspension_node")
+    out = subprocess.run([str(exe), "--ros-args", *args], env=dict(os.environ), cwd=tmp_path,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    assert "Traceback" not in out.stderr
+    line = next(ln for ln in out.stderr.splitlines() if ln.startswith("suspension_node: error: "))
+    assert reason in line and "/project/src" not in line, out.stderr
+
+
 def test_a_misspelt_name_in_a_parameter_file_is_named_at_start_up(tmp_path):
     """Found from outside: the node started on its default k1 when the file said `tire_dampning`."""
     typo = tmp_path / "typo.yaml"

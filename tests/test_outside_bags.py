@@ -201,6 +201,55 @@ def test_replay_of_a_float64_wheel_force_says_why_there_is_none(tmp_path, capsys
     assert err.count("\n") == 1 and "stored as std_msgs/msg/Float64" in err, err
 
 
+def test_replay_of_a_wheel_force_channel_without_messages_is_an_error(tmp_path, capsys):
+    """Found from outside: a bag whose /wheel/force channel holds no message "replayed 0 input
+    messages" and exited 0, while a bag without the channel, and `tire-start play`, said why."""
+    header, stamp_t, float64, *_ = _types()
+    bag = tmp_path / "in"
+    with rosbag2.Writer(bag, version=9, storage_plugin=rosbag2.StoragePlugin.MCAP) as w:
+        w.add_connection("/wheel/force", WRENCH, typestore=TS)
+        road = w.add_connection("/road/height", FLOAT64, typestore=TS)
+        for k in range(50):
+            w.write(road, T0_NS + k * 5_000_000, TS.serialize_cdr(float64(0.0), FLOAT64))
+    with pytest.raises(ValueError, match="/wheel/force holds no messages: nothing to integrate"):
+        replay(bag, settings_from_values(VALUES), tmp_path / "out")
+    assert cli_main(["replay", str(bag), "--params", "normal", "--out", str(tmp_path / "cli")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "holds no messages" in err, err
+
+
+def test_replay_drops_wheel_forces_out_of_stamp_order_as_the_node_would_and_says_so(tmp_path, capsys):
+    """Found from outside: log times of stamp + 0.1..3 ms of random delay at 500 Hz put 5 % of the
+    wheel forces after a later-stamped one; replay dropped them as stamp_late without a word, which
+    read as a contradiction of "the answer depends only on stamps". In log-time order (the order a
+    live node receives them) each one that comes after a later stamp is dropped, and replay says so."""
+    header, stamp_t, float64, vector3, wrench, wrench_stamped, temperature = _types()
+    rng = np.random.default_rng(3)
+    events = []
+    for k in range(1000):
+        stamp = T0_NS + k * 2_000_000
+        log = stamp + int(rng.uniform(0.1e6, 3e6))
+        w = wrench(vector3(0.0, 0.0, 0.0), vector3(0.0, 0.0, 0.0))
+        w.force.z = float(100.0 * np.sin(k / 20.0))
+        msg = wrench_stamped(header(stamp_t(stamp // 10**9, stamp % 10**9), "wheel"), w)
+        events.append(("/wheel/force", log, WRENCH, msg))
+        if k % 50 == 0:
+            events.append(("/ambient/temperature", stamp, TEMPERATURE,
+                           temperature(header(stamp_t(0, 0), ""), -30.0, 0.0)))
+    bag = write_rosbags(tmp_path / "in", events)
+    in_log_order = [e[3].header.stamp for e in sorted(events, key=lambda e: e[1]) if e[0] == "/wheel/force"]
+    newest, late = -1, 0
+    for st in in_log_order:
+        ns = st.sec * 10**9 + st.nanosec
+        late += ns < newest
+        newest = max(newest, ns)
+    assert 10 < late < 100  # the logger's reordering is there
+    assert cli_main(["replay", str(bag), "--params", "normal", "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert f"stamp_late: {late} wheel forces came after a later-stamped one in log-time order" in out, out
+    assert f"wrote {1000 - late} output samples" in out, out
+
+
 def test_the_loader_says_when_it_reads_a_float64_wheel_force(tmp_path):
     """Found from outside: replay refuses a wheel/force stored as std_msgs/Float64, while the
     analysis read its value as the force without a word; it now says so in the load notes."""

@@ -111,6 +111,11 @@ def run(args: argparse.Namespace) -> int:
                       file=sys.stderr)
             else:
                 time.sleep(0.2)  # let the matched subscribers finish their side of the handshake
+        elif not args.delay and not any(p.get_subscription_count() for p in pubs.values()):
+            # found from outside: a live node missed the first 30 % of a bag played like this
+            print("tire-start play: note: no subscriber has matched yet and playing starts at once: a node "
+                  "still discovering the publishers misses the first messages (--wait-for-subscribers S "
+                  "waits for them)", file=sys.stderr)
         if args.delay:
             time.sleep(args.delay)
 

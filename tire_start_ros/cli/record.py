@@ -119,33 +119,49 @@ def run(args: argparse.Namespace) -> int:
         # Ready: signals are handled from here on (a script may wait for this line before stopping us).
         print(f"tire-start record: recording to {args.bag}: {', '.join(wanted)} (Ctrl-C or SIGTERM stops)",
               file=sys.stderr, flush=True)
-        subs = {}
+        subs: dict[str, object] = {}
+        classes: dict[str, type] = {}
         pending = list(wanted)
         t_end = None if args.duration is None else time.monotonic() + args.duration
         last_look = 0.0
+
+        def subscribe(topic: str, pubs: list) -> None:
+            def callback(data: bytes, info: object, _topic: str = topic) -> None:
+                writer.write(_topic, data, time.time_ns(), _source_time(info))
+
+            subs[topic] = node.create_subscription(classes[topic], topic, callback, _qos_for(pubs), raw=True)
+
         while not stop["flag"] and (t_end is None or time.monotonic() < t_end):
-            if pending and time.monotonic() - last_look > 0.1:
+            if time.monotonic() - last_look > 0.1:
                 last_look = time.monotonic()
-                graph = dict(node.get_topic_names_and_types())
+                graph = dict(node.get_topic_names_and_types()) if pending else {}
                 for topic in list(pending):
                     types = graph.get(topic)
-                    if not types:
+                    # a topic only subscribed to (a node waiting for its input) has no QoS to match
+                    # yet: found from outside, a reliable subscription then missed a best-effort
+                    # publisher that came later
+                    pubs = node.get_publishers_info_by_topic(topic) if types else []
+                    if not pubs:
                         continue
                     try:
-                        cls = message_class(types[0])
+                        classes[topic] = message_class(types[0])
                     except SchemaError as exc:
                         print(f"tire-start record: warning: {topic}: {exc}; not recorded", file=sys.stderr)
                         pending.remove(topic)
                         continue
-                    pubs = node.get_publishers_info_by_topic(topic)
-                    writer.add_topic(topic, types[0], [p.qos_profile for p in pubs] or None)
-
-                    def callback(data: bytes, info: object, _topic: str = topic) -> None:
-                        writer.write(_topic, data, time.time_ns(), _source_time(info))
-
-                    subs[topic] = node.create_subscription(cls, topic, callback, _qos_for(pubs), raw=True)
+                    writer.add_topic(topic, types[0], [p.qos_profile for p in pubs])
+                    subscribe(topic, pubs)
                     pending.remove(topic)
                     print(f"tire-start record: recording {topic} ({types[0]})", file=sys.stderr)
+                for topic, sub in list(subs.items()):  # a best-effort publisher joined a reliable one
+                    pubs = node.get_publishers_info_by_topic(topic)
+                    if (sub.qos_profile.reliability != _qos_for(pubs).reliability  # type: ignore[attr-defined]
+                            and _qos_for(pubs).reliability.name == "BEST_EFFORT"):
+                        _drain(sub, topic, writer)
+                        node.destroy_subscription(sub)
+                        subscribe(topic, pubs)
+                        print(f"tire-start record: {topic}: a best-effort publisher appeared; subscribed "
+                              "best effort from now on", file=sys.stderr)
             executor.spin_once(timeout_sec=0.05)
             for topic, sub in subs.items():
                 _drain(sub, topic, writer)

@@ -62,6 +62,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {result.outputs} output samples to {args.out}" + (f"; plot {plot}" if plot else ""))
         if summary["rejected"]:
             print(f"rejected or handled inputs: {summary['rejected']}")
+        late = summary["rejected"].get("stamp_late", 0) if summary["rejected"] else 0
+        if late:  # found from outside: read as a contradiction with "only stamps count"
+            print(f"stamp_late: {late} wheel forces came after a later-stamped one in log-time order (the "
+                  "order a live node receives them) and were dropped, as the node drops them; "
+                  "`tire-start diagnose` reads the bag sorted by stamp and keeps them")
         if result.unstamped:
             print(f"unstamped (header.stamp 0, log time used): {result.unstamped}")
         if result.wrong_type:

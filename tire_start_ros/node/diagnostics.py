@@ -85,7 +85,7 @@ class NodeStatistics:
         self.published = 0
         self.unstamped = 0
         self.lag_ns = 0
-        self._max_lag_ns = 0
+        self._max_lag_ns = -NO_LAG
         self._min_lag_ns = NO_LAG
         self._proc_s = 0.0
         self._proc_n = 0
@@ -208,8 +208,11 @@ class NodeStatistics:
         proc_us = self._proc_s / self._proc_n * 1e6 if self._proc_n else 0.0
         self._proc_s, self._proc_n = 0.0, 0
         max_lag, min_lag = self._max_lag_ns, self._min_lag_ns
-        self._max_lag_ns, self._min_lag_ns = 0, NO_LAG
-        values = [("lag (ms)", self.lag_ns / 1e6), ("max lag in period (ms)", max_lag / 1e6),
+        self._max_lag_ns, self._min_lag_ns = -NO_LAG, NO_LAG
+        # every sample of the period stamped over QUEUE_MARGIN_S after the node's clock: another clock
+        ahead_s = -max_lag * 1e-9 if min_lag != NO_LAG and max_lag < -QUEUE_MARGIN_S * 1e9 else None
+        values = [("lag (ms)", self.lag_ns / 1e6),
+                  ("max lag in period (ms)", 0.0 if min_lag == NO_LAG else max_lag / 1e6),
                   ("min lag in period (ms)", "none" if min_lag == NO_LAG else min_lag / 1e6),
                   ("processing per sample (us)", proc_us),
                   ("executor thread busy (%)", 100 * self.busy),
@@ -233,6 +236,10 @@ class NodeStatistics:
                 f"stamps {offset_s:.6g} s behind the node's clock, more than its input queue holds "
                 f"({input_depth} samples at {queue_rate:.0f} Hz): another clock, not overload (a bag "
                 "played without --clock? a sensor clock offset: raise max_lag)")
+        elif ahead_s is not None:
+            level, text = WARN, (
+                f"stamps {ahead_s:.6g} s ahead of the node's clock: another clock (a sensor clock offset, "
+                "or a bag's stamps while the node runs on wall time: use_sim_time with --clock)")
         else:
             level = OK
             text = f"lag {self.lag_ns / 1e6:.3f} ms" if self.accepted else "no samples yet"

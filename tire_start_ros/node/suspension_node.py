@@ -512,6 +512,14 @@ def _start_up_error(exc: Exception) -> str:
     return text
 
 
+def _init_error(exc: Exception) -> str:
+    """rcl's refusal of the command line in one plain line, without its C source locations:
+    "failed to initialize rcl: Couldn't parse params file: '--params-file x.yaml'. Error: Error
+    opening YAML file, at /project/src/parser.c:271, at ..." (found from outside: a traceback)."""
+    text = str(exc).removeprefix("failed to initialize rcl: ")
+    return re.sub(r",? at /\S+:\d+", "", text).strip()
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run tire_start_ros suspension_node`` (ROS arguments after --ros-args)."""
     # rclpy's signal handlers (SIGINT and SIGTERM in Jazzy) shut the context down and spin() raises
@@ -522,7 +530,11 @@ def main(args: list[str] | None = None) -> int:
         signal.signal(sig, _ignore_signal)
     # The recorder thread shares the GIL with the callbacks: hand it back within 0.5 ms, not 5 ms.
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:  # a params file that cannot be read or parsed, a malformed --ros-args rule
+        print(f"{NODE_NAME}: error: {_init_error(exc)}", file=sys.stderr)
+        return 2
     node = None
     executor = None
     code = 0

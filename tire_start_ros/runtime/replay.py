@@ -94,6 +94,8 @@ def replay(
         why = f": {_stored_as(present, wrong_type, 'wheel/force')}" if "wheel/force" in wrong_type else ""
         raise ValueError(f"{bag}: no wheel/force topic to integrate{why} "
                          f"(topics: {', '.join(present) or 'none'})")
+    if reader.topics()[present["wheel/force"]][1] == 0:  # found from outside: "replayed 0", exit 0
+        raise ValueError(f"{bag}: {present['wheel/force']} holds no messages: nothing to integrate")
     model = RealtimeSuspension(*settings.model)
     schedule = OutputSchedule.for_settings(settings.realtime)
     frame_id = settings.node.frame_id if frame_id is None else frame_id
