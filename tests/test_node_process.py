@@ -198,6 +198,13 @@ def _bag_check(bag: Path, n_forces: int | None) -> None:
               "/tire/damping", "/suspension/state", "/diagnostics"):
         assert t in topics, t
     assert topics["/suspension/state"] == ("sensor_msgs/msg/JointState", topics["/suspension/x1"][1])
+    # an input's QoS is what its publisher offered (the Client's: reliable), as rosbag2 stores it
+    # from the graph (history and depth are not discovered: unknown, 0), whatever the node
+    # subscribed with (found from outside: the node's best effort, depth 1000, was stored)
+    for t in ("/wheel/force", "/ambient/temperature"):
+        (offered,) = r.offered_qos(t)
+        assert (offered["reliability"], offered["history"]) == ("reliable", "unknown"), (t, offered)
+    assert r.offered_qos("/vehicle/speed"), "never published: listed with the node's own QoS"
     if n_forces is None:  # best-effort inputs: what the node received
         n_forces = topics["/wheel/force"][1]
     assert topics["/wheel/force"] == ("geometry_msgs/msg/WrenchStamped", n_forces)

@@ -47,8 +47,18 @@ class Recorder:
         self._thread = threading.Thread(target=self._run, name="suspension-recorder", daemon=True)
         self._thread.start()
 
-    def add_topic(self, name: str, type_name: str, qos: Any = None) -> str:
-        return self.writer.add_topic(name, type_name, qos)
+    def add_topic(self, name: str, type_name: str, qos: Any = None) -> str | None:
+        """Register a topic (also while recording: the node's inputs at their first message);
+        None once the bag has failed (the failure stays the one reported)."""
+        if self.error is not None:
+            return None
+        try:
+            return self.writer.add_topic(name, type_name, qos)
+        except BagWriteError as exc:
+            self.error = str(exc)
+            if self._logger is not None:
+                self._logger.error(f"recording stopped: {exc}")
+            return None
 
     def write(self, topic: str, data: bytes, log_time_ns: int) -> None:
         if self._admit(1, log_time_ns):
@@ -104,6 +114,10 @@ class Recorder:
     @property
     def backlog(self) -> int:
         return len(self._queue)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
 
     def close(self) -> None:
         """Write what is queued, then finish the MCAP summary and metadata.yaml."""

@@ -181,12 +181,16 @@ class SuspensionNode(Node):
         self._topic_name["diagnostics"] = self._diag_pub.topic_name
 
         self.recorder = None
+        self._unregistered_inputs: set[str] = set()
         if n.record:
             from tire_start_ros.node.recorder import Recorder
 
             self.recorder = Recorder(n.record, self.get_logger())
-            for t in INPUTS:
-                self.recorder.add_topic(self._topic_name[t], INPUT_TOPICS[t], in_qos)
+            # inputs at their first message, with the QoS their publishers offer (what rosbag2 stores,
+            # so a player offers the same; found from outside: the node's own subscription QoS was
+            # stored, best effort depth 1000 for a reliable publisher)
+            self._unregistered_inputs = set(INPUTS)
+            self._in_qos = in_qos
             for o in OUTPUTS:
                 self.recorder.add_topic(self._topic_name[o.topic], o.type_name, out_qos)
             self.recorder.add_topic(self._topic_name["diagnostics"], OUTPUT_TOPICS["diagnostics"])
@@ -300,6 +304,17 @@ class SuspensionNode(Node):
         self.stats.message(topic)
         self._record_input(topic, data, now_ns)
 
+    def _register_input(self, topic: str) -> None:
+        """The recorder's channel of an input, at its first message: the publishers' offered QoS
+        (the node's own subscription QoS when none is known, e.g. a publisher already gone)."""
+        self._unregistered_inputs.discard(topic)
+        name = self._topic_name[topic]
+        try:
+            offered = [p.qos_profile for p in self.get_publishers_info_by_topic(name)]
+        except Exception:  # noqa: BLE001 - a graph query must never cost the recording
+            offered = []
+        self.recorder.add_topic(name, INPUT_TOPICS[topic], offered or self._in_qos)
+
     def _decode(self, topic: str, data: bytes) -> Any:
         """rclpy's own deserialisation, for bytes node.fastpath does not read (not little-endian
         XCDR1); None (logged) if even rclpy cannot read them."""
@@ -399,6 +414,8 @@ class SuspensionNode(Node):
         if sample:
             self.stats.published += 1
         if self.recorder is not None:  # the input and its outputs: one queue entry, one log time
+            if "wheel/force" in self._unregistered_inputs:
+                self._register_input("wheel/force")
             names = self._topic_name
             self.recorder.write_many([(names["wheel/force"], data),
                                       *[(names[topic], payload) for topic, payload in encoded]], now)
@@ -410,6 +427,8 @@ class SuspensionNode(Node):
 
     def _record_input(self, topic: str, data: bytes, now_ns: int) -> None:
         if self.recorder is not None:
+            if topic in self._unregistered_inputs:
+                self._register_input(topic)
             self.recorder.write(self._topic_name[topic], data, now_ns)  # the bytes as they came
 
     def _value(self, topic: str, data: bytes, parse: Any, field: str) -> float | None:
@@ -471,6 +490,10 @@ class SuspensionNode(Node):
         """Finalise the bag (idempotent); called on every way out of main(), maybe after rclpy's
         shutdown, so it reports on stderr rather than through the node's (rosout) logger."""
         if self.recorder is not None:
+            if not self.recorder.closed:  # the inputs that never came: listed, with no message
+                for topic in sorted(self._unregistered_inputs):
+                    self._unregistered_inputs.discard(topic)
+                    self.recorder.add_topic(self._topic_name[topic], INPUT_TOPICS[topic], self._in_qos)
             self.recorder.close()
             if self.recorder.error:
                 print(f"[{NODE_NAME}] bag {self.recorder.path}: {self.recorder.error}", file=sys.stderr)
