@@ -247,10 +247,11 @@ def test_sigint_leaves_a_readable_bag_and_monitor_shows_the_node(tmp_path):
     try:
         c.temperature(-30.0)
         c.forces(5, period_s=0.05)  # the temperature is in before the main stream
+        # 6 s: under load (a CI run beside other jobs) discovery alone took over 4 s once
         monitor = subprocess.Popen([sys.executable, "-m", "tire_start_ros.cli.main", "monitor",
-                                    "--duration", "4", "--json"], env=dict(os.environ), cwd=tmp_path,
+                                    "--duration", "6", "--json"], env=dict(os.environ), cwd=tmp_path,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        t_end = time.monotonic() + 4.5
+        t_end = time.monotonic() + 6.5
         while time.monotonic() < t_end:
             c.forces(50)
             if int(time.monotonic() * 10) % 5 == 0:

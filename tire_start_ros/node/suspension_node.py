@@ -587,6 +587,12 @@ def main(args: list[str] | None = None) -> int:
                 _stop_executor(executor, node)
             node.destroy_node()
         rclpy.try_shutdown()
+        # Everything is finalised: a later Ctrl-C or SIGTERM (a second one from `ros2 run` or a
+        # supervisor) must not turn this clean exit into a death by signal. A Python handler is
+        # reset to SIG_DFL when the interpreter finalises (a CI run under load exited -2 there,
+        # its bag finalised); SIG_IGN is kept.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
     return code
 
 
