@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from tire_start_ros.analysis.diagnosis.fit import factor_ranges
+from tire_start_ros.analysis.diagnosis.fit import IMPLAUSIBLE_SIGMAS, PRIOR_LOG_SD, factor_ranges
 from tire_start_ros.analysis.diagnosis.result import (
     Candidate,
     Detail,
@@ -253,6 +253,17 @@ def common_scale_note(recal: Recalibration, force_inputs: list[str]) -> str | No
             f"that is what a gain of {1.0 / f:.3f} on {' and '.join(force_inputs)} does with the constants "
             "at nominal (the road's response depends only on the constants' ratios), so the data cannot "
             "tell a rescaled car from a force calibration error: read parameter_mismatch here as either")
+
+
+def implausible_note(far: dict[str, float]) -> str:
+    """The final model's constants beyond the prior's believable range (``fit.implausible``)."""
+    needs = ", ".join(f"{n.replace('_', ' ')} at {f:.3g} × nominal" for n, f in far.items())
+    ranges = ", ".join(f"{math.exp(-IMPLAUSIBLE_SIGMAS * PRIOR_LOG_SD[n]):.2g}.."
+                       f"{math.exp(IMPLAUSIBLE_SIGMAS * PRIOR_LOG_SD[n]):.3g}" for n in far)
+    return (f"the final model needs {needs}, beyond {IMPLAUSIBLE_SIGMAS:g} σ of the plausibility prior "
+            f"({ranges} × nominal): read them as what this model needs to fit the data, not as measured "
+            "values (an effect the library lacks, or constants the data do not pin down, e.g. a common "
+            "scale of the body's mass, spring and damper)")
 
 
 def below_floor(fp: PerOutput) -> PerOutput:

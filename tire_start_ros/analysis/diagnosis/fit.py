@@ -65,6 +65,9 @@ PRIOR_LOG_SD = {
     "tire_damping": math.log(2.5),
     "suspension_damping": math.log(2.5),
 }
+# Beyond this many σ of the prior a constant is named in a note (found from outside: a lagging damper
+# was fitted with the body at 13 % of its mass and its springs alike, without a word).
+IMPLAUSIBLE_SIGMAS = 3.0
 N_CONSTANTS = len(MODEL_PARAMETER_NAMES)
 # Joint fits run from this many of the best grid points (local minima, e.g. warm-up scale against
 # heat capacity); one for the other effects.
@@ -350,6 +353,13 @@ def at_bound(prob: Problem, m: Model) -> list[str]:
         for i, n in enumerate(MODEL_PARAMETER_NAMES)
         if min(m.x[i] - prob.lb[i], prob.ub[i] - m.x[i]) < 1e-3
     ]
+
+
+def implausible(prob: Problem, m: Model, at_bound_names: list[str]) -> dict[str, float]:
+    """name → factor of nominal of the constants (not at a bound) beyond ``IMPLAUSIBLE_SIGMAS`` of
+    the plausibility prior: possible, but a fit of this model rather than a measurement."""
+    return {n: math.exp(float(m.x[i])) for i, n in enumerate(MODEL_PARAMETER_NAMES)
+            if n not in at_bound_names and abs(float(m.x[i])) > IMPLAUSIBLE_SIGMAS * PRIOR_LOG_SD[n]}
 
 
 def effect_at_bound(prob: Problem, m: Model) -> list[str]:

@@ -425,6 +425,9 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         at_bound=fit.at_bound(prob, model) if model is not None else recal.at_bound,
         effect_params_at_bound=fit.effect_at_bound(prob, model) if model is not None else [],
     )
+    far = fit.implausible(prob, model if model is not None else recal_model, extended.at_bound)
+    if far:
+        notes.append(choose.implausible_note(far))
     if extended.effect_params_at_bound:
         notes.append("at the end of its range: " + ", ".join(extended.effect_params_at_bound)
                      + " (the fit would go on past it; the value is a bound of the true one, not an "

@@ -33,7 +33,7 @@ import numpy as np
 
 from tire_start_ros.analysis.diagnosis import choose, fit, score
 from tire_start_ros.analysis.diagnosis.result import Candidate, Kept, Recalibration
-from tire_start_ros.analysis.effects import Combination, Effect
+from tire_start_ros.analysis.effects import Combination, Effect, combined
 
 # A candidate that was not significant alone joins on top only if it leaves at most this share of
 # the kept model's residual power (module docstring).
@@ -86,10 +86,65 @@ def forward(
         deltas[eff_id] = delta
         pool.remove(eff_id)
     progress(1.0)
+    model, y = _backward(prob, val, model, y, crit, power, notes)
     kept = _parts(prob, model)
     for k in kept:
         k.delta_criterion = deltas[k.effect]
     return kept, model, y
+
+
+def _backward(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.ndarray, crit: float,
+              power: float, notes: list[str]) -> tuple[fit.Model, np.ndarray]:
+    """The kept effects checked again in the final joint model: one whose size the joint fit no
+    longer tells from none (``choose.determined``) and without which the criterion rises by less than
+    ``choose.SIGNIFICANCE`` (the model of the others with the kept constants, not refit: an upper
+    bound of what a refit gives) is dropped, and the others are refit. Found from outside: a lift-off
+    with a 4 ms delay was headlined ``progressive_stiffness``, kept first alone, whose size in the final
+    model with the lift-off and the delay was 1.9 σ from none."""
+    while isinstance(model.effect, Combination):
+        parts = _parts(prob, model)
+        weak = [(j, k) for j, k in enumerate(parts) if not choose.determined(k.departure_z)]
+        dropped = None
+        for j, k in weak:
+            without = _without(prob, model, j)
+            y_w, e_w = val.simulate(without)
+            rise = val.criterion(e_w, without.k, without.x) - crit
+            if rise < choose.SIGNIFICANCE and (dropped is None or rise < dropped[0]):
+                dropped = (rise, k, without, y_w, e_w)
+        if dropped is None:
+            break
+        rise, k, without, y_w, e_w = dropped
+        others = " + ".join(e.id for e in _effects(without))
+        change = (f"is {-rise:.1f} lower" if rise < 0 else
+                  f"rises by only {rise:.1f} (less than {choose.SIGNIFICANCE:g})")
+        notes.append(f"{k.effect} dropped from the causes: in the joint model with {others} its size is "
+                     f"{k.departure_z:.1f} σ from none, and without it the criterion {change}")
+        c_w = val.criterion(e_w, without.k, without.x)
+        model, y, crit, power = _refined(prob, val, without, y_w, c_w, val.power(e_w), notes)
+    return model, y
+
+
+def _effects(m: fit.Model) -> tuple[Effect, ...]:
+    return m.effect.effects if isinstance(m.effect, Combination) else (m.effect,)
+
+
+def _without(prob: fit.Problem, m: fit.Model, j: int) -> fit.Model:
+    """m's model of its effects but the j-th, with m's constants, offsets and other parameters."""
+    effects = _effects(m)
+    first = prob.first_effect_index
+    sizes = [len(e.parameters(prob.fit)) for e in effects]
+    starts = np.cumsum([0, *sizes])
+    keep = [i for i in range(len(effects)) if i != j]
+    rows = np.concatenate([np.arange(first), *[first + np.arange(starts[i], starts[i + 1]) for i in keep]])
+    x = m.x[rows]
+    cov = m.cov[np.ix_(rows, rows)] if m.cov is not None else None  # the others' marginal covariance
+    parts = [m.ctx["parts"][i] for i in keep]
+    if len(keep) == 1:
+        eff, ctx = effects[keep[0]], parts[0]
+    else:
+        eff = combined([effects[i] for i in keep])
+        ctx = {"parts": parts}
+    return fit.Model(eff.id, eff, x, m.k - sizes[j], ctx, cov)
 
 
 def _shows(c: Candidate) -> bool:
