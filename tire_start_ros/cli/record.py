@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         classes: dict[str, type] = {}
         pending = list(wanted)
         t_end = None if args.duration is None else time.monotonic() + args.duration
-        last_look = 0.0
+        last_look = last_qos_look = 0.0
 
         def subscribe(topic: str, pubs: list) -> None:
             def callback(data: bytes, info: object, _topic: str = topic) -> None:
@@ -132,9 +132,9 @@ def run(args: argparse.Namespace) -> int:
             subs[topic] = node.create_subscription(classes[topic], topic, callback, _qos_for(pubs), raw=True)
 
         while not stop["flag"] and (t_end is None or time.monotonic() < t_end):
-            if time.monotonic() - last_look > 0.1:
+            if pending and time.monotonic() - last_look > 0.1:
                 last_look = time.monotonic()
-                graph = dict(node.get_topic_names_and_types()) if pending else {}
+                graph = dict(node.get_topic_names_and_types())
                 for topic in list(pending):
                     types = graph.get(topic)
                     # a topic only subscribed to (a node waiting for its input) has no QoS to match
@@ -153,7 +153,9 @@ def run(args: argparse.Namespace) -> int:
                     subscribe(topic, pubs)
                     pending.remove(topic)
                     print(f"tire-start record: recording {topic} ({types[0]})", file=sys.stderr)
-                for topic, sub in list(subs.items()):  # a best-effort publisher joined a reliable one
+            if time.monotonic() - last_qos_look > 1.0:  # a best-effort publisher joined a reliable one
+                last_qos_look = time.monotonic()
+                for topic, sub in list(subs.items()):
                     pubs = node.get_publishers_info_by_topic(topic)
                     if (sub.qos_profile.reliability != _qos_for(pubs).reliability  # type: ignore[attr-defined]
                             and _qos_for(pubs).reliability.name == "BEST_EFFORT"):
