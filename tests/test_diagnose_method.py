@@ -260,3 +260,22 @@ def test_synth_cli_writes_a_measured_bag_and_keeps_the_truth_apart(tmp_path):
     assert d.n == ref.n and np.allclose(d.x1, ref.x1) and np.allclose(d.force, ref.force)
     assert d.tire_temperature_c is not None and d.speed is not None
     assert main([*args, "--out", str(bag)]) == 2  # exists
+
+
+def test_constants_moved_beside_the_causes_are_noted_when_determined_and_large():
+    """Found from outside: a 7.7 ms delay beside a body 20 % heavier named the delay alone, and the
+    heavier body showed only in the extended model's constants. The note's rule: moved by more than
+    MOVED_NOTE_PERCENT and MOVED_Z σ, not already named (at a bound, implausible)."""
+    from tire_start_ros.analysis.diagnosis import choose, fit
+
+    x = np.array([math.log(1.03), math.log(1.22), math.log(0.8), math.log(1.5), 0.0, math.log(0.85), 0.0])
+    sds = np.array([0.001, 0.004, 0.004, 0.2, 0.01, 0.004, 0.01])  # tire stiffness -20 %, but skipped
+    m = fit.Model("sensor_delay", None, x, 7, cov=np.diag(sds**2))
+    moved = fit.moved_beside(m, ["tire_stiffness"], choose.MOVED_NOTE_PERCENT, choose.MOVED_Z)
+    # wheel +3 % (too small), body +22 % (noted), tire stiffness skipped, suspension stiffness +50 %
+    # but 2 σ (undetermined), suspension damping -15 % (noted)
+    assert set(moved) == {"body_mass", "suspension_damping"}, moved
+    assert moved["body_mass"][0] == pytest.approx(22.0) and moved["body_mass"][1] == pytest.approx(0.4)
+    note = choose.moved_beside_note(moved)
+    assert note.startswith("beside the causes, the final model moves body mass +22.0 % (± 0.4 %), "
+                           "suspension damping -15.0 % (± 0.4 %) from nominal"), note

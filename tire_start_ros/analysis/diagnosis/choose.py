@@ -66,6 +66,8 @@ MAX_CAUSES = 3
 # A constant counts as moved in ``parameter_mismatch``'s detail beyond this many σ and percent.
 MOVED_Z = 3.0
 MOVED_PERCENT = 2.0
+# Beside named causes, constants of the final model moved by more than this and MOVED_Z are noted.
+MOVED_NOTE_PERCENT = 10.0
 # The extended model counts as reaching the reference within this many fit-% points.
 REFERENCE_MARGIN = 1.0
 NOISE_FIT_FLOOR = 75.0  # fit % below which a residual is not called noise (module docstring)
@@ -264,6 +266,14 @@ def implausible_note(far: dict[str, float]) -> str:
             f"({ranges} × nominal): read them as what this model needs to fit the data, not as measured "
             "values (an effect the library lacks, or constants the data do not pin down, e.g. a common "
             "scale of the body's mass, spring and damper)")
+
+
+def moved_beside_note(moved: dict[str, tuple[float, float]]) -> str:
+    """The constants the model with the causes moved from nominal (``fit.moved_beside``)."""
+    what = ", ".join(f"{n.replace('_', ' ')} {c:+.1f} % (± {u:.1f} %)" for n, (c, u) in moved.items())
+    return (f"beside the causes, the final model moves {what} from nominal: a parameter mismatch as "
+            "well, or what the causes' fit needs of the constants (found from outside: a sensor delay "
+            "beside a body 20 % heavier named the delay only)")
 
 
 def below_floor(fp: PerOutput) -> PerOutput:

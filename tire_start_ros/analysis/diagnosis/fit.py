@@ -362,6 +362,20 @@ def implausible(prob: Problem, m: Model, at_bound_names: list[str]) -> dict[str,
             if n not in at_bound_names and abs(float(m.x[i])) > IMPLAUSIBLE_SIGMAS * PRIOR_LOG_SD[n]}
 
 
+def moved_beside(m: Model, skip: list[str], percent: float, z: float) -> dict[str, tuple[float, float]]:
+    """name → (change %, 1σ %) of the constants of a model with causes that moved by more than
+    ``percent`` and ``z`` σ from nominal (``skip``: those named otherwise, at a bound or implausible)."""
+    out = {}
+    for i, n in enumerate(MODEL_PARAMETER_NAMES):
+        s = sd(m, i)
+        if n in skip or not (np.isfinite(s) and s > 0):
+            continue
+        change = 100.0 * math.expm1(float(m.x[i]))
+        if abs(change) > percent and abs(float(m.x[i])) > z * s:
+            out[n] = (change, 100.0 * s)
+    return out
+
+
 def effect_at_bound(prob: Problem, m: Model) -> list[str]:
     """The effect parameters that stopped within 1σ (at least 1e-3 of the range) of a limit of
     their range that is not the effect's null: the data would put them there or beyond, so the

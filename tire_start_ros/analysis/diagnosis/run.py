@@ -428,6 +428,10 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
     far = fit.implausible(prob, model if model is not None else recal_model, extended.at_bound)
     if far:
         notes.append(choose.implausible_note(far))
+    beside = (fit.moved_beside(model, [*extended.at_bound, *far], choose.MOVED_NOTE_PERCENT, choose.MOVED_Z)
+              if model is not None else {})
+    if beside:
+        notes.append(choose.moved_beside_note(beside))
     if extended.effect_params_at_bound:
         notes.append("at the end of its range: " + ", ".join(extended.effect_params_at_bound)
                      + " (the fit would go on past it; the value is a bound of the true one, not an "
