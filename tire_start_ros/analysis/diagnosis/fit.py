@@ -355,7 +355,7 @@ def at_bound(prob: Problem, m: Model) -> list[str]:
     ]
 
 
-def implausible(prob: Problem, m: Model, at_bound_names: list[str]) -> dict[str, float]:
+def implausible(m: Model, at_bound_names: list[str]) -> dict[str, float]:
     """name → factor of nominal of the constants (not at a bound) beyond ``IMPLAUSIBLE_SIGMAS`` of
     the plausibility prior: possible, but a fit of this model rather than a measurement."""
     return {n: math.exp(float(m.x[i])) for i, n in enumerate(MODEL_PARAMETER_NAMES)

@@ -425,7 +425,7 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         at_bound=fit.at_bound(prob, model) if model is not None else recal.at_bound,
         effect_params_at_bound=fit.effect_at_bound(prob, model) if model is not None else [],
     )
-    far = fit.implausible(prob, model if model is not None else recal_model, extended.at_bound)
+    far = fit.implausible(model if model is not None else recal_model, extended.at_bound)
     if far:
         notes.append(choose.implausible_note(far))
     beside = (fit.moved_beside(model, [*extended.at_bound, *far], choose.MOVED_NOTE_PERCENT, choose.MOVED_Z)
