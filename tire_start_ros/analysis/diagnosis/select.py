@@ -108,18 +108,18 @@ def _backward(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.
         for j, k in weak:
             without = _without(prob, model, j)
             y_w, e_w = val.simulate(without)
-            rise = val.criterion(e_w, without.k, without.x) - crit
-            if rise < choose.SIGNIFICANCE and (dropped is None or rise < dropped[0]):
-                dropped = (rise, k, without, y_w, e_w)
+            c_w = val.criterion(e_w, without.k, without.x)
+            if c_w - crit < choose.SIGNIFICANCE and (dropped is None or c_w < dropped[0]):
+                dropped = (c_w, k, without, y_w, e_w)
         if dropped is None:
             break
-        rise, k, without, y_w, e_w = dropped
+        c_w, k, without, y_w, e_w = dropped
+        rise = c_w - crit
         others = " + ".join(e.id for e in _effects(without))
         change = (f"is {-rise:.1f} lower" if rise < 0 else
                   f"rises by only {rise:.1f} (less than {choose.SIGNIFICANCE:g})")
         notes.append(f"{k.effect} dropped from the causes: in the joint model with {others} its size is "
                      f"{k.departure_z:.1f} σ from none, and without it the criterion {change}")
-        c_w = val.criterion(e_w, without.k, without.x)
         model, y, crit, power = _refined(prob, val, without, y_w, c_w, val.power(e_w), notes)
     return model, y
 
