@@ -1,9 +1,10 @@
 """``tire-start fleet``: a generated fleet through Dask worker processes into the DuckDB store.
 
-One fleet of 20 bags (16 generated records: several vehicles and namespaces, a hidden effect each
-or clean; one corrupt, one empty, one without measured topics, one too short), generated once for
-the module, short (5 s at 100 Hz, about 3 s of CPU a bag; 8 s cost 4 s: the optimiser's fixed
-iterations dominate, and 4 s missed two causes of 16) so the module stays cheap. The fleet is
+One fleet of 13 bags (9 generated records: several vehicles and namespaces, each effect of
+EFFECTS once and two clean; one corrupt, one empty, one without measured topics, one too short),
+generated once for the module, short (5 s at 100 Hz, about 3 s of CPU a bag; 8 s cost 4 s: the
+optimiser's fixed iterations dominate, and 4 s missed two causes of 16) so the module stays cheap
+(issue 15: two records of each effect cost 21 CPU-s more and tested the same fleet code). The fleet is
 diagnosed once on a 2-worker local cluster of worker processes, during which one worker is
 SIGKILLed while it fits a bag; and one bag of each place and the bad ones once more on 1 worker
 through a subprocess of the real entry point, SIGKILLed half-way and then resumed. The two stores
@@ -35,6 +36,7 @@ from tire_start_ros.bags.reader import BagReader  # noqa: E402
 from tire_start_ros.bags.writer import BagWriter  # noqa: E402
 from tire_start_ros.cli.main import main  # noqa: E402
 from tire_start_ros.fleet.store import Store, rows_as_dicts  # noqa: E402
+from tire_start_ros.fleet.summary import summarize  # noqa: E402
 from tire_start_ros.testing.input_bags import write_bag, write_input_bag  # noqa: E402
 from tire_start_ros.testing.synth import generate  # noqa: E402
 
@@ -42,7 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DURATION, RATE, STRENGTH = 5.0, 100.0, 1.5
 EFFECTS = ("parameter_mismatch", "tire_warmup", "speed_damping", "progressive_stiffness", "tire_liftoff",
            "flat_spot", "sensor_delay")
-N_BAGS, N_RECORDS = 20, 16
+N_BAGS, N_RECORDS = 13, 9
 # Where each record goes: (vehicle in rosbag2 custom_data, topic namespace).
 PLACES = ((None, None), ("car_a", None), (None, "car_b/front_left"), (None, "car_c"), (None, "front_right"))
 # Columns that hold wall-clock time or where the run happened (not compared between runs).
@@ -79,8 +81,7 @@ def fleet(tmp_path_factory) -> dict:
     bags = root / "bags"
     scratch = root / "scratch"
     truth: dict[str, str] = {}
-    records = [("none", 100 + s) for s in range(2)] + [(e, 200 + 10 * i + k) for i, e in enumerate(EFFECTS)
-                                                       for k in range(2)]
+    records = [("none", 100 + s) for s in range(2)] + [(e, 200 + 10 * i) for i, e in enumerate(EFFECTS)]
     assert len(records) == N_RECORDS
     for i, (effect, seed) in enumerate(records):
         vehicle, namespace = PLACES[i % len(PLACES)]
@@ -207,8 +208,8 @@ def test_fleet_diagnose_names_the_causes_and_keeps_the_errors(fleet, two_workers
     right = [p for p, effect in truth.items() if rows[p]["cause"] == effect]
     wrong = {Path(p).name: rows[p]["cause"] for p in truth if p not in right}
     # The diagnosis names a moderate effect in 5 s of data almost always (README: detection rate);
-    # allow two misses out of 16, but no crash.
-    assert len(right) >= len(truth) - 2, wrong
+    # allow one miss out of 9, but no crash.
+    assert len(right) >= len(truth) - 1, wrong
     for r in rows.values():
         causes = json.loads(r["causes"])  # contract 5: every effect kept, best first; cause the first
         assert isinstance(causes, list)
@@ -221,8 +222,8 @@ def test_fleet_diagnose_names_the_causes_and_keeps_the_errors(fleet, two_workers
     assert vehicles["00_none"] == (None, None)
     assert vehicles["01_none"] == ("car_a", None)
     assert vehicles["02_parameter_mismatch"] == ("car_b", "car_b/front_left")
-    assert vehicles["03_parameter_mismatch"] == ("car_c", "car_c")
-    assert vehicles["04_tire_warmup"] == (None, "front_right")  # a corner, not a car
+    assert vehicles["03_tire_warmup"] == ("car_c", "car_c")
+    assert vehicles["04_speed_damping"] == (None, "front_right")  # a corner, not a car
     errors = {Path(e["path"]).name: e for e in _table(two_workers["out"], "errors")}
     assert set(errors) == {"empty.mcap", "corrupt.mcap", "inputs_only", "short"}
     assert errors["empty.mcap"]["reason"] == "empty bag"
@@ -287,7 +288,13 @@ def test_fleet_summary_counts_them(fleet, two_workers, capsys):
                                                                    if r["vehicle"] == "car_a")
     assert doc["fit_percent"]["extended_x1"]["n"] == N_RECORDS
     assert doc["fit_percent"]["extended_x1"]["p50"] >= doc["fit_percent"]["baseline_x1"]["p50"]
-    assert len(doc["worst_bags"]) == 10
+    # The worst bags: every diagnosed bag here (fewer than ten), lowest extended fit % first; cut
+    # at the count asked for.
+    worst = [min(b["extended_fit_x1"], b["extended_fit_x2"]) for b in doc["worst_bags"]]
+    assert len(worst) == N_RECORDS and worst == sorted(worst)
+    with Store(two_workers["out"], read_only=True) as store:
+        three = summarize(store, worst=3)["worst_bags"]
+    assert [b["path"] for b in three] == [b["path"] for b in doc["worst_bags"][:3]]
     assert Path(doc["index_html"]).is_file()
     assert main(["fleet", "summary", str(two_workers["out"])]) == 0
     text = capsys.readouterr().out
