@@ -30,6 +30,13 @@ input-related residual and left the rest), while an effect that is there removes
 constant one, 68-79 %; the Quanser rig's actuator sign 51 % and 86 %). A quarter is the
 assumption, between the two: less than that does not explain the structure, it trims it.
 
+Causes must also fit with this car: when the final model needs a mass or a spring outside the
+plausibility prior's 2σ (0.44-2.25 × nominal), pinned there by the data (``fit.unphysical``), the
+answer is ``unexplained``, with the effects and the constants they needed as evidence (found from
+outside: a damper lagging its velocity by 10 ms was named ``sensor_delay`` + ``sensor_gain`` with
+the body at 0.133 × its mass; no named cause of 141 sweep and outside records needed more than
+0.93 σ).
+
 A residual uncorrelated with the measured inputs can still be far too large to be noise: the
 response to an input nobody measured (a road under a car whose road height is not logged). A fit
 below ``NOISE_FIT_FLOOR`` (75 %: residual RMS above a quarter of the output's variation; an
@@ -43,7 +50,12 @@ import math
 
 import numpy as np
 
-from tire_start_ros.analysis.diagnosis.fit import IMPLAUSIBLE_SIGMAS, PRIOR_LOG_SD, factor_ranges
+from tire_start_ros.analysis.diagnosis.fit import (
+    IMPLAUSIBLE_SIGMAS,
+    PRIOR_LOG_SD,
+    UNPHYSICAL_SIGMAS,
+    factor_ranges,
+)
 from tire_start_ros.analysis.diagnosis.result import (
     Candidate,
     Detail,
@@ -131,6 +143,7 @@ def choose(
     recalibrated: Structure,
     nominal_fit: PerOutput,
     trimmed: tuple[list[Kept], float] | None = None,
+    unphysical: tuple[list[Kept], dict[str, float]] | None = None,
 ) -> tuple[str, Detail]:
     """The cause and its detail; ``candidates`` ranked (:func:`rank`), ``kept`` from the forward
     selection (empty: no effect passed). ``nominal_fit``: the fit % of the nominal constants with
@@ -138,7 +151,9 @@ def choose(
     recalibration does not help (found from outside: a pure x2 offset of 0.3 × its RMS left the
     seed model at 73 % and was called too large to be noise beside models at 98.6 %).
     ``trimmed``: the effects the forward selection kept, with the share of the structure they
-    removed, when that share was too small (:func:`explains`)."""
+    removed, when that share was too small (:func:`explains`).
+    ``unphysical``: the effects the forward selection kept, with the constants their model needs
+    beyond belief (``fit.unphysical``)."""
     best = candidates[0] if candidates else None
     best_effect = best.effect if best else None
     best_delta = best.delta_criterion if best else None
@@ -148,23 +163,17 @@ def choose(
         they = (f"the best candidate ({names}) passes" if len(effects) == 1
                 else f"the best candidates together ({names}) pass")
         removed = f"only {share:.0%}" if share > 0.0 else "none"
-        recal_helps = significant(recal.delta_criterion_vs_nominal, recal.residual_power_ratio_vs_nominal)
-        return UNEXPLAINED, UnexplainedCause(
+        return UNEXPLAINED, _passed_but_unexplained(
+            effects, recal, recalibrated, nominal_fit,
             reason=(f"the residual still correlates with the inputs beyond the colour-aware bound "
                     f"({_worst(recalibrated)}); {they} the test but remove{'s' if len(effects) == 1 else ''} "
                     f"{removed} of its input-related power, less than the {EXPLAINED_SHARE:.0%} that "
                     "counts as explaining it: trimming the structure, not explaining it (an effect "
                     "outside the library, e.g. a missing mode)"),
-            evidence={"recalibration_significant": recal_helps,
-                      "moved": moved_constants(recal) if recal_helps else [],
-                      "excess": recalibrated.excess,
-                      "fit_below_noise_floor": below_floor(recal.fit_percent if recal_helps
-                                                           else nominal_fit),
-                      "trimmed_by": [k.effect for k in effects],
-                      "explained_share": share},
-            best_effect=effects[0].effect,
-            best_effect_delta_criterion=effects[0].delta_criterion,
-        )
+            trimmed_by=[k.effect for k in effects], explained_share=share)
+    if unphysical is not None:
+        effects, needs = unphysical
+        return UNEXPLAINED, _unphysical_cause(effects, needs, recal, recalibrated, nominal_fit)
     if kept:
         first = next(c for c in candidates if c.effect == kept[0].effect)
         others = [c for c in candidates if c.effect != first.effect]
@@ -229,6 +238,37 @@ def choose(
     )
 
 
+def _unphysical_cause(effects: list[Kept], needs: dict[str, float], recal: Recalibration,
+                      recalibrated: Structure, nominal_fit: PerOutput) -> UnexplainedCause:
+    """``unexplained`` because the causes that passed fit only with a car that is not this one."""
+    names = " + ".join(k.effect for k in effects)
+    they = f"the best candidate ({names}) fits" if len(effects) == 1 else f"the best candidates ({names}) fit"
+    what = ", ".join(f"{n.replace('_', ' ')} at {f:.3g} × nominal" for n, f in needs.items())
+    return _passed_but_unexplained(
+        effects, recal, recalibrated, nominal_fit,
+        reason=(f"{they} the data only with {what}, outside {UNPHYSICAL_SIGMAS:g} σ of the plausibility "
+                f"prior ({believable(list(needs), UNPHYSICAL_SIGMAS)} × nominal) and pinned there by the "
+                "data: a car that is not this one, so no physical explanation (an effect outside the "
+                "library, e.g. a damper whose force lags its velocity)"),
+        unphysical_fit_by=[k.effect for k in effects], unphysical_constants=needs)
+
+
+def _passed_but_unexplained(effects: list[Kept], recal: Recalibration, recalibrated: Structure,
+                            nominal_fit: PerOutput, reason: str, **why: object) -> UnexplainedCause:
+    """``unexplained`` although ``effects`` passed the test; ``why``: the evidence against them."""
+    recal_helps = significant(recal.delta_criterion_vs_nominal, recal.residual_power_ratio_vs_nominal)
+    return UnexplainedCause(
+        reason=reason,
+        evidence={"recalibration_significant": recal_helps,
+                  "moved": moved_constants(recal) if recal_helps else [],
+                  "excess": recalibrated.excess,
+                  "fit_below_noise_floor": below_floor(recal.fit_percent if recal_helps else nominal_fit),
+                  **why},
+        best_effect=effects[0].effect,
+        best_effect_delta_criterion=effects[0].delta_criterion,
+    )
+
+
 def common_scale_note(recal: Recalibration, force_inputs: list[str]) -> str | None:
     """A note when the recalibration scaled the whole car: at least ``COMMON_SCALE_MIN`` of the
     constants determined to 10 % moved, all by one factor f (their log factors within 3σ + 1 % of
@@ -257,15 +297,19 @@ def common_scale_note(recal: Recalibration, force_inputs: list[str]) -> str | No
             "tell a rescaled car from a force calibration error: read parameter_mismatch here as either")
 
 
+def believable(names: list[str], sigmas: float = IMPLAUSIBLE_SIGMAS) -> str:
+    """The constants' ranges within ``sigmas`` of the prior: "0.3..3.38, ..." (factors of nominal)."""
+    return ", ".join(f"{math.exp(-sigmas * PRIOR_LOG_SD[n]):.2g}..{math.exp(sigmas * PRIOR_LOG_SD[n]):.3g}"
+                     for n in names)
+
+
 def implausible_note(far: dict[str, float]) -> str:
     """The final model's constants beyond the prior's believable range (``fit.implausible``)."""
     needs = ", ".join(f"{n.replace('_', ' ')} at {f:.3g} × nominal" for n, f in far.items())
-    ranges = ", ".join(f"{math.exp(-IMPLAUSIBLE_SIGMAS * PRIOR_LOG_SD[n]):.2g}.."
-                       f"{math.exp(IMPLAUSIBLE_SIGMAS * PRIOR_LOG_SD[n]):.3g}" for n in far)
     return (f"the final model needs {needs}, beyond {IMPLAUSIBLE_SIGMAS:g} σ of the plausibility prior "
-            f"({ranges} × nominal): read them as what this model needs to fit the data, not as measured "
-            "values (an effect the library lacks, or constants the data do not pin down, e.g. a common "
-            "scale of the body's mass, spring and damper)")
+            f"({believable(list(far))} × nominal): read them as what this model needs to fit the data, "
+            "not as measured values (an effect the library lacks, or constants the data do not pin "
+            "down, e.g. a common scale of the body's mass, spring and damper)")
 
 
 def moved_beside_note(moved: dict[str, tuple[float, float]]) -> str:

@@ -68,6 +68,19 @@ PRIOR_LOG_SD = {
 # Beyond this many σ of the prior a constant is named in a note (found from outside: a lagging damper
 # was fitted with the body at 13 % of its mass and its springs alike, without a word).
 IMPLAUSIBLE_SIGMAS = 3.0
+# The constants a maker measures: the masses (weighed) and the springs (rated; the tire's at its
+# pressure). Named causes whose final model needs one of them outside UNPHYSICAL_SIGMAS of the prior
+# (its 95 % interval, 0.44-2.25 × nominal) or at a bound, pinned there by the data (UNPHYSICAL_Z of
+# its own σ), are not a physical explanation: the verdict is then unexplained (run.py; found from
+# outside: a damper lagging its velocity by 10 ms was named sensor_delay + sensor_gain with the body
+# at 0.133 × its mass and 0.136 × its spring, 5 σ; at 5 ms, 0.35 ×, 2.6 σ). Over 95 sweep records
+# and 46 outside ones (session 19) no named cause needed one beyond 0.93 σ: the threshold leaves a
+# factor two. The dampers are left out (assumption): the seed's tire damping, 10 N·s/m, is a choice
+# of the paper, not a measurement, and right answers fit it at 19-96 ×; a damper's oil at −30 °C is
+# several times as viscous as warm.
+ANCHORED = ("wheel_mass", "body_mass", "tire_stiffness", "suspension_stiffness")
+UNPHYSICAL_SIGMAS = 2.0
+UNPHYSICAL_Z = 3.0
 N_CONSTANTS = len(MODEL_PARAMETER_NAMES)
 # Joint fits run from this many of the best grid points (local minima, e.g. warm-up scale against
 # heat capacity); one for the other effects.
@@ -360,6 +373,20 @@ def implausible(m: Model, at_bound_names: list[str]) -> dict[str, float]:
     the plausibility prior: possible, but a fit of this model rather than a measurement."""
     return {n: math.exp(float(m.x[i])) for i, n in enumerate(MODEL_PARAMETER_NAMES)
             if n not in at_bound_names and abs(float(m.x[i])) > IMPLAUSIBLE_SIGMAS * PRIOR_LOG_SD[n]}
+
+
+def unphysical(prob: Problem, m: Model) -> dict[str, float]:
+    """name → factor of nominal of the ``ANCHORED`` constants of m at a bound, or beyond
+    ``UNPHYSICAL_SIGMAS`` of the prior and more than ``UNPHYSICAL_Z`` of their own σ from nominal."""
+    bound = set(at_bound(prob, m))
+    out = {}
+    for i, n in enumerate(MODEL_PARAMETER_NAMES):
+        x, s = float(m.x[i]), sd(m, i)
+        far = abs(x) > UNPHYSICAL_SIGMAS * PRIOR_LOG_SD[n]
+        pinned = far and np.isfinite(s) and abs(x) > UNPHYSICAL_Z * s
+        if n in ANCHORED and (n in bound or pinned):
+            out[n] = math.exp(x)
+    return out
 
 
 def moved_beside(m: Model, skip: list[str], percent: float, z: float) -> dict[str, tuple[float, float]]:

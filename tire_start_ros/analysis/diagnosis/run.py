@@ -402,10 +402,15 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         elif not choose.explains(share):
             trimmed = (kept, share)
             kept, model, y_ext = [], None, None
+    unphysical = None  # the causes, when their model needs a car that is not this one
+    needs = fit.unphysical(prob, model) if kept and model is not None else {}
+    if needs:
+        unphysical = (kept, needs)
+        kept, model, y_ext = [], None, None
     e_ext = val.residuals(y_ext if model is not None else y_rec)
     nominal_fit = front.nominal_fit
     cause, detail = choose.choose(candidates, kept, recal, baseline.structure, recal_structure,
-                                  nominal_fit, trimmed)
+                                  nominal_fit, trimmed, unphysical)
     if model is None:
         y_ext = y_rec
     offset_note = (_offset_note(prob, front.nominal_offsets, baseline.fit_percent, nominal_fit)
