@@ -138,7 +138,13 @@ def test_cold_start_stiffness_moves_from_adverse_towards_normal():
         assert 1.5e6 < c1[-1] < 1.7e6 - 5e4
         assert k1[-1] < k1[0]
         assert temp[-1] > temp[0] + 10.0
-        _, tire = diag_values(h.next_diagnostics(), ": tire")
+        # A diagnostics message published while the last samples were still being processed can
+        # arrive after them (seen under load: c1 of a few samples before the last): the next ones
+        # report the settled state.
+        for _ in range(3):
+            _, tire = diag_values(h.next_diagnostics(), ": tire")
+            if float(tire["c1 tire_stiffness (N/m)"]) == pytest.approx(c1[-1], rel=1e-5):
+                break
         assert tire["warmup"] == "on"
         assert float(tire["c1 tire_stiffness (N/m)"]) == pytest.approx(c1[-1], rel=1e-5)
     finally:
