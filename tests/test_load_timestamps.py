@@ -47,13 +47,15 @@ def _stamp(t: float) -> tuple[int, int]:
 
 
 def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=(), input_offset: float = 0.0,
-                    seed: int = 0, x2_late: float = 0.0):
+                    seed: int = 0, x2_late: float = 0.0, latency: float = 0.0):
     """``data`` as an MCAP bag written by rosbags, stamped from float seconds near 1.7e9.
 
     ``jitter``: stamps moved by uniform ±jitter of the interval (the samples stay uniform);
     ``drop``: sample indices not written (all topics); ``repeat``: indices written twice;
     ``input_offset``: inputs stamped this many intervals after the outputs (another clock);
-    ``x2_late``: measured/x2 logged this many intervals after measured/x1 (Float64 has no header).
+    ``x2_late``: measured/x2 logged this many intervals after measured/x1 (Float64 has no header);
+    ``latency``: every message logged a uniform 0..latency intervals after its stamp, drawn per
+    message (a software logger's latency; a Float64's stamp is its log time).
     """
     rng = np.random.default_rng(seed)
     types = TS.types
@@ -86,6 +88,8 @@ def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=()
                          temperature(header(stamp_t(si, ni), ""), float(data.ambient_c[k]), 0.0)))
         if k % every_10hz == 0:
             msgs.append(("/vehicle/speed", log_in, float64(float(data.speed[k]))))
+        if latency:
+            msgs = [(topic, log + int(rng.uniform(0.0, latency) * dt * 1e9), msg) for topic, log, msg in msgs]
         for m in msgs * (2 if k in repeat else 1):
             events.append(m)
     events.sort(key=lambda e: e[1])  # in log-time order, as a recorder writes
@@ -148,6 +152,21 @@ def test_jitter_of_three_percent(record, exact, tmp_path):
     np.testing.assert_array_equal(d.x1, exact.x1)
     np.testing.assert_array_equal(d.force, exact.force)
     _same_fit(d, exact)
+
+
+def test_inputs_logged_with_a_latency_like_the_outputs_keep_their_samples(record, exact, tmp_path):
+    """Each message logged 0-35 % of a sample after its stamp, independently (an outside simulator's
+    30-400 µs at 1 kHz): road/height (a Float64, stamped by its log time) scatters by ±17 % about its
+    line like the outputs, and is placed by index as they are. It was held from its stamps, which
+    put about half of its samples one sample late, and a clean record at 1 kHz was named
+    sensor_delay (found from outside, session 19)."""
+    d = load_bag(write_float_bag(record, tmp_path / "bag", latency=0.35, seed=3))
+    assert d.n == record.n - 1  # x1 and x2 do not start and end together: the grid spans both
+    assert not any("held from its stamps" in n for n in d.notes), d.notes
+    assert any(n.startswith("road/height: stamps scatter by up to") for n in d.notes), d.notes
+    offset = round(float(np.argmin([np.abs(d.x1 - exact.x1[k:k + d.n]).max() for k in range(2)])))
+    for k in ("x1", "road_height", "force"):  # the same samples, none a sample late
+        np.testing.assert_array_equal(getattr(d, k), getattr(exact, k)[offset:offset + d.n], err_msg=k)
 
 
 def test_outputs_logged_a_fraction_of_a_sample_apart_are_said_so_with_the_numbers(record, tmp_path):

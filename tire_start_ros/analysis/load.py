@@ -9,12 +9,15 @@ grid therefore follows the stamps rather than any one interval:
   (stamp ≈ t0 + k·dt; a sample's index is found from the intervals and refined against the line, so a
   dropped sample makes the index jump instead of bending the line). The grid is the line of the
   faster measured output, over the time both outputs cover.
-* **Uniform stamps** (outputs: 99 % of the stamps within :data:`UNIFORM_SCATTER` of a sample of
-  their line; inputs: every stamp within :data:`SNAP_TOLERANCE`: exact integer stamps, float-second
-  stamps, software log times): the samples are taken as they are, at their grid points, with no
-  interpolation (assumption: the sampling is uniform and the stamps carry the scatter, as with a
-  hardware-clocked sensor stamped in software). An output sample far off its point or behind one
-  already placed (logged late) is dropped and its point interpolated, with a note. Stamps further
+* **Uniform stamps** (99 % of the stamps within :data:`UNIFORM_SCATTER` of a sample of their line,
+  outputs and inputs alike: exact integer stamps, float-second stamps, software log times; inputs
+  were held from their stamps beyond :data:`SNAP_TOLERANCE` until found from outside that a
+  Float64 road height logged 30-400 µs late at 1 kHz came out one sample late half of the time, and
+  a clean record was named ``sensor_delay``): the samples are taken as they are, at their grid
+  points, with no interpolation (assumption: the sampling is uniform and the stamps carry the
+  scatter, as with a hardware-clocked sensor stamped in software). An output sample far off its
+  point or behind one already placed (logged late) is dropped and its point interpolated, with a
+  note. Stamps further
   off the line: the outputs are resampled onto the fitted grid (linear interpolation) and inputs
   held from their stamps (zero-order hold).
 * **Zero stamps** (``header.stamp`` 0, unstamped): the log time is used, as the live node uses its
@@ -241,8 +244,9 @@ def _input_positions(key: str, t: np.ndarray, line: StampLine | None, a: float, 
     """Where an input's samples (stamps ``t``, ns) sit on the grid origin a, step b, in samples, and
     the whole samples it was shifted by (None: not placed on the grid, its stamps as they are).
 
-    At the grid's rate with uniform stamps: on the grid point nearest to its own line (a sub-sample
-    offset removed, whole samples kept). Otherwise: its stamps as they are.
+    At the grid's rate with stamps as uniform as the outputs must be (:func:`_uniform`): on the grid
+    point nearest to its own line (a sub-sample offset removed, whole samples kept). Otherwise: its
+    stamps as they are.
     """
     p = (t - a) / b
     if line is None or abs(line.step / b - 1.0) > SAME_RATE:
@@ -253,10 +257,12 @@ def _input_positions(key: str, t: np.ndarray, line: StampLine | None, a: float, 
                      f"({(line.step / b - 1.0) * 1e6:+.0f} ppm: two clocks?); its samples slip by {slip:.2g} "
                      "against the grid over the record; held from its stamps (zero-order hold)")
         return p, None
-    if not line.uniform:
+    if not _uniform((t - line.origin) / line.step):
         notes.append(f"{key}: stamps scattered by up to {line.scatter / line.step:.2g} of a sample about a "
                      "uniform grid; held from its stamps (zero-order hold)")
         return p, None
+    if not line.uniform:  # as uniform as the outputs are asked to be: the scatter is in the stamps
+        notes.append(_scatter_note(key, line, b))
     mid = line.index[-1] / 2.0
     offset = (line.origin + line.step * mid - a) / b - mid  # where its index 0 lands on the grid
     shift = int(np.rint(offset))
