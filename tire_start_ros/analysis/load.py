@@ -17,9 +17,8 @@ grid therefore follows the stamps rather than any one interval:
   points, with no interpolation (assumption: the sampling is uniform and the stamps carry the
   scatter, as with a hardware-clocked sensor stamped in software). An output sample far off its
   point or behind one already placed (logged late) is dropped and its point interpolated, with a
-  note. Stamps further
-  off the line: the outputs are resampled onto the fitted grid (linear interpolation) and inputs
-  held from their stamps (zero-order hold).
+  note. Stamps further off the line: the outputs are resampled onto the fitted grid (linear
+  interpolation) and inputs held from their stamps (zero-order hold).
 * **Zero stamps** (``header.stamp`` 0, unstamped): the log time is used, as the live node uses its
   clock for them; noted.
 * **Repeated stamps:** the repeat is dropped (the first kept). **Missing samples** (gaps): outputs
