@@ -117,3 +117,28 @@ def test_a_combination_of_new_effects_simulates_in_one_pass(fine):
     for k, part in enumerate(parts):
         alone = part.simulate(p, d, thetas[k], ctx["parts"][k])
         assert np.max(np.abs(alone - y)) > 1e-3 * np.max(np.abs(y))
+
+
+def test_a_warmup_trajectory_serves_only_the_record_it_was_computed_for():
+    """The warm-up effect keeps trajectories per record in its fit context. Keyed by the record's
+    id alone (until session 20), a record allocated where a freed one had lived got the freed
+    one's trajectory."""
+    from dataclasses import replace
+
+    effect = E.TireWarmupEffect()
+    cold = synth.generate("none", 0.0, 1, 20.0, 100.0, NORMAL).data
+    ctx: dict = {}
+    first = replace(cold)
+    freed, before = id(first), effect._trajectory(first, 1.0, ctx)["temperature"].copy()
+    del first
+    effect._trajectory(replace(cold), 1.0, ctx)  # the context's last record now: the first is freed
+    warmer, kept = np.asarray(cold.ambient_c) + 30.0, []
+    for _ in range(200):  # fresh records of a warmer drive, until one takes the freed address
+        other = replace(cold, ambient_c=warmer)
+        if id(other) == freed:
+            break
+        kept.append(other)
+    else:
+        pytest.skip("no freed address was reused in 200 allocations")
+    got = effect._trajectory(other, 1.0, ctx)["temperature"]
+    assert np.mean(got) > np.mean(before) + 20.0  # its own warmer drive, not the first record's

@@ -12,6 +12,7 @@ update instants; speed: a new one when formula (1)'s factor moved by 2 %; ≤ 16
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Any
 
 import numpy as np
@@ -173,12 +174,16 @@ class TireWarmupEffect(Effect):
 
     def _trajectory(self, data: Dataset, h: float, ctx: dict[str, Any] | None) -> dict[str, np.ndarray]:
         cache = ctx.setdefault("cache", {}) if ctx is not None else {}
-        key = (id(data), float(h))  # exact: a rounded key would break the finite-difference Jacobian
-        if key not in cache:
+        # exact h: a rounded key would break the finite-difference Jacobian. An entry serves only
+        # the very object it was made for (a weak reference, not to keep large records alive): an
+        # id alone is reused once its object is freed, and a later data set got another's trajectory.
+        key = (id(data), float(h))
+        hit = cache.get(key)
+        if hit is None or hit[0]() is not data:
             if len(cache) > 64:
                 cache.clear()
-            cache[key] = self._compute(data, h, cache)
-        return cache[key]
+            hit = cache[key] = (weakref.ref(data), self._compute(data, h, cache))
+        return hit[1]
 
     def _compute(self, data: Dataset, h: float, memo: dict | None = None) -> dict[str, np.ndarray]:
         if self.node_update_period is None:
