@@ -17,7 +17,8 @@ from scipy import signal
 from scipy.linalg import expm
 from test_outside_bags import _types, write_rosbags
 
-from tire_start_ros.analysis.diagnosis import diagnose
+from tire_start_ros.analysis.diagnosis import choose, diagnose
+from tire_start_ros.analysis.diagnosis.prepare import decimate
 from tire_start_ros.analysis.diagnosis.result import InputHold
 from tire_start_ros.analysis.diagnosis.run import _hold_note
 from tire_start_ros.analysis.effects.nonlinear import StrutFriction
@@ -158,6 +159,40 @@ def test_a_lag_of_point_sampled_data_is_measured_whole():
     assert d.causes == ["sensor_delay"], d.cause
     assert d.input_hold.hold == FIRST_ORDER
     assert d.detail.params["delay"] == pytest.approx(2.5e-3, abs=0.05e-3)
+
+
+def _fit_percent(y: np.ndarray, yh: np.ndarray) -> float:
+    return float(100.0 * (1.0 - np.linalg.norm(y - yh) / np.linalg.norm(y - np.mean(y))))
+
+
+def test_decimated_linear_inputs_keep_what_the_coarse_samples_alone_lose():
+    """Decimated by 2, inputs linear between 2 kHz samples are their exact block means, held: the
+    nominal model fits x1 as on the undecimated data. Taking every other sample as the coarse
+    line (until session 20) dropped the rough road's samples between them: 98.55 % against 99.00 %,
+    no better than held inputs."""
+    d = point_sampled(1, 2000.0, 12.0).data
+    full = linear_outputs(NORMAL, d.dt, d.inputs, FIRST_ORDER)
+    coarse = decimate(replace(d, hold=FIRST_ORDER), 2)
+    assert coarse.hold == ZERO_ORDER and coarse.n == d.n // 2
+    k = np.arange(3)  # the trapezoid rule over each block of two steps
+    trapezoid = (0.5 * d.force[2 * k] + d.force[2 * k + 1] + 0.5 * d.force[2 * k + 2]) / 2.0
+    np.testing.assert_allclose(coarse.force[:3], trapezoid, rtol=1e-12)
+    y = linear_outputs(NORMAL, coarse.dt, coarse.inputs, coarse.hold)
+    lost = _fit_percent(d.x1, full[:, 0]) - _fit_percent(coarse.x1, y[:, 0])
+    assert lost < 0.05, lost
+
+
+def test_clean_point_sampled_data_at_2_khz_is_none():
+    """Clean lsim data at 2 kHz (decimated by 2 for the fit), 20 s: `none` with the inputs linear.
+    Two faults made it a recalibration: the decimation (previous test; the holds then looked
+    ~3300 apart, held better) and, with that fixed, held recalibrations only 1.7 below the linear
+    ones, named `parameter_mismatch`, where the linear hold was not tried because no delay was
+    named (an outside simulator's clean 2 kHz records, session 19: body mass, spring and damper
+    -12 %)."""
+    d = diagnose(point_sampled(2, 2000.0, 20.0).data, NORMAL)
+    assert d.cause == "none", (d.cause, d.detail)
+    assert d.input_hold.hold == FIRST_ORDER, d.input_hold
+    assert d.input_hold.delta_criterion_with_causes < -choose.SIGNIFICANCE
 
 
 def rk4_liftoff(d, static_load: float, sub: int = 8) -> np.ndarray:

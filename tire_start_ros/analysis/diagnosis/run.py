@@ -236,7 +236,7 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
     if delay is None or abs(delta) >= choose.SIGNIFICANCE:
         return None
     d = 1e3 * float(delay.params["delay"])
-    half = 0.5e3 * prep.fit.dt
+    half = 0.5e3 * prep.source_dt
     linear = prep.hold == FIRST_ORDER
     taken = "linear between samples" if linear else "held"
     return (f"the data barely tell held inputs from inputs sampled at points (criteria {abs(delta):.1f} "
@@ -319,16 +319,19 @@ def _diagnose(
     answer, (e, m) = _explain(held, params, report, first_delta)
     hold = InputHold(ZERO_ORDER, first_delta, None)
     # The linear hold with the causes too: when it looks better for the recalibrated model, or when
-    # a sensor delay is named and either the recalibrations cannot tell the holds apart or the delay
-    # is minus half a sample. Point-sampled inputs, held, look like that delay, and an effect the
-    # recalibration lacks can hide the holds' difference (found: an RK4 lift-off at 200 Hz named
-    # `sensor_delay` -2.5 ms and `tire_liftoff`, the recalibrations 4-8 apart; an outside simulator's
-    # clean, coloured-noise and friction records named a delay of -dt/2 within 0.2 samples).
-    named_delay = "sensor_delay" in answer.causes
-    half_sample = named_delay and _half_sample_delay(answer, prep.fit.dt)
+    # the recalibrations cannot tell the holds apart and the held answer is what point-sampled
+    # inputs, held, look like: a sensor delay (about minus half a source sample, or hidden by an
+    # effect the recalibration lacks), or constants off with no effect named. Found: an RK4
+    # lift-off at 200 Hz named `sensor_delay` -2.5 ms and `tire_liftoff`, the recalibrations 4-8
+    # apart; an outside simulator's clean, coloured-noise and friction records named a delay of
+    # -dt/2 within 0.2 samples; its clean 2 kHz records were `parameter_mismatch` (body mass,
+    # spring and damper -12 %, criteria 8.5 apart): `none` with the inputs linear.
+    named = answer.causes
+    half_sample = "sensor_delay" in named and _half_sample_delay(answer, prep.source_dt)
+    looks_like_hold = answer.cause != "none" and (not named or "sensor_delay" in named)
+    ambiguous = abs(first_delta) < choose.SIGNIFICANCE and looks_like_hold
     held_causes = linear_causes = None
-    if first_delta < -choose.SIGNIFICANCE or (named_delay and (abs(first_delta) < choose.SIGNIFICANCE
-                                                               or half_sample)):
+    if first_delta < -choose.SIGNIFICANCE or ambiguous or half_sample:
         other, (e_lin, m_lin) = _explain(linear, params, _silent, first_delta)
         held_causes, linear_causes = list(answer.causes), list(other.causes)
         with_causes = held.val.criterion(e_lin, m_lin.k, m_lin.x) - held.val.criterion(e, m.k, m.x)
