@@ -183,13 +183,13 @@ def test_decimated_linear_inputs_keep_what_the_coarse_samples_alone_lose():
 
 
 def test_clean_point_sampled_data_at_2_khz_is_none():
-    """Clean lsim data at 2 kHz (decimated by 2 for the fit), 20 s: `none` with the inputs linear.
+    """Clean lsim data at 2 kHz (decimated by 2 for the fit), 12 s: `none` with the inputs linear.
     Two faults made it a recalibration: the decimation (previous test; the holds then looked
-    ~3300 apart, held better) and, with that fixed, held recalibrations only 1.7 below the linear
+    ~2000 apart, held better) and, with that fixed, held recalibrations only 1.9 above the linear
     ones, named `parameter_mismatch`, where the linear hold was not tried because no delay was
     named (an outside simulator's clean 2 kHz records, session 19: body mass, spring and damper
     -12 %)."""
-    d = diagnose(point_sampled(2, 2000.0, 20.0).data, NORMAL)
+    d = diagnose(point_sampled(6, 2000.0, 12.0).data, NORMAL)
     assert d.cause == "none", (d.cause, d.detail)
     assert d.input_hold.hold == FIRST_ORDER, d.input_hold
     assert d.input_hold.delta_criterion_with_causes < -choose.SIGNIFICANCE
