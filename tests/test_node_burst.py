@@ -24,6 +24,7 @@ from node_helpers import NodeProcess, diag_values, wait_for  # noqa: E402
 NOMINAL_HZ = 1000.0
 BURST_HZ = 10 * NOMINAL_HZ
 BEFORE_S, BURST_S, AFTER_S = 2.0, 5.0, 5.0
+AFTER_MAX_S = 20.0  # the longest the nominal stream goes on after the burst, waiting for recovery
 
 
 class Driver:
@@ -102,6 +103,15 @@ def test_burst_of_ten_times_the_rate_is_reported_and_the_node_recovers(tmp_path:
         burst_end, burst_end_wall_ns = time.monotonic(), time.time_ns()
         assert proc.proc.poll() is None, f"the node died in the burst:\n{proc.text()}"
         d.stream(NOMINAL_HZ, AFTER_S)
+        # Beside make test's other workers the node may get less than a core and drain its queue
+        # later (found once: every sample still 83 ms late 3 s after the burst): the nominal stream
+        # goes on, a second at a time, until the last two reports are fresh and clear, for at most
+        # AFTER_MAX_S; a node that does not recover still fails the assertions below.
+        def clear() -> bool:
+            late = [a for t, a in d.diagnostics if t > burst_end + 3.0]
+            return len(late) >= 2 and all(_timing(a)[0].level == b"\x00" for a in late[-2:])
+        while not clear() and time.monotonic() - burst_end < AFTER_MAX_S:
+            d.stream(NOMINAL_HZ, 1.0)
         after_end = time.monotonic()
         wait_for(lambda: d.diagnostics and d.diagnostics[-1][0] > time.monotonic() - 0.1, d.spin, 5.0,
                  "a fresh /diagnostics")
