@@ -141,7 +141,7 @@ def decimate(d: Dataset, q: int) -> Dataset:
 
     Inputs linear between samples (FIRST_ORDER) are averaged as linear (trapezoid) and then held
     (the coarse Dataset is ZERO_ORDER; :attr:`Prepared.hold` keeps the sources' hold). Measured
-    on clean lsim data at 2 kHz with rough road inputs, decimated by 2: x1 fit 98.99 % so against
+    on clean lsim data at 2 kHz with rough road inputs, decimated by 2: x1 fit 98.99 % against
     99.00 % undecimated; the coarse samples themselves linear between, as before, lost the
     samples between them (98.55 %, no better than a held mean) and made the data look held
     (recalibrations ~3800 apart) and the recalibration `parameter_mismatch`."""
