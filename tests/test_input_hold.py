@@ -22,6 +22,7 @@ from tire_start_ros.analysis.diagnosis.prepare import decimate
 from tire_start_ros.analysis.diagnosis.result import InputHold
 from tire_start_ros.analysis.diagnosis.run import _hold_note
 from tire_start_ros.analysis.effects.nonlinear import StrutFriction
+from tire_start_ros.analysis.stats import fit_percent
 from tire_start_ros.bags.topics import FLOAT64, TEMPERATURE, WRENCH
 from tire_start_ros.cli.main import main as cli_main
 from tire_start_ros.config.params_file import load_model_params
@@ -161,10 +162,6 @@ def test_a_lag_of_point_sampled_data_is_measured_whole():
     assert d.detail.params["delay"] == pytest.approx(2.5e-3, abs=0.05e-3)
 
 
-def _fit_percent(y: np.ndarray, yh: np.ndarray) -> float:
-    return float(100.0 * (1.0 - np.linalg.norm(y - yh) / np.linalg.norm(y - np.mean(y))))
-
-
 def test_decimated_linear_inputs_keep_what_the_coarse_samples_alone_lose():
     """Decimated by 2, inputs linear between 2 kHz samples are their exact block means, held: the
     nominal model fits x1 as on the undecimated data. Taking every other sample as the coarse
@@ -178,7 +175,7 @@ def test_decimated_linear_inputs_keep_what_the_coarse_samples_alone_lose():
     trapezoid = (0.5 * d.force[2 * k] + d.force[2 * k + 1] + 0.5 * d.force[2 * k + 2]) / 2.0
     np.testing.assert_allclose(coarse.force[:3], trapezoid, rtol=1e-12)
     y = linear_outputs(NORMAL, coarse.dt, coarse.inputs, coarse.hold)
-    lost = _fit_percent(d.x1, full[:, 0]) - _fit_percent(coarse.x1, y[:, 0])
+    lost = fit_percent(d.x1, full[:, 0]) - fit_percent(coarse.x1, y[:, 0])
     assert lost < 0.05, lost
 
 
