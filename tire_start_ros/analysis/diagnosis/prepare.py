@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, SIGNALS, Dataset
+from tire_start_ros.analysis.diagnosis.start import start_test
 from tire_start_ros.analysis.load import SAME_RATE
 from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE
 from tire_start_ros.model.params import QuarterCarParams
@@ -279,7 +280,17 @@ def _split(fit: Dataset, validate: Dataset | None, q: int, params: QuarterCarPar
         record = decimate(validate, q)
         val_slice = slice(0, record.n)
         validation = f"validation data ({validate.source or 'second data set'}), not used for fitting"
-    windows = fit_windows(fit_data.n, burn_in_samples(params, fit_data.dt))
+    burn_in = burn_in_samples(params, fit_data.dt)
+    first = start_test(fit_data, params, outputs, burn_in)
+    moving = first is not None and not first.at_rest
+    if moving:
+        notes.append(first.note("fit data", fit_data.dt))
+    if validate is not None:
+        second = start_test(record, params, outputs, burn_in)
+        if second is not None and not second.at_rest:
+            val_slice = slice(burn_in, record.n)
+            notes.append(second.note("validation data", record.dt))
+    windows = fit_windows(fit_data.n, burn_in, moving)
     if len(windows) > 1:
         w = windows[0][2] - windows[0][1]
         notes.append(
@@ -304,10 +315,13 @@ def burn_in_samples(p: QuarterCarParams, dt: float) -> int:
     return int(math.ceil(seconds / dt))
 
 
-def fit_windows(n: int, burn_in: int) -> list[tuple[int, int, int]]:
-    """(simulated from, counted from, to) of the fit windows of an n-sample fit part."""
-    if n <= FIT_MAX_SAMPLES:
-        return [(0, 0, n)]
+def fit_windows(n: int, burn_in: int, skip_start: bool = False) -> list[tuple[int, int, int]]:
+    """(simulated from, counted from, to) of the fit windows of an n-sample fit part; with
+    ``skip_start`` (a record not at rest at its start, :mod:`.start`) the first burn-in is not
+    counted."""
+    first = burn_in if skip_start else 0
+    if n - first <= FIT_MAX_SAMPLES:
+        return [(0, first, n)]
     w = FIT_MAX_SAMPLES // FIT_WINDOWS
-    starts = [round(k * (n - w) / (FIT_WINDOWS - 1)) for k in range(FIT_WINDOWS)]
+    starts = [first + round(k * (n - first - w) / (FIT_WINDOWS - 1)) for k in range(FIT_WINDOWS)]
     return [(max(a - burn_in, 0), a, a + w) for a in starts]
