@@ -110,6 +110,10 @@ def test_truncated_file_recovers(tmp_path):
         assert r.recovered and r.warnings and "lost" in r.warnings[0] or cut == len(data) - 10
         assert [m.message.data for m in r.messages()] == [float(i) for i in range(n)]
         no_traceback(cli("info", str(f)))
+        if cut == len(data) - 10:  # inside the summary: every message read, and said so
+            assert n == 3000 and "no message was lost" in r.warnings[0], r.warnings
+            said = r.warnings[0]
+            assert "bytes were the end of the file" in said and "incomplete chunk" not in said
     f = tmp_path / "tiny.mcap"
     f.write_bytes(data[:5])
     with pytest.raises(BagError, match="not an MCAP"):

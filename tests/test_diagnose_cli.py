@@ -362,6 +362,31 @@ def test_rig_run1_validated_on_run3(tmp_path, capsys):
     assert gain < 0 and (1.0 - gain) > 3 * sd, (gain, sd)
 
 
+@pytest.mark.skipif(not RIG.is_dir(), reason="rig data not available (../shared/datasets/quanser_rig)")
+def test_rig_run3_validated_on_run1_keeps_the_physical_causes(tmp_path):
+    """The other direction: the sign and a friction are physical, a lag on top of them needs the
+    wheel plate at 0.44 × its mass; that addition is refused and said, the causes before it stand
+    (until session 22 the whole answer was ``unexplained``, while the README showed three causes)."""
+    from tire_start_ros.analysis.diagnosis import diagnose
+    from tire_start_ros.analysis.load import load_bag
+    from tire_start_ros.config.params_file import load_model_params
+
+    bags = {}
+    for run in ("run1", "run3"):
+        assert main(["import-csv", str(RIG / f"{run}_plates.csv"), "--map", "2=road/height", "--map",
+                     "4=measured/x1", "--map", "6=measured/x2", "--csv", str(RIG / f"{run}_actuator.csv"),
+                     "--map", "2=suspension/actuator_force", "--out", str(tmp_path / run)]) == 0
+        bags[run] = load_bag(tmp_path / run)
+    d = diagnose(bags["run3"], load_model_params("quanser_rig"), bags["run1"])
+    assert d.causes and d.causes[0] == "input_gain", (d.cause, d.causes, d.notes)
+    assert d.detail.to_json()["params"]["actuator_force_gain"] < 0
+    assert d.extended.at_bound == []
+    refused = [n for n in d.notes if "passed the test but needs" in n]
+    assert all("not kept" in n and "× nominal" in n for n in refused), refused
+    for k in ("x1", "x2"):
+        assert d.extended.fit_percent[k] >= d.recalibrated.fit_percent[k] - 0.5
+
+
 def test_help_lists_the_options(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["diagnose", "--help"])

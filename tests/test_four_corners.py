@@ -394,6 +394,25 @@ def test_each_corner_records_its_own_bag(run):
             assert frame == f"{corner}_wheel"
 
 
+def test_replay_of_a_corners_bag_in_its_namespace_writes_what_the_node_recorded(run, tmp_path):
+    """``replay --namespace``: the output bag's topics are the node's (found from outside: the
+    outputs were written at the top, /suspension/x1 instead of /front_left/suspension/x1), and its
+    x1 the node's sample for sample."""
+    from tire_start_ros.bags.reader import BagReader
+    from tire_start_ros.config.settings import settings_from_values
+    from tire_start_ros.runtime.replay import replay
+
+    corner = "front_left"
+    node_bag = BagReader(run.record_dir / corner)
+    settings = settings_from_values(load_params_file(f"vehicle:/{corner}/suspension_node"))
+    replay(run.record_dir / corner, settings, tmp_path / "out", namespace=f"/{corner}")
+    out = BagReader(tmp_path / "out")
+    counted = {t: n for t, (_, n) in node_bag.topics().items() if n and t != "/diagnostics"}  # the node's own
+    assert {t: n for t, (_, n) in out.topics().items() if n} == counted
+    x1 = f"/{corner}/suspension/x1"
+    assert [m.message.data for m in out.messages([x1])] == [m.message.data for m in node_bag.messages([x1])]
+
+
 def test_monitor_namespace_shows_that_corner_only(run):
     text = run.monitor_front_left
     print(text)

@@ -47,7 +47,8 @@ def _stamp(t: float) -> tuple[int, int]:
 
 
 def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=(), input_offset: float = 0.0,
-                    seed: int = 0, x2_late: float = 0.0, latency: float = 0.0):
+                    seed: int = 0, x2_late: float = 0.0, latency: float = 0.0, relog=None,
+                    x2_every: int = 1):
     """``data`` as an MCAP bag written by rosbags, stamped from float seconds near 1.7e9.
 
     ``jitter``: stamps moved by uniform ±jitter of the interval (the samples stay uniform);
@@ -55,7 +56,10 @@ def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=()
     ``input_offset``: inputs stamped this many intervals after the outputs (another clock);
     ``x2_late``: measured/x2 logged this many intervals after measured/x1 (Float64 has no header);
     ``latency``: every message logged a uniform 0..latency intervals after its stamp, drawn per
-    message (a software logger's latency; a Float64's stamp is its log time).
+    message (a software logger's latency; a Float64's stamp is its log time);
+    ``relog``: {index: fraction}: that measured/x1 message logged again, the fraction of an interval
+    later (a recorder writing a message twice); ``x2_every``: measured/x2 written for every
+    n-th sample only (a body sensor at a lower rate).
     """
     rng = np.random.default_rng(seed)
     types = TS.types
@@ -82,7 +86,7 @@ def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=()
             ("/wheel/force", log_in, wrench_stamped(header(stamp_t(si, ni), ""), force)),
             ("/measured/x1", log_out, float64(float(data.x1[k]))),
             ("/measured/x2", log_out + int(round(x2_late * dt * 1e9)), float64(float(data.x2[k]))),
-        ]
+        ][: 4 if k % x2_every == 0 else 3]
         if k % every_1hz == 0:
             msgs.append(("/ambient/temperature", log_in,
                          temperature(header(stamp_t(si, ni), ""), float(data.ambient_c[k]), 0.0)))
@@ -92,6 +96,8 @@ def write_float_bag(data: Dataset, path, jitter: float = 0.0, drop=(), repeat=()
             msgs = [(topic, log + int(rng.uniform(0.0, latency) * dt * 1e9), msg) for topic, log, msg in msgs]
         for m in msgs * (2 if k in repeat else 1):
             events.append(m)
+        if relog and k in relog:
+            events.append(("/measured/x1", log_out + int(round(relog[k] * dt * 1e9)), msgs[2][2]))
     events.sort(key=lambda e: e[1])  # in log-time order, as a recorder writes
     with rosbag2.Writer(path, version=9, storage_plugin=rosbag2.StoragePlugin.MCAP) as w:
         conns = {}
@@ -208,6 +214,34 @@ def test_repeated_stamps_are_dropped_and_said(record, exact, tmp_path):
     assert any("wheel/force: 4 repeated stamp(s)" in n for n in d.notes), d.notes
     assert not any("missing sample" in n for n in d.notes), d.notes
     _same_fit(d, exact)
+
+
+def test_a_message_logged_twice_at_another_time_is_dropped_and_said(record, exact, tmp_path):
+    """Found from outside: one x1 message of 8000 logged again 0.3 ms later (200 Hz) put every
+    later sample one index late, tilted the grid (+160 ppm), resampled the record and a clean
+    record was named ``unexplained``."""
+    d = load_bag(write_float_bag(record, tmp_path / "bag", relog={1000: 0.06, 2500: 0.3}))
+    assert d.n == record.n
+    np.testing.assert_array_equal(d.x1, exact.x1)
+    np.testing.assert_array_equal(d.force, exact.force)
+    assert any(n.startswith("measured/x1: 2 sample(s) stamped less than 0.5 of an interval after the one "
+                            "before with its value (first at 5.000 s") for n in d.notes), d.notes
+    assert not any("resampled" in n or "ppm" in n for n in d.notes), d.notes
+    _same_fit(d, exact)
+
+
+def test_an_output_at_half_the_rate_is_resampled_without_inventing_structure(record, exact, tmp_path):
+    """Found from outside: x2 at 100 Hz beside x1 at 200 Hz, resampled linearly, cut its wheel-hop
+    peaks by up to 11 %, an error that follows the force, and a perfect-model record was named
+    ``unexplained`` (tire damping 22 × nominal). A cubic spline through the slower output's own
+    uniform samples: the baseline fits as on the exact record, to 0.1 point (linear: x2 98.98
+    against 98.82 %, half the noise averaged away at the points between), and `none`."""
+    d = load_bag(write_float_bag(record, tmp_path / "bag", x2_every=2))
+    assert any("measured/x2 at 100 Hz" in n and "resampled (cubic spline)" in n for n in d.notes), d.notes
+    np.testing.assert_array_equal(d.x1, exact.x1[: d.n])
+    _same_fit(d, exact)
+    result = diagnose(d, NORMAL)
+    assert result.cause == "none", (result.cause, result.causes, [n for n in result.notes if "tire" in n])
 
 
 @pytest.mark.parametrize("offset", [0.35, -0.4])

@@ -47,6 +47,11 @@ def test_step_force_matches_offline_simulate_state_space():
         assert np.max(np.abs(x2 - ref[:, 1])) <= 1e-9
         assert np.max(np.abs(ref[:, 0])) > 1e-4  # the step moved the wheel
         assert {m.data for m in h.got["tire/stiffness"]} == {1.7e6}
+        # without warm-up the ambient temperature is not needed: not counted, not a warning (found
+        # from outside: every sample counted as no_temperature and /diagnostics WARN)
+        assert h.node.model.counters["no_temperature"] == 0
+        inputs, _ = diag_values(h.next_diagnostics(), ": inputs")
+        assert "ambient" not in inputs.message, inputs.message
     finally:
         h.close()
 

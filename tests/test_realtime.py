@@ -279,7 +279,7 @@ def test_a_forward_jump_of_any_size_never_raises_and_restarts_the_tire_sensibly(
     assert warm.tire_temperature_c < hot
 
 
-@pytest.mark.parametrize("jump_s", [0.6, 30.0, 1800.0, 3 * 3600.0, 1e7, 1e9, 1e12])
+@pytest.mark.parametrize("jump_s", [0.6, 30.0, 1800.0, 3 * 3600.0, 1e7, 1e9, 2.1e9])
 def test_forward_jumps_from_seconds_to_centuries_are_handled(jump_s):
     """Shorter than tau_parked (1 h): a gap, bridged exactly, the tire still warm; longer: a jump."""
     rt = RealtimeSuspension.from_values(load_params_file("normal") | {"max_input_gap": 0.5})
@@ -293,6 +293,21 @@ def test_forward_jumps_from_seconds_to_centuries_are_handled(jump_s):
     else:
         assert rt.counters["stamp_jump"] == 1 and rt.counters["gap"] == 0
         assert out.tire_temperature_c == pytest.approx(-10.0, abs=0.5)
+
+
+@pytest.mark.parametrize("stamp_s", [-5.0, -1e-9, 2.0**31, 1e12])
+def test_a_stamp_no_output_can_carry_is_dropped_and_the_state_goes_on(stamp_s):
+    """Before 1970 or from 2038 on (a header's int32 seconds, a bag's unsigned log time)."""
+    rt = RealtimeSuspension.from_values(load_params_file("normal"))
+    rt.on_ambient_temperature(-10.0)
+    run(rt, [500.0] * 20, dt_ns=MS)
+    before = (np.array(rt.stepper.state), rt.last_stamp_ns, rt.tire.temperature_c)
+    assert rt.on_force(int(stamp_s * 1e9), 500.0) is None
+    assert rt.counters["stamp_out_of_range"] == 1 and "outside 1970 to 2038" in rt.last_problem
+    assert rt.counters["stamp_backwards"] == 0 and rt.counters["stamp_jump"] == 0
+    np.testing.assert_array_equal(rt.stepper.state, before[0])
+    assert (rt.last_stamp_ns, rt.tire.temperature_c) == before[1:]
+    assert rt.on_force(20 * MS, 500.0) is not None
 
 
 # --- what tire_stiffness and tire_damping mean while warm-up runs (issue 11 A9) ------------------

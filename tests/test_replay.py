@@ -18,6 +18,7 @@ from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.config.params_file import load_params_file, model_params
 from tire_start_ros.config.settings import settings_from_values
 from tire_start_ros.model.simulate import input_matrix, simulate
+from tire_start_ros.runtime.realtime import RealtimeSuspension
 from tire_start_ros.runtime.replay import replay
 from tire_start_ros.testing.input_bags import START_NS as T0
 from tire_start_ros.testing.input_bags import write_input_bag as make_input_bag
@@ -130,23 +131,34 @@ def test_outputs_of_a_clock_reset_stay_in_sample_order(tmp_path):
 
 
 @pytest.mark.parametrize("late", [False, True], ids=["stamped before 1970", "unstamped, logged after 2038"])
-def test_a_stamp_a_bag_cannot_hold_stops_the_replay_in_one_line_keeping_what_came_before(tmp_path, late):
+def test_a_stamp_no_output_can_carry_is_dropped_and_counted_as_the_node_does(tmp_path, late):
     """An output's log time is its sample stamp (MCAP's are unsigned) and its header holds int32
-    seconds: a stamp outside is refused by name, and the bag of the samples before it is finished
-    and readable (found from outside: a bare struct.error, and a bag without metadata.yaml). An
-    unstamped sample's stamp is its log time, which can be later than a header can say."""
-    from tire_start_ros.bags.reader import BagError
-
+    seconds: such a sample is dropped and counted (``stamp_out_of_range``) by the model the node
+    and the replay share, and the samples after it go on from the state before it. Found from
+    outside: the node took a stamp of -5 s (a reset, the tire cold-soaked again) and recorded
+    outputs that the replay of its own bag refused; before that, a bare struct.error."""
     good = [T0 + k * 10**6 for k in range(2500)]
-    if late:
-        _force_bag(tmp_path / "in", good + [0, 0, 0], good + [2**31 * 10**9 + k for k in range(3)])
-    else:
-        _force_bag(tmp_path / "in", good + [-5 * 10**9 + k for k in range(3)])
-    with pytest.raises(BagError, match="outside 1970 to 2038"):
-        replay(tmp_path / "in", settings_from_values({}), tmp_path / "out")
+    after = [T0 + k * 10**6 for k in range(2500, 2600)]
+    bad = [2**31 * 10**9 + k for k in range(3)] if late else [-5 * 10**9 + k for k in range(3)]
+    stamps = good + ([0, 0, 0] if late else bad) + after
+    logs = good + (bad if late else [T0 + 2500 * 10**6 - 1] * 3) + after
+    _force_bag(tmp_path / "in", stamps, logs)
+    result = replay(tmp_path / "in", settings_from_values({}), tmp_path / "out")
+    assert result.counters["stamp_out_of_range"] == 3
+    assert result.counters["stamp_backwards"] == 0 and result.counters["stamp_jump"] == 0
+    assert result.outputs == 2600
     with AnyReader([tmp_path / "out"]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert counts["/suspension/x1"] == 2500 and counts["/wheel/force"] == 2501
+    assert counts["/suspension/x1"] == 2600 and counts["/wheel/force"] == 2603  # every input recorded
+    rt = RealtimeSuspension.from_values({})  # the same messages, straight into the model
+    rt.on_ambient_temperature(-30.0)
+    outs = [rt.on_force(s or log, 500.0 * np.sin(0.05 * k))
+            for k, (s, log) in enumerate(zip(stamps, logs, strict=True))]
+    assert rt.counters["stamp_out_of_range"] == 3 and outs[2500:2503] == [None] * 3
+    with AnyReader([tmp_path / "out"]) as reader:
+        conn = next(c for c in reader.connections if c.topic == "/suspension/x1")
+        x1 = [reader.deserialize(raw, conn.msgtype).data for _, _, raw in reader.messages(connections=[conn])]
+    assert x1[-1] == outs[-1].x1  # the samples after the bad ones go on as if they were not there
 
 
 def test_a_replayed_bag_replays_to_the_same_outputs_with_its_inputs_in_the_same_order(tmp_path):
@@ -234,6 +246,28 @@ def test_tire_state_at_its_own_rate_in_stamp_time(tmp_path):
              for m in BagReader(tmp_path / "every").messages(["tire/temperature"])}
     assert len(every) == 2000
     assert [m.message.temperature for m in msgs] == [every[s] for s in stamps]
+
+
+def test_tire_state_keeps_its_rate_on_an_input_whose_intervals_round_short():
+    """Found from outside: a 30 Hz force stamped from float seconds near 1.7e9 (``sec = int(t)``,
+    ``nanosec = round(frac * 1e9)``) gave 160 tire messages in 20 s at 10 Hz: three intervals
+    a nanosecond short of 0.1 s waited for a fourth. Now each 0.1 s slot takes its first sample."""
+    from tire_start_ros.runtime.outputs import OutputSchedule
+
+    def stamp(t: float) -> int:
+        sec = int(t)
+        return sec * 10**9 + round((t - sec) * 1e9)
+
+    for rate_in in (30.0, 200.0, 1000.0 / 3.0):
+        schedule = OutputSchedule(1, 10.0)
+        stamps = [stamp(1.7e9 + 12345.678 + k / rate_in) for k in range(int(20 * rate_in))]
+        tire = [s for s in stamps if schedule(s)[1]]
+        assert len(tire) == 200, (rate_in, len(tire))
+        assert min(np.diff(tire)) > 1e8 - 1e9 / rate_in - 1e3  # one per slot: never a burst
+    schedule = OutputSchedule(1, 10.0)  # a pause of 1 s: one publication after it, no burst
+    stamps = [k * 10**7 for k in range(50)] + [1_500_000_000 + k * 10**7 for k in range(50)]
+    tire = [s for s in stamps if schedule(s)[1]]
+    assert tire == [k * 10**8 for k in range(5)] + [1_500_000_000 + k * 10**8 for k in range(5)]
 
 
 def test_decimation_writes_every_nth_sample(tmp_path):

@@ -34,7 +34,7 @@ grid therefore follows the stamps rather than any one interval:
   before each grid instant (to within :data:`SNAP_TOLERANCE` of a sample) is held (zero-order
   hold, contract §1): an input stamped t_n acts on the outputs after t_n.
 * ``measured/x1`` and ``measured/x2`` at different rates or off each other's grid: the slower or
-  shifted one is resampled (linear interpolation) onto the grid.
+  shifted one is resampled (a cubic spline) onto the grid.
 * NaN/Inf samples: dropped; outputs are interpolated across them, inputs hold the previous value.
   More than :data:`MAX_BAD_FRACTION` of a topic's samples bad is refused.
 
@@ -50,6 +50,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, Dataset
 from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE, StampLine, fit_line
@@ -80,6 +81,11 @@ MODEL_INPUTS = ("wheel/force", "road/height", "suspension/actuator_force")
 SIDE_INPUTS = ("ambient/temperature", "vehicle/speed")
 TPMS = ("measured/tire_temperature", "measured/tire_pressure")
 ALL_TOPICS = OUTPUTS + MODEL_INPUTS + SIDE_INPUTS + TPMS
+
+
+# A sample stamped less than this fraction of the median interval after the one before is a repeat
+# (:func:`_drop_repeats`).
+NEAR_REPEAT = 0.5
 
 
 class LoadError(ValueError):
@@ -138,13 +144,51 @@ def _median_dt_ns(t: np.ndarray) -> float:
 
 
 def _drop_repeats(key: str, t: np.ndarray, v: np.ndarray, notes: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Samples whose stamp repeats the one before: the repeat dropped, the first kept (t sorted)."""
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    repeats = len(t) - int(keep.sum())
-    if repeats:
-        notes.append(f"{key}: {repeats} repeated stamp(s) (a sample logged twice, or a stuck clock); "
-                     "each repeat dropped, the first sample of the stamp kept")
+    """Samples whose stamp repeats the one before, or that repeat its value less than
+    ``NEAR_REPEAT`` of the median interval after it: the later dropped, the first kept (t sorted).
+
+    The second rule because a message logged twice with another log time (found from outside: one
+    x1 message of 8000 written again 0.3 ms later, at 200 Hz) is otherwise one sample too many: every
+    later stamp's index is off by one, the stream's grid line tilts (+160 ppm) and the whole record
+    is resampled (a clean record was named ``unexplained``). Less than half an interval is where the
+    grid's indexing (stamp_line.fit_line) would give both the same index. The value must repeat
+    too: two different samples that close are a late sample beside its neighbour, which the grid
+    sorts out (it drops the one off its grid point)."""
+    d = np.diff(t)
+    exact = np.concatenate([[False], d <= 0])
+    close = (d > 0) & (d < NEAR_REPEAT * _median_dt_ns(t)) & (v[1:] == v[:-1])
+    near = np.concatenate([[False], close])
+    if exact.any():
+        notes.append(f"{key}: {int(exact.sum())} repeated stamp(s) (a sample logged twice, or a stuck "
+                     "clock); each repeat dropped, the first sample of the stamp kept")
+    if near.any():
+        first = float(t[np.flatnonzero(near)[0]] - t[0]) * 1e-9
+        notes.append(f"{key}: {int(near.sum())} sample(s) stamped less than {NEAR_REPEAT:g} of an "
+                     f"interval after the one before with its value (first at {first:.3f} s; a message "
+                     "logged twice with another time): each dropped, the earlier kept")
+    keep = ~(exact | near)
     return t[keep], v[keep]
+
+
+def _resample(p: np.ndarray, v: np.ndarray, j: np.ndarray, cubic: bool) -> np.ndarray:
+    """An output's samples at positions ``p`` (in grid samples, increasing) at the grid points ``j``:
+    with ``cubic`` (a stream uniform on its own line) a cubic spline through them (not-a-knot),
+    linear outside their span; else linear (stamps scattered beyond a tenth of a sample carry
+    the timing error, which a spline's overshoot amplifies: 5.7 against 5 µm on a 100 µm sine).
+
+    Why not linear: an output logged at a lower rate than the other is resampled between its
+    samples, and linear interpolation there cuts the peaks of what moves fast against that rate
+    (by (ω·h)²/8: 11 % of a 15 Hz wheel hop in a body sensor at 100 Hz), an error that follows the
+    inputs and looked like structure (found from outside: a perfect-model record with x2 at half
+    x1's rate was named ``unexplained``, its tire damping 22 × nominal). A cubic's error is
+    (ω·h)⁴/384, 0.2 % there."""
+    if not cubic or len(p) < 4:
+        return np.interp(j, p, v)
+    out = CubicSpline(p, v, extrapolate=False)(j)
+    outside = ~np.isfinite(out)
+    if outside.any():
+        out[outside] = np.interp(j[outside], p, v)
+    return out
 
 
 def _zoh(p_in: np.ndarray, v_in: np.ndarray, grid: np.ndarray, before: float | None) -> np.ndarray:
@@ -216,16 +260,17 @@ def _output_notes(outputs: list[str], ref: str, lines: dict, full: dict, pos: di
     for k in outputs:
         if k == ref or k in twins:
             continue
+        how = "cubic spline" if lines[k].uniform else "linear interpolation"
         if not same_rate[k]:
             x1, x2 = (lines[o].step * 1e-9 for o in OUTPUTS)
-            notes.append(f"measured/x1 at {_hz(x1)} and measured/x2 at {_hz(x2)}: {k} resampled (linear "
-                         f"interpolation) onto the faster one's uniform {_hz(b * 1e-9)} grid over the time "
+            notes.append(f"measured/x1 at {_hz(x1)} and measured/x2 at {_hz(x2)}: {k} resampled "
+                         f"({how}) onto the faster one's uniform {_hz(b * 1e-9)} grid over the time "
                          "both cover")
         elif not on_grid[k]:
             dev = pos[k] - np.rint(pos[k])
             notes.append(f"{k}: stamps off {ref}'s grid (by {float(np.median(dev)):+.2f} of a sample "
-                         f"typically, up to {float(np.max(np.abs(dev))):.2f}): resampled (linear "
-                         "interpolation) onto it")
+                         f"typically, up to {float(np.max(np.abs(dev))):.2f}): resampled "
+                         f"({how}) onto it")
         elif lines[k].scatter > SCATTER_NOTE_NS:
             notes.append(_scatter_note(k, lines[k], b))
     j0, j1 = span
@@ -373,7 +418,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
             inside = (idx >= j0) & (idx < j0 + n)
             out[idx[inside] - j0] = v[inside]
         else:
-            out = np.interp(j, p, v)
+            out = _resample(p, v, j, cubic=lines[k].uniform)
         values[k] = out
     notes += _output_notes(outputs, ref, lines, full, pos, on_grid, same_rate, b, (j0, j1))
     for k in outputs:

@@ -83,7 +83,16 @@ def chunk_messages(data: bytes, wanted: Container[int],
 
 
 def _kb(n: int) -> str:
+    if n < 1000:
+        return f"{n} bytes"
     return f"{n / 1000:.1f} kB" if n < 1_000_000 else f"{n / 1e6:.1f} MB"
+
+
+# What the record a file was cut in held, by its MCAP opcode (the summary section's records
+# carry no message: a file cut there lost none). Found from outside: a file 10 bytes short
+# said "the last 0.0 kB (an incomplete chunk) were lost" although every message was read.
+_CUT_RECORD = {0x05: "an incomplete message", 0x06: "an incomplete chunk"}
+_NO_MESSAGES = "the end of the file's index and summary records, which hold no messages"
 
 
 class McapFile:
@@ -152,7 +161,9 @@ class McapFile:
             except _DECODE_ERRORS as exc:
                 if good_end == 0:
                     raise BagError(f"{self.shown}: not an MCAP file ({type(exc).__name__}: {exc})") from None
-                reason = "an incomplete chunk" if msgs or chunks else "an incomplete record"
+                fh.seek(good_end)
+                opcode = fh.read(1)
+                reason = _CUT_RECORD.get(opcode[0], _NO_MESSAGES) if opcode else _NO_MESSAGES
                 salvaged = self._salvage_cut_chunk(fh, good_end, msgs)
         msgs.sort(key=lambda m: (m[0], m[1]))
         self.recovered = msgs
@@ -164,6 +175,8 @@ class McapFile:
         if lost > 0 and salvaged:
             text += (f"; the last {_kb(lost)} were an incomplete uncompressed chunk: {salvaged} whole "
                      "messages were read from it record by record, the rest was lost")
+        elif lost > 0 and reason == _NO_MESSAGES:
+            text += f"; the last {_kb(lost)} were {reason}: no message was lost"
         elif lost > 0:
             text += f"; the last {_kb(lost)} ({reason}) were lost"
         if bad_chunks:

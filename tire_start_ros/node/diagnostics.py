@@ -170,7 +170,7 @@ class NodeStatistics:
         self._received_at_report = dict(self.received)
         if self._last_rx["wheel/force"] is None:
             stale.append("no wheel/force yet")
-        if model.ambient_c is None:
+        if model.ambient_c is None and model.use_warmup:
             stale.append("no ambient/temperature yet (c1, k1 at their parameter values)")
         return status(f"{name}: inputs", name, WARN if stale else OK,
                       "; ".join(stale) if stale else "all inputs live",

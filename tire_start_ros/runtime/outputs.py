@@ -151,15 +151,21 @@ class OutputSchedule:
     """Which outputs an accepted sample publishes; the node and the replay use the same one.
 
     Per-sample topics: the first accepted sample, then every ``decimation``-th. Tire topics: the
-    first accepted sample, then whenever the stamp is at least 1/``tire_rate_hz`` past the last
-    tire publication (stamp time, not wall time); a stamp before it (a reset) publishes at once.
-    ``tire_rate_hz`` 0 means with every per-sample publication.
+    first accepted sample, then the first sample at or after each instant of a grid of
+    1/``tire_rate_hz`` from it (stamp time, not wall time), so that the rate is ``tire_rate_hz``
+    on average whatever the input's rate; after a pause longer than a period the grid starts again
+    at the next sample (no burst), and a stamp before the last tire publication (a reset)
+    publishes at once. ``tire_rate_hz`` 0 means with every per-sample publication. (Until session
+    22: 1/``tire_rate_hz`` past the last publication, which on a 30 Hz input stamped in float
+    seconds, where three intervals come out a nanosecond short of 0.1 s, gave 7.5 Hz for 10, found
+    from outside.)
     """
 
     def __init__(self, decimation: int, tire_rate_hz: float) -> None:
         self.configure(decimation, tire_rate_hz)
         self._count = 0
         self._last_tire_ns: int | None = None
+        self._next_tire_ns = 0
 
     @classmethod
     def for_settings(cls, settings: RealtimeSettings) -> OutputSchedule:
@@ -177,8 +183,14 @@ class OutputSchedule:
         self._count += 1
         if self.tire_period_ns == 0:
             return sample, sample
-        last = self._last_tire_ns
-        tire = last is None or stamp_ns < last or stamp_ns - last >= self.tire_period_ns
-        if tire:
-            self._last_tire_ns = stamp_ns
-        return sample, tire
+        last, period = self._last_tire_ns, self.tire_period_ns
+        if last is None or stamp_ns < last:
+            self._next_tire_ns = stamp_ns + period
+        elif stamp_ns >= self._next_tire_ns:
+            self._next_tire_ns += period
+            if stamp_ns >= self._next_tire_ns:  # a pause: the grid from here
+                self._next_tire_ns = stamp_ns + period
+        else:
+            return sample, False
+        self._last_tire_ns = stamp_ns
+        return sample, True

@@ -35,8 +35,12 @@ Bad input never raises and never reaches the state; what happened is counted in 
 - ``speed_out_of_range``: speed below 0 or above 100 m/s: dropped;
 - ``value_out_of_range``: a force above 10 MN or a road height above 10 m in magnitude, which no
   car produces (a unit or encoding error): dropped;
-- ``no_temperature``: force samples integrated before any ambient temperature arrived (they use
-  the parameters' tire_stiffness and tire_damping, as with ``warmup`` off).
+- ``stamp_out_of_range``: a force stamp before 1970 (negative seconds) or from 2038 on, which no
+  output can carry (a header's int32 seconds, a bag's unsigned log time): dropped, the state
+  untouched (found from outside: a stamp of -5 s reset the model and cold-soaked the tire, and
+  the node recorded outputs that ``replay`` of its own bag then refused);
+- ``no_temperature``: with ``warmup`` on, force samples integrated before any ambient temperature
+  arrived (they use the parameters' tire_stiffness and tire_damping, as with ``warmup`` off).
 """
 
 from __future__ import annotations
@@ -55,11 +59,14 @@ from tire_start_ros.tire.schedule import coefficients_due
 from tire_start_ros.tire.warmup import MAX_DT_S, TireWarmup
 
 COUNTERS = ("non_finite", "stamp_repeated", "stamp_late", "stamp_backwards", "gap", "stamp_jump",
-            "temperature_out_of_range", "speed_out_of_range", "value_out_of_range", "no_temperature")
+            "stamp_out_of_range", "temperature_out_of_range", "speed_out_of_range", "value_out_of_range",
+            "no_temperature")
 AMBIENT_RANGE_C = (-60.0, 60.0)
 MAX_SPEED_MPS = 100.0
 MAX_FORCE_N = 1e7
 MAX_ROAD_HEIGHT_M = 10.0
+# A stamp an output can carry: a header's int32 seconds and an MCAP log time (unsigned ns from 1970).
+STAMP_END_NS = 2**31 * 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -218,6 +225,10 @@ class RealtimeSuspension:
                 self._reject("value_out_of_range", f"wheel force {force_n:g} N is not plausible")
                 return None
         stamp_ns = int(stamp_ns)
+        if not 0 <= stamp_ns < STAMP_END_NS:
+            self._reject("stamp_out_of_range", f"wheel force stamp {stamp_ns / 1e9:.9f} s is outside 1970 "
+                         "to 2038, which no output can carry: dropped")
+            return None
         last = self.last_stamp_ns
         if last is not None and stamp_ns == last:
             self._reject("stamp_repeated", f"wheel force stamp {stamp_ns} ns repeats the previous one")
@@ -245,7 +256,7 @@ class RealtimeSuspension:
             self._advance(stamp_ns, gap * 1e-9)
         else:
             self._last_update_ns = stamp_ns
-        if self.ambient_c is None:
+        if self.ambient_c is None and self.use_warmup:
             self.counters["no_temperature"] += 1
         self.last_stamp_ns = stamp_ns
         out = self._output(stamp_ns)

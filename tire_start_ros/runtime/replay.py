@@ -41,8 +41,6 @@ from tire_start_ros.runtime.realtime import RealtimeSuspension, SampleOutput
 PLOT_POINTS = 20_000
 # Input messages per block written to the output bag (with the outputs of their samples).
 WINDOW_MESSAGES = 2048
-# An output's stamp is its log time (unsigned ns from 1970) and its header's int32 seconds.
-_STAMP_END_NS = 2**31 * 1_000_000_000
 
 
 @dataclass
@@ -79,7 +77,10 @@ def replay(
 
     ``settings`` as the node has them (:func:`~tire_start_ros.config.settings.settings_from_values`):
     the model's, the output schedule's and the node's ``frame_id`` (unless ``frame_id`` is given).
-    ``progress(done, total)`` is called every 10 000 input messages.
+    ``progress(done, total)`` is called every 10 000 input messages. With ``namespace`` the inputs
+    are read under it (or, like a shared ``/ambient/temperature``, at the top) and ``out`` holds the
+    topics as the node in that namespace records them: the inputs under their stored names, the
+    outputs under the namespace.
     Raises BagError for an unreadable bag or payloads that cannot be of their topic's type, and
     ValueError when it has no wheel force of the contract's type.
     """
@@ -112,12 +113,17 @@ def replay(
     every = max(1, reader.topics()[present["wheel/force"]][1] // PLOT_POINTS)
     n_out = 0
     t_first = t_last = None
+    prefix = (namespace or "").strip("/")
+
+    def out_name(t: str) -> str:
+        return f"{prefix}/{t}" if prefix else t
+
     with BagWriter(out, compression=compression, wall_clock=False) as writer:
         for t in inputs:
-            writer.add_topic(t, INPUT_TOPICS[t], reader.offered_qos(present[t]) or None)
+            writer.add_topic(present[t], INPUT_TOPICS[t], reader.offered_qos(present[t]) or None)
         for o in OUTPUTS:
-            writer.add_topic(o.topic, o.type_name)
-        window = _Window(writer, frame_id)
+            writer.add_topic(out_name(o.topic), o.type_name)
+        window = _Window(writer, frame_id, out_name)
         done = 0
         total = sum(reader.topics()[present[t]][1] for t in inputs)
         name_of = {present[t]: t for t in inputs}  # stored topic → the contract's name
@@ -134,7 +140,7 @@ def replay(
                     if why is not None:
                         raise BagError(f"{bag}: {why}")
                     fits[name] = len(data)
-                window.add_input(name, log_ns, data)
+                window.add_input(topic, log_ns, data)
                 fast = decode_value(type_name, data)
                 value, stamp = fast if fast is not None else _decode(reader, topic, name, type_name, data)
                 if not stamp:  # None: the type has no header; 0: unstamped, the node uses its clock
@@ -144,11 +150,6 @@ def replay(
                 if name != "wheel/force":
                     handlers[name](value)
                     continue
-                if not 0 <= stamp < _STAMP_END_NS:
-                    raise BagError(f"{bag}: {topic} at log time {log_ns / 1e9:.9f} s has header.stamp "
-                                   f"{stamp / 1e9:.9f} s, outside 1970 to 2038: each output is written at "
-                                   "its sample's stamp as log time (MCAP's count from 1970, unsigned) and "
-                                   "carries it as int32 seconds; the outputs up to here are written")
                 sample = model.on_force(stamp, value)
                 if sample is None:
                     continue
@@ -189,8 +190,9 @@ class _Window:
     time, so the chunks close as the per-message writer would close them.
     """
 
-    def __init__(self, writer: BagWriter, frame_id: str) -> None:
+    def __init__(self, writer: BagWriter, frame_id: str, out_name: Callable[[str], str]) -> None:
         self.writer = writer
+        self.out_name = out_name
         self.span_ns = writer.chunk_interval_ns // 4
         self.encoders = {o.topic: _encoder(o, frame_id) for o in OUTPUTS}
         self.runs: list[tuple[str, list[int], list[bytes]]] = []  # (topic, log times, payloads)
@@ -216,7 +218,8 @@ class _Window:
         for o in OUTPUTS:
             samples = self.samples if o.schedule == SAMPLE else self.tire
             if samples:
-                groups.append((o.topic, [s.stamp_ns for s in samples], self.encoders[o.topic](samples)))
+                groups.append((self.out_name(o.topic), [s.stamp_ns for s in samples],
+                               self.encoders[o.topic](samples)))
         self.writer.write_block(groups)
         self.runs, self.samples, self.tire, self.count = [], [], [], 0
 

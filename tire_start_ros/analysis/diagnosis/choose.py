@@ -35,7 +35,10 @@ plausibility prior's 2σ (0.44-2.25 × nominal), pinned there by the data (``fit
 answer is ``unexplained``, with the effects and the constants they needed as evidence (found from
 outside: a damper lagging its velocity by 10 ms was named ``sensor_delay`` + ``sensor_gain`` with
 the body at 0.133 × its mass; no named cause of 141 sweep and outside records needed more than
-0.93 σ).
+0.93 σ). An effect added on top of kept ones is refused by the forward selection when it alone
+would make the car unphysical (select.py), so this rule is left for a first cause that needs
+another car (session 22: on the rig, run3 → run1, a third cause needed the wheel at 0.443 × and
+turned a physical two-cause answer into ``unexplained``).
 
 A residual uncorrelated with the measured inputs can still be far too large to be noise: the
 response to an input nobody measured (a road under a car whose road height is not logged). A fit

@@ -15,7 +15,12 @@ The joint fit on top starts from the kept model with the new effect null, so a t
 worse than the kept model, and weighs the prior against the kept model's residual
 (fit.fit_addition); the kept model is refit the same way before every round (:func:`_refined`).
 
-The test on top is the single effects' test (significant, size determined), and for a
+The test on top is the single effects' test (significant, size determined), a model that
+stays physical (:func:`fit.unphysical`: an addition after which a mass or a spring must leave the
+plausibility prior's 2σ, pinned there by the data, is not kept, while the kept model did not need
+that; found on the Quanser rig, run3 → run1: the actuator's sign and a 6 ms lag kept every
+constant inside, a body sensor's scale on top of them needed the wheel at 0.443 × its mass, just
+beyond the 0.444 of 2σ, and the whole answer became `unexplained`), and for a
 candidate that was *not* significant alone also ``MASKED_RATIO``: it must remove at least a fifth
 of the residual power the kept effects leave. Why: a weaker effect hidden under a stronger one
 (a tire warm-up under a 15 ms sensor delay, a progressive tire under an asymmetric damper) is
@@ -61,8 +66,10 @@ def forward(
     alone = {c.effect: c.significant for c in candidates}
     pool = [c.effect for c in candidates if c.effect != first.effect and c.effect in fitted
             and (_shows(c) or fitted[c.effect][0].level_constant is not None)]
+    refused: dict[str, tuple[str, dict[str, float]]] = {}  # additions that passed but need another car
     while pool and len(deltas) < choose.MAX_CAUSES:
         model, y, crit, power = _refined(prob, val, model, y, crit, power, notes)
+        physical = not fit.unphysical(prob, model)
         best = None
         for k, eff_id in enumerate(pool):
             progress(k / len(pool))
@@ -78,14 +85,20 @@ def forward(
             z = _parts(prob, m)[-1].departure_z
             passes = (choose.significant(delta, ratio) and choose.determined(z)
                       and (alone[eff_id] or ratio <= MASKED_RATIO))
-            if passes and (best is None or delta < best[0]):
+            needs = fit.unphysical(prob, m) if passes and physical else {}
+            if needs:
+                refused[eff_id] = (model.name, needs)
+            elif passes and (best is None or delta < best[0]):
                 best = (delta, eff_id, m, y_m, c_m, val.power(e_m))
         if best is None:
             break
+        refused.pop(best[1], None)
         delta, eff_id, model, y, crit, power = best
         deltas[eff_id] = delta
         pool.remove(eff_id)
     progress(1.0)
+    for eff_id, (below, needs) in refused.items():
+        notes.append(_refused_note(eff_id, below, needs))
     model, y = _backward(prob, val, model, y, crit, power, notes)
     kept = _parts(prob, model)
     for k in kept:
@@ -122,6 +135,13 @@ def _backward(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.
                      f"{k.departure_z:.1f} σ from none, and without it the criterion {change}")
         model, y, crit, power = _refined(prob, val, without, y_w, c_w, val.power(e_w), notes)
     return model, y
+
+
+def _refused_note(eff_id: str, kept: str, needs: dict[str, float]) -> str:
+    what = ", ".join(f"{n.replace('_', ' ')} at {f:.3g} × nominal" for n, f in needs.items())
+    return (f"{eff_id} on top of {kept} passed the test but needs {what}, outside "
+            f"{fit.UNPHYSICAL_SIGMAS:g} σ of the plausibility prior and pinned there by the data: "
+            "not kept (the causes kept do not need another car)")
 
 
 def _effects(m: fit.Model) -> tuple[Effect, ...]:
