@@ -358,3 +358,16 @@ def test_an_input_without_signal_gets_no_gain_and_a_near_tie_is_said():
     assert note and note.startswith("sensor_gain explains the data almost as well as input_gain")
     assert _close_runner_up([cand("input_gain", -356.2), cand("sensor_gain", -300.0)], kept) is None
     assert _close_runner_up([cand("input_gain", -356.2)], []) is None
+
+
+def test_a_bump_stop_hit_rarely_is_found():
+    """Found from outside (session 22): a stop beyond 2 cm that the travel passed 0.4-0.7 % of the
+    time was `unexplained` (its candidate ended at no stop); the generator's stop passed 0.5 % of
+    the time (seed 2) was `none` with x2 at 88.8 %. The starts of the stop's clearance reached 2
+    RMS travels; a rarely hit stop lies near 3 (for a normal travel, 0.5 % beyond is 2.8 σ), so the
+    starts now include 1.5 and 3 with a stiffness ratio of 10."""
+    p = synth.generate(effects=[("bump_stop", 1.0, {"exceed_fraction": 0.005, "stiffness_factor": 10.0})],
+                       seed=2, duration=60.0, rate=200.0, params=NORMAL)
+    d = diagnose(p.data, NORMAL)
+    assert d.causes == ["bump_stop"], (d.cause, d.causes)
+    assert min(d.extended.fit_percent.values()) > 98.0, d.extended.fit_percent

@@ -153,6 +153,53 @@ def test_coloured_noise_on_point_sampled_inputs_is_not_a_delay_of_minus_half_a_s
     assert any("minus half a sample, which is how such inputs look held" in n for n in d.notes), d.notes
 
 
+def smooth_record(seed: int, duration: float, truth, rate: float = 500.0, fine: int = 16):
+    """An outside simulator's kind of record (session 22): a band-limited wheel force (0.2-20 Hz,
+    600 N RMS) and road (0.3-3 Hz, 8 mm, and 3-15 Hz, 2 mm), smooth (cubic splines through 1 kHz
+    knots), ramped in over 2 s; x1, x2 of ``truth`` by lsim on a grid ``fine`` times finer, sampled
+    at ``rate`` with 1 % white noise."""
+    from scipy.interpolate import CubicSpline
+
+    from tire_start_ros.analysis.dataset import Dataset
+
+    rng = np.random.default_rng(seed)
+    n = int(duration * 1000) + 1
+    tk = np.arange(n) / 1000.0
+    ramp = np.clip(tk / 2.0, 0, 1) ** 2
+
+    def band(lo: float, hi: float, rms: float) -> np.ndarray:
+        sos = signal.butter(4, [lo, hi], btype="band", fs=1000.0, output="sos")
+        y = signal.sosfiltfilt(sos, rng.standard_normal(n + 4000))[2000:-2000]
+        return y * rms / np.std(y) * ramp
+
+    force = CubicSpline(tk, band(0.2, 20.0, 600.0))
+    road = CubicSpline(tk, band(0.3, 3.0, 0.008) + band(3.0, 15.0, 0.002))
+    m = int(duration * rate)
+    t = np.arange(m) / rate
+    tf = np.arange((m - 1) * fine + 1) / (rate * fine)
+    A, B, C = state_matrices(truth)
+    u = np.column_stack([force(tf), road(tf), np.zeros_like(tf)])
+    y = signal.lsim((A, B, C, np.zeros((2, 3))), u, tf, interp=True)[1][::fine]
+    y = y + rng.standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
+    return Dataset(t, force(t), road(t), np.zeros(m), y[:, 0], y[:, 1])
+
+
+def test_a_heavier_body_under_smooth_point_sampled_inputs_is_a_mismatch_not_a_delay():
+    """Found from outside (session 22): held, the model needed minus half a sample of delay; the
+    linear hold was 11.3 lower on the validation record, but its raw error on the fit data was a
+    little higher, as it always is against a held model with that one parameter more, so the
+    answer stayed ``sensor_delay`` of -0.99 ms (clean, +35 % body mass and a 0.7 force gain of an
+    outside RK4 simulator alike). Now a lower criterion by 10 decides there, and below that the
+    fit data's error with BIC's penalty for the parameter."""
+    truth = replace(NORMAL, body_mass=NORMAL.body_mass * 1.35)
+    d = diagnose(smooth_record(3, 40.0, truth), NORMAL, smooth_record(4, 25.0, truth))
+    assert d.cause == "parameter_mismatch" and "sensor_delay" not in d.causes, (d.cause, d.causes)
+    assert d.input_hold.hold == FIRST_ORDER, d.input_hold
+    assert d.input_hold.delta_criterion_with_causes < -choose.SIGNIFICANCE
+    moved = d.detail.to_json()["moved"]
+    assert "body_mass" in moved, moved
+
+
 def test_a_lag_of_point_sampled_data_is_measured_whole():
     """A true lag of 2.5 ms at 200 Hz is half a sample: held, it cancels the hold's own half sample
     (was `unexplained`, then a delay of 0 with the hold chosen before the delay)."""

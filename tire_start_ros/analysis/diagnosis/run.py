@@ -228,6 +228,18 @@ def _fit_error(prob: fit.Problem, m: fit.Model) -> float:
     return float(np.sum(prob.residual(m, m.x)[: prob.n_out * prob.n_rows] ** 2))
 
 
+def _fit_score(prob: fit.Problem, m: fit.Model) -> float:
+    """N·ln(error/N) + k·ln N of m on the fit data (BIC's form on the fit rows): the fit-data test
+    of the two holds when the held model needed minus half a sample of delay. That model is, to
+    first order, the linear one with one parameter more, so its raw error is always a little
+    lower and the raw test could never let the linear hold win (found from outside: clean RK4
+    records at 500 Hz of smooth inputs sampled at points, named ``sensor_delay`` of -0.99 ms with
+    the linear hold 12 lower on the validation data); a held model that fits the fit data
+    much better (an effect the linear pass dropped) still wins."""
+    n = prob.n_out * prob.n_rows
+    return n * math.log(max(_fit_error(prob, m), 1e-300) / n) + m.k * math.log(n)
+
+
 def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> str | None:
     """A named delay when the data barely tell the two holds apart: it is then known only up to
     about the half sample by which they differ (found: a 5 ms lag of point-sampled data at 500 Hz
@@ -287,8 +299,9 @@ def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None
     if with_causes >= (0.0 if half_sample else -choose.SIGNIFICANCE):
         why = f"with the causes it is {final}, not lower {need}"
     else:
-        why = (f"with the causes it is {-with_causes:.1f} lower too, yet its error on the fit data is "
-               "not lower: ")
+        on_fit = ("its error on the fit data, with BIC's penalty for the held model's delay, is"
+                  if half_sample else "its error on the fit data is")
+        why = f"with the causes it is {-with_causes:.1f} lower too, yet {on_fit} not lower: "
         if held_causes is not None and linear_causes is not None and held_causes != linear_causes:
             why += (f"the two holds name different causes (held: {', '.join(held_causes) or 'none'}; "
                     f"linear: {', '.join(linear_causes) or 'none'}), and the linear one fits the fit "
@@ -340,9 +353,19 @@ def _diagnose(
         # with a parameter more: there any lower criterion decides. Else held, the convention, wins
         # unless the linear hold is lower by SIGNIFICANCE. And on the fit data too (found: a
         # delayed fit record validated on a clean one chose the linear hold by the validation
-        # criterion alone, and hid that the two records disagree).
+        # criterion alone, and hid that the two records disagree). With the half-sample delay
+        # the fit data's raw error always favours the held model (its parameter more): lower by
+        # SIGNIFICANCE then decides alone, and a smaller margin needs the fit data's error with
+        # BIC's penalty (_fit_score; found from outside, session 22: a +35 % body mass under
+        # smooth point-sampled inputs was a delay of -0.99 ms, the linear hold 11.2 lower).
         lower = with_causes < (0.0 if half_sample else -choose.SIGNIFICANCE)
-        if lower and _fit_error(linear.prob, m_lin) < _fit_error(held.prob, m):
+        if half_sample and with_causes < -choose.SIGNIFICANCE:
+            fits_better = True
+        elif half_sample:
+            fits_better = _fit_score(linear.prob, m_lin) < _fit_score(held.prob, m)
+        else:
+            fits_better = _fit_error(linear.prob, m_lin) < _fit_error(held.prob, m)
+        if lower and fits_better:
             answer, hold.hold = other, FIRST_ORDER
     note = _hold_note(hold, half_sample, held_causes, linear_causes)
     if note:

@@ -159,6 +159,7 @@ class BumpStopEffect(Effect):
             for ratio in (5.0, 20.0):
                 out += [np.array([k * s, k * s, ratio]), np.array([k * s, far, ratio]),
                         np.array([far, k * s, ratio])]
+        out += [np.array([k * s, k * s, 10.0]) for k in (1.5, 3.0)]
         return out
 
     def terms(self, params, data, theta, ctx=None):
