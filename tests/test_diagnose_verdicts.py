@@ -371,3 +371,18 @@ def test_a_bump_stop_hit_rarely_is_found():
     d = diagnose(p.data, NORMAL)
     assert d.causes == ["bump_stop"], (d.cause, d.causes)
     assert min(d.extended.fit_percent.values()) > 98.0, d.extended.fit_percent
+
+
+def test_none_reports_the_seed_model_as_its_final_model():
+    """`none` says the seed's model explains the data, so the extended fit, its structure and the
+    predictions are the seed model's (found: a `none` reported the recalibration's fit, x2 71.8 %
+    against the seed model's 84.8 %, with "structure remains" beside it). That the recalibration
+    did worse on the validation data stays a note."""
+    d = diagnose(synth.generate("none", 0.0, 5, 20.0, 200.0, NORMAL).data, NORMAL)
+    assert d.cause == "none", d.cause
+    assert d.extended.fit_percent == d.baseline.fit_percent
+    assert d.extended.constants == NORMAL and d.extended.at_bound == []
+    p = d.predictions
+    np.testing.assert_array_equal(p.x1_extended, p.x1_baseline)
+    np.testing.assert_array_equal(p.x2_extended, p.x2_baseline)
+    assert d.recalibrated.fit_percent != d.baseline.fit_percent  # the two differ: the test can fail

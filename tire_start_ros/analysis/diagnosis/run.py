@@ -439,6 +439,10 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
                                   nominal_fit, trimmed, unphysical)
     if model is None:
         y_ext = y_rec
+    e_final = e_ext  # the final model's (with no cause, the recalibration's): the holds compare these
+    if cause == choose.NONE:  # the seed's model explains the data: it is the reported model too
+        y_ext = y_nom  # (found: a `none` reported the recalibration's fit and "structure remains")
+        e_ext = val.residuals(y_ext)
     offset_note = (_offset_note(prob, front.nominal_offsets, baseline.fit_percent, nominal_fit)
                    if cause == choose.NONE else None)
     if offset_note:
@@ -452,8 +456,10 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         effect="+".join(k.effect for k in kept) or cause,
         fit_percent=val.fit_percent(y_ext),
         whiteness_p=val.whiteness_p(e_ext),
-        constants=prob.params(model.x) if model is not None else recal.params,
-        at_bound=fit.at_bound(prob, model) if model is not None else recal.at_bound,
+        constants=(prob.params(model.x) if model is not None
+                   else params if cause == choose.NONE else recal.params),
+        at_bound=(fit.at_bound(prob, model) if model is not None
+                  else [] if cause == choose.NONE else recal.at_bound),
         effect_params_at_bound=fit.effect_at_bound(prob, model) if model is not None else [],
     )
     far = fit.implausible(model if model is not None else recal_model, extended.at_bound)
@@ -467,8 +473,9 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         notes.append("at the end of its range: " + ", ".join(extended.effect_params_at_bound)
                      + " (the fit would go on past it; the value is a bound of the true one, not an "
                      "estimate, and the effect may be stronger or of another shape than the library's)")
-    worse = {o: (b, extended.fit_percent[o]) for o, b in baseline.fit_percent.items()
-             if o in extended.fit_percent and extended.fit_percent[o] < b - DISAGREE_POINTS}
+    fitted_fit = extended.fit_percent if model is not None else recal.fit_percent  # what was fitted
+    worse = {o: (b, fitted_fit[o]) for o, b in baseline.fit_percent.items()
+             if o in fitted_fit and fitted_fit[o] < b - DISAGREE_POINTS}
     if worse:  # what was fitted does not carry over: the two records disagree
         notes.append("the data disagree: the model fitted on the fit data does worse on the validation "
                      "data than the seed model (" + ", ".join(f"{o} {e:.1f} % against {b:.1f} %"
@@ -499,4 +506,4 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         causes=[k.effect for k in kept],
         reference=ref,
         remaining=remaining,
-    ), (e_ext, final)
+    ), (e_final, final)
