@@ -37,8 +37,8 @@ outside: a damper lagging its velocity by 10 ms was named ``sensor_delay`` + ``s
 the body at 0.133 × its mass; no named cause of 141 sweep and outside records needed more than
 0.93 σ). An effect added on top of kept ones is refused by the forward selection when it alone
 would make the car unphysical (select.py), so this rule is left for a first cause that needs
-another car (session 22: on the rig, run3 → run1, a third cause needed the wheel at 0.443 × and
-turned a physical two-cause answer into ``unexplained``).
+another car (session 22: on the rig, run3 → run1, a lag on top of the sign and a friction needed
+the wheel at 0.44 × and turned a physical two-cause answer into ``unexplained``).
 
 A residual uncorrelated with the measured inputs can still be far too large to be noise: the
 response to an input nobody measured (a road under a car whose road height is not logged). A fit

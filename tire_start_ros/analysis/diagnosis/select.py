@@ -18,9 +18,10 @@ worse than the kept model, and weighs the prior against the kept model's residua
 The test on top is the single effects' test (significant, size determined), a model that
 stays physical (:func:`fit.unphysical`: an addition after which a mass or a spring must leave the
 plausibility prior's 2σ, pinned there by the data, is not kept, while the kept model did not need
-that; found on the Quanser rig, run3 → run1: the actuator's sign and a 6 ms lag kept every
-constant inside, a body sensor's scale on top of them needed the wheel at 0.443 × its mass, just
-beyond the 0.444 of 2σ, and the whole answer became `unexplained`), and for a
+that; found on the Quanser rig, run3 → run1: the actuator's sign and a dry friction keep every
+constant inside, a 6 ms lag on top of them needs the wheel at 0.44 × its mass, beyond the 0.444 of
+2σ, and session 11's three causes, with a body sensor scale, 0.443 ×; the whole answer was then
+`unexplained`), and for a
 candidate that was *not* significant alone also ``MASKED_RATIO``: it must remove at least a fifth
 of the residual power the kept effects leave. Why: a weaker effect hidden under a stronger one
 (a tire warm-up under a 15 ms sensor delay, a progressive tire under an asymmetric damper) is
