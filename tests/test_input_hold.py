@@ -26,7 +26,7 @@ from tire_start_ros.analysis.stats import fit_percent
 from tire_start_ros.bags.topics import FLOAT64, TEMPERATURE, WRENCH
 from tire_start_ros.cli.main import main as cli_main
 from tire_start_ros.config.params_file import load_model_params
-from tire_start_ros.model.simulator import FIRST_ORDER, ZERO_ORDER, linear_outputs, simulate_record
+from tire_start_ros.model.simulator import FIRST_ORDER, MIDPOINT, ZERO_ORDER, linear_outputs, simulate_record
 from tire_start_ros.model.state_space import discretize, discretize_first_order, state_matrices
 from tire_start_ros.model.terms import OutputDelay, Terms
 from tire_start_ros.testing import synth
@@ -145,24 +145,20 @@ def test_coloured_noise_on_point_sampled_inputs_is_not_a_delay_of_minus_half_a_s
     """Clean point-sampled data at 400 Hz under 2 % low-pass (AR(1), 0.95) sensor noise: the noise
     hides most of the holds' difference, and held, a sensor delay of −dt/2 was named (an outside
     simulator's record, session 14: −1.27 ms at 400 Hz, the linear hold 7.5 lower, not 10). A held
-    model that needs minus half a sample of delay is the linear one with a parameter more, so the
-    lower criterion decides there."""
+    model that needs minus half a sample of delay is the midpoint hold with a parameter more, so
+    that is tried against the linear one, and the lower criterion decides (these inputs are linear
+    between their samples: the linear hold is the truth)."""
     d = diagnose(point_sampled(14, 400.0, 20.0, ar=0.95, noise=0.02).data, NORMAL)
     assert "sensor_delay" not in d.causes, (d.causes, d.detail)
     assert d.input_hold.hold == FIRST_ORDER, d.input_hold
-    assert any("minus half a sample, which is how such inputs look held" in n for n in d.notes), d.notes
+    assert any("minus half a sample: how inputs sampled at points look held" in n for n in d.notes), d.notes
 
 
-def smooth_record(seed: int, duration: float, truth, rate: float = 500.0, fine: int = 16):
-    """An outside simulator's kind of record (session 22): a band-limited wheel force (0.2-20 Hz,
-    600 N RMS) and road (0.3-3 Hz, 8 mm, and 3-15 Hz, 2 mm), smooth (cubic splines through 1 kHz
-    knots), ramped in over 2 s; x1, x2 of ``truth`` by lsim on a grid ``fine`` times finer, sampled
-    at ``rate`` with 1 % white noise."""
+def smooth_inputs(rng: np.random.Generator, duration: float, road: bool = True):
+    """Splines of a band-limited wheel force (0.2-20 Hz, 600 N RMS) and road (0.3-3 Hz, 8 mm, and
+    3-15 Hz, 2 mm; zero with ``road`` False) through 1 kHz knots, ramped in over 2 s."""
     from scipy.interpolate import CubicSpline
 
-    from tire_start_ros.analysis.dataset import Dataset
-
-    rng = np.random.default_rng(seed)
     n = int(duration * 1000) + 1
     tk = np.arange(n) / 1000.0
     ramp = np.clip(tk / 2.0, 0, 1) ** 2
@@ -173,15 +169,37 @@ def smooth_record(seed: int, duration: float, truth, rate: float = 500.0, fine: 
         return y * rms / np.std(y) * ramp
 
     force = CubicSpline(tk, band(0.2, 20.0, 600.0))
-    road = CubicSpline(tk, band(0.3, 3.0, 0.008) + band(3.0, 15.0, 0.002))
-    m = int(duration * rate)
-    t = np.arange(m) / rate
+    height = band(0.3, 3.0, 0.008) + band(3.0, 15.0, 0.002)
+    return force, CubicSpline(tk, height if road else 0.0 * height)
+
+
+def lsim_points(truth, force, road, m: int, rate: float, fine: int = 16, force_gain: float = 1.0):
+    """x1, x2 (m, 2) of ``truth`` under the splines, by lsim on a grid ``fine`` times finer."""
     tf = np.arange((m - 1) * fine + 1) / (rate * fine)
     A, B, C = state_matrices(truth)
-    u = np.column_stack([force(tf), road(tf), np.zeros_like(tf)])
-    y = signal.lsim((A, B, C, np.zeros((2, 3))), u, tf, interp=True)[1][::fine]
-    y = y + rng.standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
-    return Dataset(t, force(t), road(t), np.zeros(m), y[:, 0], y[:, 1])
+    u = np.column_stack([force_gain * force(tf), road(tf), np.zeros_like(tf)])
+    return signal.lsim((A, B, C, np.zeros((2, 3))), u, tf, interp=True)[1][::fine]
+
+
+def smooth_record(seed: int, duration: float, truth, rate: float = 500.0, fine: int = 16, ar: float = 0.0,
+                  force_gain: float = 1.0, road: bool = True):
+    """An outside simulator's kind of record (session 22): :func:`smooth_inputs` sampled at
+    ``rate``, x1 and x2 of ``truth`` (:func:`lsim_points`) under the force times ``force_gain``
+    (the record holds the force itself); noise of 1 % of RMS, white, or of 2 % and first-order
+    autoregressive (``ar`` > 0: coloured)."""
+    from tire_start_ros.analysis.dataset import Dataset
+
+    rng = np.random.default_rng(seed)
+    force, road_height = smooth_inputs(rng, duration, road)
+    m = int(duration * rate)
+    t = np.arange(m) / rate
+    y = lsim_points(truth, force, road_height, m, rate, fine, force_gain)
+    w = rng.standard_normal(y.shape)
+    if ar:
+        w = signal.lfilter([1.0], [1.0, -ar], w, axis=0)
+        w /= np.std(w, axis=0)
+    y = y + w * (0.02 if ar else 0.01) * np.sqrt(np.mean(y**2, axis=0))
+    return Dataset(t, force(t), road_height(t), np.zeros(m), y[:, 0], y[:, 1])
 
 
 def test_a_heavier_body_under_smooth_point_sampled_inputs_is_a_mismatch_not_a_delay():
@@ -189,15 +207,72 @@ def test_a_heavier_body_under_smooth_point_sampled_inputs_is_a_mismatch_not_a_de
     linear hold was 11.3 lower on the validation record, but its raw error on the fit data was a
     little higher, as it always is against a held model with that one parameter more, so the
     answer stayed ``sensor_delay`` of -0.99 ms (clean, +35 % body mass and a 0.7 force gain of an
-    outside RK4 simulator alike). Now a lower criterion by 10 decides there, and below that the
-    fit data's error with BIC's penalty for the parameter."""
+    outside RK4 simulator alike). Now that half sample is the midpoint hold, no parameter: the
+    cause is the body alone, under the midpoint or the linear hold, whichever fits (smooth splines
+    sampled at points: the two within a point of the criterion here)."""
     truth = replace(NORMAL, body_mass=NORMAL.body_mass * 1.35)
     d = diagnose(smooth_record(3, 40.0, truth), NORMAL, smooth_record(4, 25.0, truth))
     assert d.cause == "parameter_mismatch" and "sensor_delay" not in d.causes, (d.cause, d.causes)
-    assert d.input_hold.hold == FIRST_ORDER, d.input_hold
-    assert d.input_hold.delta_criterion_with_causes < -choose.SIGNIFICANCE
+    assert d.input_hold.hold in (MIDPOINT, FIRST_ORDER), d.input_hold
+    assert d.input_hold.delta_criterion_first_order < -choose.SIGNIFICANCE
+    assert any("a sensor delay of -0.9" in n and "minus half a sample" in n for n in d.notes), d.notes
     moved = d.detail.to_json()["moved"]
     assert "body_mass" in moved, moved
+    assert d.recalibrated.params.body_mass == pytest.approx(truth.body_mass, rel=0.03)
+
+
+OUTSIDE_SESSION_22 = """Found from outside (session 22): an RK4 simulator's smooth inputs at 500 Hz
+under 2 % AR(1) noise of 0.98 (no effect), and a force gain of 0.7 with no road, were named
+``sensor_delay`` -0.95 and -0.98 ms: held, the model needed minus half a sample, and neither the
+linear hold nor BIC's penalty moved it. The midpoint hold is that model with no parameter for it."""
+
+
+def test_outside_coloured_noise_on_smooth_inputs_is_none():
+    coloured = diagnose(smooth_record(5, 30.0, NORMAL, ar=0.98), NORMAL,
+                        smooth_record(6, 20.0, NORMAL, ar=0.98))
+    assert coloured.cause == "none", (coloured.cause, coloured.causes, coloured.detail)
+    assert coloured.input_hold.hold in (MIDPOINT, FIRST_ORDER), coloured.input_hold
+
+
+test_outside_coloured_noise_on_smooth_inputs_is_none.__doc__ = OUTSIDE_SESSION_22
+
+
+def test_outside_force_gain_alone_is_the_constants_scaled_not_a_delay():
+    """With a force the only input, its gain of 0.7 is the same model as every constant scaled by
+    1/0.7: the recalibration finds that (which of the two it is, the data cannot say)."""
+    gain = diagnose(smooth_record(7, 30.0, NORMAL, force_gain=0.7, road=False), NORMAL,
+                    smooth_record(8, 20.0, NORMAL, force_gain=0.7, road=False))
+    assert "sensor_delay" not in gain.causes and gain.cause != "sensor_delay", (gain.cause, gain.causes)
+    assert gain.input_hold.hold in (MIDPOINT, FIRST_ORDER), gain.input_hold
+    scale = gain.extended.constants.body_mass / NORMAL.body_mass
+    assert scale == pytest.approx(1 / 0.7, rel=0.03) or gain.causes == ["input_gain"], (scale, gain.causes)
+
+
+def test_the_midpoint_hold_has_half_the_linear_holds_error_on_smooth_inputs():
+    """Point samples of a smooth force and road (outside-simulator style) at 500 Hz, against lsim
+    on a grid 16 times finer: held over the half steps around each sample, the error is about half
+    that of linear interpolation between samples (the midpoint rule against the trapezoid), and
+    both far below held over each step. Decimated by 2, MIDPOINT data stay MIDPOINT (centred block
+    means) and fit as well as the undecimated samples."""
+    from tire_start_ros.analysis.dataset import Dataset
+
+    rate, m = 500.0, 6000
+    force, road = smooth_inputs(np.random.default_rng(2), m / rate)
+    t = np.arange(m) / rate
+    exact = lsim_points(NORMAL, force, road, m, rate)
+    u = np.column_stack([force(t), road(t), np.zeros(m)])
+    errors = {hold: float(np.sqrt(np.mean((simulate_record(NORMAL, 1 / rate, u, hold=hold) - exact) ** 2)))
+              for hold in (ZERO_ORDER, FIRST_ORDER, MIDPOINT)}
+    assert errors[MIDPOINT] < 0.7 * errors[FIRST_ORDER] < 0.1 * errors[ZERO_ORDER], errors
+    d = Dataset(t, u[:, 0], u[:, 1], u[:, 2], exact[:, 0], exact[:, 1], hold=MIDPOINT)
+    coarse = decimate(d, 2)
+    assert coarse.hold == MIDPOINT and coarse.n == m // 2
+    j = 3  # the coarse sample's cell: its own sample whole, half of each neighbour
+    assert coarse.force[j] == pytest.approx((0.5 * u[5, 0] + u[6, 0] + 0.5 * u[7, 0]) / 2.0, rel=1e-12)
+    y = simulate_record(NORMAL, coarse.dt, coarse.inputs, hold=MIDPOINT)
+    assert fit_percent(coarse.x2, y[:, 1]) > fit_percent(coarse.x2, simulate_record(
+        NORMAL, coarse.dt, coarse.inputs, hold=ZERO_ORDER)[:, 1]) > 90.0
+    assert fit_percent(coarse.x2, y[:, 1]) > 99.5
 
 
 def test_a_lag_of_point_sampled_data_is_measured_whole():
@@ -308,6 +383,8 @@ def test_the_hold_note_says_why_the_held_inputs_stay():
     assert "do not agree" not in differ
     same = _hold_note(hold, False, ["bump_stop"], ["bump_stop"])
     assert same.endswith("the fit and validation data do not agree on it"), same
-    higher = _hold_note(InputHold(ZERO_ORDER, 21.5, 30.3), True, ["sensor_delay"], [])
-    assert "with the causes it is 30.3 higher, not lower at all" in higher, higher
+    mid = _hold_note(InputHold(MIDPOINT, -8.0, 30.3), True, [], [], -1.0e-3)
+    assert "held over the half steps either side of its stamp" in mid, mid
+    assert "a sensor delay of -1.00 ms, minus half a sample" in mid, mid
+    assert mid.endswith("taken as linear between samples the criterion is 30.3 higher"), mid
     assert _hold_note(InputHold(ZERO_ORDER, 3.0, None), False) is None

@@ -3,7 +3,9 @@
 ``simulate_record(params, dt, inputs, terms)`` -> outputs (N, 2) = [x1, x2] at t_n = n·dt, from
 rest, inputs held per sample (contract §1's causality; ``hold=FIRST_ORDER``: linear from each sample
 to the next instead, for data sampled at points, exact on the linear path and in the delay's
-partial steps, by substeps in the loop). It picks the evaluation from the terms:
+partial steps, by substeps in the loop; ``hold=MIDPOINT``: each sample held over the half steps
+either side of its stamp, the held model read half a step later). It picks the evaluation from the
+terms:
 
 * linear terms only (extra inputs, piecewise-constant coefficients, a sensor delay): the fast path,
   the exact ZOH recursion in modal form, the state carried across a change of c1, k1 with
@@ -46,13 +48,26 @@ from tire_start_ros.model.state_space import (
     strut_force,
     tire_force,
 )
-from tire_start_ros.model.terms import NO_TERMS, STRUT, WHEEL, Coefficients, OutputScale, StateForce, Terms
+from tire_start_ros.model.terms import (
+    NO_TERMS,
+    STRUT,
+    WHEEL,
+    Coefficients,
+    OutputDelay,
+    OutputScale,
+    StateForce,
+    Terms,
+)
 
-# How an input sample is taken over its step: held (the node's, the contract's convention) or
-# linear to the next sample (a logger that sampled a smooth signal at points; the diagnosis
-# chooses between them: analysis/diagnosis/run.py).
+# How an input sample is taken over its step: held (the node's, the contract's convention), linear
+# to the next sample (a logger that sampled a smooth signal at points), or held over the half steps
+# either side of its stamp (the same logger, the seed's midpoint rectangles: the convolution's
+# midpoint rule, whose error is half the trapezoid's). The diagnosis chooses between them
+# (analysis/diagnosis/run.py).
 ZERO_ORDER = "zero_order"
 FIRST_ORDER = "first_order"
+MIDPOINT = "midpoint"
+HOLDS = (ZERO_ORDER, FIRST_ORDER, MIDPOINT)
 FIRST_ORDER_SUBSTEPS = 4  # the per-sample loop's substeps at least, for inputs linear over a step
 BATCHED_FROM = 2  # segments above which the linear path runs them all in one compiled pass
 C_OUT = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
@@ -149,21 +164,33 @@ def _step_rows(forms: tuple[np.ndarray, ...], taus: list[float]) -> np.ndarray:
 
 
 def linear_states(p: QuarterCarParams, dt: float, u: np.ndarray, hold: str = ZERO_ORDER) -> np.ndarray:
-    """Internal states z_n = [x1, w, x2, v2] (N, 4) of the constant-coefficient model, from rest."""
+    """Internal states z_n = [x1, w, x2, v2] (N, 4) of the constant-coefficient model, from rest.
+
+    MIDPOINT: the held model's states at the cell boundaries t_n − dt/2 (the effects use these
+    states for their starting values, where half a step does not matter)."""
     u = np.asarray(u, float)
     return _block(p, float(dt), u, EYE4, None, _next_or_none(u, hold))[0]
 
 
 def _next_or_none(u: np.ndarray, hold: str) -> np.ndarray | None:
-    if hold == ZERO_ORDER:
-        return None
-    if hold != FIRST_ORDER:
-        raise ValueError(f"hold must be {ZERO_ORDER!r} or {FIRST_ORDER!r}, got {hold!r}")
-    return next_inputs(u)
+    if hold not in HOLDS:
+        raise ValueError(f"hold must be one of {', '.join(map(repr, HOLDS))}, got {hold!r}")
+    return next_inputs(u) if hold == FIRST_ORDER else None
+
+
+def _as_held(dt: float, terms: Terms, hold: str) -> tuple[Terms, str]:
+    """MIDPOINT as the held model whose outputs lead by half a step: a sample held over
+    [t_k − dt/2, t_k + dt/2) is the held one of [t_k, t_k + dt) half a step early, so
+    x(t_n) = Φ(dt/2) z_n + Γ(dt/2) u_n (the negative delay's exact readout)."""
+    if hold != MIDPOINT:
+        return terms, hold
+    return terms + Terms(outputs=(OutputDelay(-0.5 * dt),)), ZERO_ORDER
 
 
 def linear_outputs(p: QuarterCarParams, dt: float, u: np.ndarray, hold: str = ZERO_ORDER) -> np.ndarray:
     """[x1, x2] (N, 2) of the constant-coefficient model, from rest (the diagnosis's baseline)."""
+    if hold == MIDPOINT:
+        return simulate_record(p, dt, u, NO_TERMS, hold)
     u = np.asarray(u, float)
     return _block(p, float(dt), u, C_OUT, None, _next_or_none(u, hold))[0]
 
@@ -378,13 +405,15 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
                     hold: str = ZERO_ORDER) -> np.ndarray:
     """Outputs (N, 2) = [x1, x2] at t_n = n·dt of the quarter car with ``terms``, from rest.
 
-    ``inputs`` (N, 3) = [F, zr, Fa] held per sample (``hold`` ZERO_ORDER), or linear from each
-    sample to the next (FIRST_ORDER: exact on the linear path and its delay, substeps in the loop);
-    the terms' extra inputs are added to them first.
+    ``inputs`` (N, 3) = [F, zr, Fa] held per sample (``hold`` ZERO_ORDER), linear from each
+    sample to the next (FIRST_ORDER: exact on the linear path and its delay, substeps in the loop),
+    or held over the half steps around each stamp (MIDPOINT: :func:`_as_held`); the terms' extra
+    inputs are added to them first.
     """
     dt = float(dt)
     if not (dt > 0.0 and math.isfinite(dt)):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
+    terms, hold = _as_held(dt, terms, hold)
     u = np.array(inputs, dtype=float)
     if u.ndim != 2 or u.shape[1] != 3:
         raise ValueError(f"inputs must have shape (N, 3) [force, road_height, actuator_force], got {u.shape}")

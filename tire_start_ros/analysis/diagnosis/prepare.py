@@ -26,7 +26,7 @@ from tire_start_ros.analysis.diagnosis.start import start_test
 from tire_start_ros.analysis.load import SAME_RATE
 from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE
 from tire_start_ros.model.params import QuarterCarParams
-from tire_start_ros.model.simulator import FIRST_ORDER, ZERO_ORDER
+from tire_start_ros.model.simulator import FIRST_ORDER, MIDPOINT, ZERO_ORDER
 from tire_start_ros.model.state_space import state_matrices
 
 FIT_MAX_SAMPLES = 30000
@@ -56,7 +56,7 @@ class Prepared:
     windows: list[tuple[int, int, int]] = field(default_factory=list)
     decimation: int = 1  # q: fit and record are block averages of q samples of the sources
     # the fit data and the validation data (None: a hold-out of the fit data) on the fit data's grid,
-    # before decimation: what :func:`with_first_order_hold` prepares again
+    # before decimation: what :func:`with_hold` prepares again
     sources: tuple[Dataset, Dataset | None] | None = None
 
     @property
@@ -136,6 +136,17 @@ def _linear_block_means(a: np.ndarray, q: int, n: int) -> np.ndarray:
     return total / q
 
 
+def _centred_block_means(a: np.ndarray, q: int, n: int) -> np.ndarray:
+    """The mean over [t_{qJ} − q·dt/2, t_{qJ} + q·dt/2) of a signal whose every sample holds over
+    the half steps either side of it (MIDPOINT): the coarse sample's own cell, so that the coarse
+    data are MIDPOINT too. Counted in half steps (2q of them a block), the record's ends held."""
+    a = np.asarray(a, float)
+    halves = np.repeat(a, 2)  # half step j covers [t_0 + (j − 1)·dt/2, t_0 + j·dt/2): sample j // 2
+    lo = 2 * q * np.arange(n) - q + 1
+    idx = np.clip(lo[:, None] + np.arange(2 * q)[None, :], 0, halves.size - 1)
+    return halves[idx].mean(axis=1)
+
+
 def decimate(d: Dataset, q: int) -> Dataset:
     """Every q-th output sample; inputs (and slow signals) replaced by their mean over each block
     of q, held over the coarser step: the block's exact mean under the data's hold.
@@ -149,17 +160,19 @@ def decimate(d: Dataset, q: int) -> Dataset:
     if q <= 1:
         return d
     n = d.n // q
-    linear = d.hold == FIRST_ORDER
 
     def coarse(name: str, a: np.ndarray) -> np.ndarray:
         if name in OUTPUT_NAMES:
             return _block(a, q, n, mean=False)
-        if linear and name in INPUT_NAMES:
+        if d.hold == FIRST_ORDER and name in INPUT_NAMES:
             return _linear_block_means(a, q, n)
+        if d.hold == MIDPOINT and name in INPUT_NAMES:
+            return _centred_block_means(a, q, n)
         return _block(a, q, n, mean=True)
 
     blocks = {name: None if (a := getattr(d, name)) is None else coarse(name, a) for name in SIGNALS[1:]}
-    return replace(d.with_signals(t=d.t[: n * q : q], **blocks), hold=ZERO_ORDER)
+    coarse_hold = MIDPOINT if d.hold == MIDPOINT else ZERO_ORDER  # linear block means are held
+    return replace(d.with_signals(t=d.t[: n * q : q], **blocks), hold=coarse_hold)
 
 
 # Validation data whose rate agrees with the fit data's to the loader's SAME_RATE (0.1 %) is taken
@@ -253,13 +266,14 @@ def prepare(
     return _split(fit, validate, q, params, outputs, notes)
 
 
-def with_first_order_hold(prep: Prepared, params: QuarterCarParams) -> Prepared:
-    """``prep`` again with the inputs linear between their samples (:attr:`Dataset.hold`
-    FIRST_ORDER): the same decimation, split and windows."""
+def with_hold(prep: Prepared, params: QuarterCarParams, hold: str) -> Prepared:
+    """``prep`` again with another :attr:`Dataset.hold` of the inputs (FIRST_ORDER: linear
+    between their samples; MIDPOINT: held over the half steps around each): the same decimation,
+    split and windows."""
     assert prep.sources is not None, "a Prepared made by prepare()"
     fit, validate = prep.sources
-    linear = (replace(d, hold=FIRST_ORDER) if d is not None else None for d in (fit, validate))
-    alt = _split(*linear, prep.decimation, params, prep.outputs, list(prep.notes))
+    again = (replace(d, hold=hold) if d is not None else None for d in (fit, validate))
+    alt = _split(*again, prep.decimation, params, prep.outputs, list(prep.notes))
     alt.notes = list(dict.fromkeys(alt.notes))  # the windows' note once
     return alt
 

@@ -435,10 +435,12 @@ class Predictions:
 class InputHold:
     """How the inputs are taken between their samples (:attr:`Dataset.hold`), chosen by the data."""
 
-    hold: str  # "zero_order" (held over each step) or "first_order" (linear to the next sample)
+    # "zero_order" (held over each step), "first_order" (linear to the next sample) or "midpoint"
+    # (held over the half steps around each sample: tried when held needed a delay of -dt/2)
+    hold: str
     # the recalibrated model's criterion (a sensor delay free) with the inputs linear, less held
     delta_criterion_first_order: float
-    # the same for the final models of both (None: not tried, the first was not lower by 10)
+    # the final model's with the inputs linear, less the held (or midpoint) one's (None: not tried)
     delta_criterion_with_causes: float | None = None
 
     def to_json(self) -> dict[str, Any]:

@@ -25,7 +25,7 @@ from tire_start_ros.analysis.diagnosis.result import (
 )
 from tire_start_ros.analysis.effects import EFFECTS, Effect, get_effect
 from tire_start_ros.model.params import QuarterCarParams
-from tire_start_ros.model.simulator import FIRST_ORDER, ZERO_ORDER
+from tire_start_ros.model.simulator import FIRST_ORDER, MIDPOINT, ZERO_ORDER
 from tire_start_ros.tire.parameters import WarmupParams
 
 Progress = Callable[[str, float], None]
@@ -228,24 +228,12 @@ def _fit_error(prob: fit.Problem, m: fit.Model) -> float:
     return float(np.sum(prob.residual(m, m.x)[: prob.n_out * prob.n_rows] ** 2))
 
 
-def _fit_score(prob: fit.Problem, m: fit.Model) -> float:
-    """N·ln(error/N) + k·ln N of m on the fit data (BIC's form on the fit rows): the fit-data test
-    of the two holds when the held model needed minus half a sample of delay. That model is, to
-    first order, the linear one with one parameter more, so its raw error is always a little
-    lower and the raw test could never let the linear hold win (found from outside: clean RK4
-    records at 500 Hz of smooth inputs sampled at points, named ``sensor_delay`` of -0.99 ms with
-    the linear hold 12 lower on the validation data); a held model that fits the fit data
-    much better (an effect the linear pass dropped) still wins."""
-    n = prob.n_out * prob.n_rows
-    return n * math.log(max(_fit_error(prob, m), 1e-300) / n) + m.k * math.log(n)
-
-
 def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> str | None:
     """A named delay when the data barely tell the two holds apart: it is then known only up to
     about the half sample by which they differ (found: a 5 ms lag of point-sampled data at 500 Hz
     fitted 3.99 ms with the inputs held, 5.00 ms linear, criteria 6 apart)."""
     delay = next((k for k in kept if k.effect == "sensor_delay"), None)
-    if delay is None or abs(delta) >= choose.SIGNIFICANCE:
+    if delay is None or abs(delta) >= choose.SIGNIFICANCE or prep.hold == MIDPOINT:
         return None
     d = 1e3 * float(delay.params["delay"])
     half = 0.5e3 * prep.source_dt
@@ -256,58 +244,68 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
             f"{d - half if linear else d + half:.2f} ms the other way (half a sample)")
 
 
+def _named_delay(answer: Diagnosis) -> float | None:
+    """The named sensor delay (s), None when none is named."""
+    kept = getattr(answer.detail, "causes", None) or []
+    delay = next((k.params.get("delay") for k in kept if k.effect == "sensor_delay"), None)
+    return None if delay is None else float(delay)
+
+
 def _half_sample_delay(answer: Diagnosis, dt: float) -> bool:
     """Whether the named sensor delay is minus half a sample, within a quarter of one
     (``HALF_SAMPLE_TOLERANCE``): what inputs sampled at points look like when held, to first order
     in dt, rather than a lag of the sensors."""
-    kept = getattr(answer.detail, "causes", None) or []
-    delay = next((k.params.get("delay") for k in kept if k.effect == "sensor_delay"), None)
-    return delay is not None and abs(float(delay) + 0.5 * dt) <= HALF_SAMPLE_TOLERANCE * dt
+    delay = _named_delay(answer)
+    return delay is not None and abs(delay + 0.5 * dt) <= HALF_SAMPLE_TOLERANCE * dt
 
 
 def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None = None,
-               linear_causes: list[str] | None = None) -> str | None:
+               linear_causes: list[str] | None = None, held_delay: float | None = None) -> str | None:
     """Say which hold was taken when the linear one was tried with the causes, and why it was tried.
     ``held_causes``, ``linear_causes``: each pass's causes; where they differ and the held inputs
     stay for the fit data's error, the note names both (found: an outside bump stop whose linear
-    pass dropped the stop, so its fit-data error was higher; "the records disagree" was not it)."""
+    pass dropped the stop, so its fit-data error was higher; "the records disagree" was not it).
+    ``held_delay`` (s): the held pass's delay of minus half a sample that led to the midpoint hold."""
     with_causes = hold.delta_criterion_with_causes
     if with_causes is None:
         return None
     first = hold.delta_criterion_first_order
     recal = (f"{-first:.1f} lower" if first < 0.0 else f"{first:.1f} higher") + " for the recalibrated model"
+    final = f"{-with_causes:.1f} lower" if with_causes < 0.0 else f"{with_causes:.1f} higher"
+    half = ""
+    if half_sample and held_delay is not None:
+        half = (f"held over each step, the model needed a sensor delay of {1e3 * held_delay:.2f} ms, minus "
+                "half a sample: how inputs sampled at points look held, and how inputs stamped half a "
+                "sample late look (the data cannot tell the two apart), so that half sample is taken as "
+                "the hold, not as a cause")
     if hold.hold == FIRST_ORDER:
-        rule = ""
-        if half_sample and with_causes >= -choose.SIGNIFICANCE:
-            rule = ("; held, the model needed a sensor delay of minus half a sample, which is how such "
-                    "inputs look held, so any lower criterion decides")
+        than = " than with the inputs held over the half steps around each sample" if half else ""
         return (f"inputs taken as linear between their samples (first-order hold: a logger that sampled "
                 f"smooth signals at points), not held over each step: the criterion is {recal} (a "
-                f"sensor delay free under both) and {-with_causes:.1f} lower for the final model{rule}; "
-                "every model here is simulated so (held, such inputs show as a sensor delay of about minus "
-                "half a sample)")
+                f"sensor delay free under both) and {-with_causes:.1f} lower for the final model{than}"
+                + (f"; {half}" if half else "; every model here is simulated so (held, such inputs show "
+                   "as a sensor delay of about minus half a sample)"))
+    differ = (held_causes is not None and linear_causes is not None and held_causes != linear_causes)
+    this = "midpoint" if hold.hold == MIDPOINT else "held"
+    names = (f"the two holds name different causes ({this}: {', '.join(held_causes or []) or 'none'}; "
+             f"linear: {', '.join(linear_causes or []) or 'none'}), and the linear one fits the fit data "
+             "worse") if differ else "the fit and validation data do not agree on it"
+    if hold.hold == MIDPOINT:
+        why = (f"taken as linear between samples the criterion is {final}"
+               + (f", yet its error on the fit data is not lower: {names}" if with_causes < 0.0 else ""))
+        return (f"inputs taken as samples at points, each held over the half steps either side of its stamp "
+                f"(the midpoint rule: for smooth signals half the error of linear interpolation): {half}; "
+                f"{why}")
     if first < -choose.SIGNIFICANCE:
         tried = ""
-    elif half_sample:
-        tried = (" (tried because the named sensor delay is minus half a sample, which is how such inputs "
-                 "look held)")
     else:
         tried = (" (tried because a sensor delay was named and the recalibrations are less than "
                  f"{choose.SIGNIFICANCE:g} apart: such inputs, held, look like a delay)")
-    need = "at all" if half_sample else f"by the {choose.SIGNIFICANCE:g} that counts"
-    final = f"{-with_causes:.1f} lower" if with_causes < 0.0 else f"{with_causes:.1f} higher"
-    if with_causes >= (0.0 if half_sample else -choose.SIGNIFICANCE):
-        why = f"with the causes it is {final}, not lower {need}"
+    if with_causes >= -choose.SIGNIFICANCE:
+        why = f"with the causes it is {final}, not lower by the {choose.SIGNIFICANCE:g} that counts"
     else:
-        on_fit = ("its error on the fit data, with BIC's penalty for the held model's delay, is"
-                  if half_sample else "its error on the fit data is")
-        why = f"with the causes it is {-with_causes:.1f} lower too, yet {on_fit} not lower: "
-        if held_causes is not None and linear_causes is not None and held_causes != linear_causes:
-            why += (f"the two holds name different causes (held: {', '.join(held_causes) or 'none'}; "
-                    f"linear: {', '.join(linear_causes) or 'none'}), and the linear one fits the fit "
-                    "data worse")
-        else:
-            why += "the fit and validation data do not agree on it"
+        why = (f"with the causes it is {-with_causes:.1f} lower too, yet its error on the fit data is not "
+               f"lower: {names}")
     return (f"inputs held over each step (the convention): taken as linear between samples{tried} the "
             f"criterion was {recal}, but {why}")
 
@@ -327,7 +325,7 @@ def _diagnose(
     prep = prepare.prepare(data, params, validate, lambda d, outs: fit.quick_mode_hz(params, d, outs))
     held = _front(prep, params, report)
     report("input hold", 0.12)
-    linear = _front(prepare.with_first_order_hold(prep, params), params, _silent)
+    linear = _front(prepare.with_hold(prep, params, FIRST_ORDER), params, _silent)
     first_delta = _hold_score(linear, held.val) - _hold_score(held, held.val)
     answer, (e, m) = _explain(held, params, report, first_delta)
     hold = InputHold(ZERO_ORDER, first_delta, None)
@@ -343,31 +341,35 @@ def _diagnose(
     half_sample = "sensor_delay" in named and _half_sample_delay(answer, prep.source_dt)
     looks_like_hold = answer.cause != "none" and (not named or "sensor_delay" in named)
     ambiguous = abs(first_delta) < choose.SIGNIFICANCE and looks_like_hold
-    held_causes = linear_causes = None
+    base, held_delay, held_causes = held, None, None
+    if half_sample:
+        # Held, the model needed minus half a sample of delay: the midpoint hold is that model with
+        # the half sample as the convention instead of a cause, one parameter fewer. Inputs sampled
+        # at points of smooth signals look so (the midpoint rule, half the linear hold's error);
+        # so do inputs stamped half a sample late, and the data cannot tell the two apart. Found
+        # from outside (session 22): an RK4 simulator's AR(1)-noise record and a 0.7 force gain
+        # with no road were named `sensor_delay` -0.95 and -0.98 ms at 500 Hz.
+        held_delay = _named_delay(answer)
+        held_causes = list(answer.causes)
+        base = _front(prepare.with_hold(prep, params, MIDPOINT), params, _silent)
+        answer, (e, m) = _explain(base, params, _silent, first_delta)
+        hold = InputHold(MIDPOINT, first_delta, None)
+    linear_causes = None
     if first_delta < -choose.SIGNIFICANCE or ambiguous or half_sample:
         other, (e_lin, m_lin) = _explain(linear, params, _silent, first_delta)
-        held_causes, linear_causes = list(answer.causes), list(other.causes)
+        if not half_sample:
+            held_causes = list(answer.causes)
+        linear_causes = list(other.causes)
         with_causes = held.val.criterion(e_lin, m_lin.k, m_lin.x) - held.val.criterion(e, m.k, m.x)
         hold.delta_criterion_with_causes = with_causes
-        # A held model that needs minus half a sample of delay is, to first order, the linear one
-        # with a parameter more: there any lower criterion decides. Else held, the convention, wins
-        # unless the linear hold is lower by SIGNIFICANCE. And on the fit data too (found: a
-        # delayed fit record validated on a clean one chose the linear hold by the validation
-        # criterion alone, and hid that the two records disagree). With the half-sample delay
-        # the fit data's raw error always favours the held model (its parameter more): lower by
-        # SIGNIFICANCE then decides alone, and a smaller margin needs the fit data's error with
-        # BIC's penalty (_fit_score; found from outside, session 22: a +35 % body mass under
-        # smooth point-sampled inputs was a delay of -0.99 ms, the linear hold 11.2 lower).
+        # The held inputs, the convention, win unless the linear hold is lower by SIGNIFICANCE; the
+        # midpoint hold, which is no convention, unless it is lower at all. And on the fit data too
+        # (found: a delayed fit record validated on a clean one chose the linear hold by the
+        # validation criterion alone, and hid that the two records disagree).
         lower = with_causes < (0.0 if half_sample else -choose.SIGNIFICANCE)
-        if half_sample and with_causes < -choose.SIGNIFICANCE:
-            fits_better = True
-        elif half_sample:
-            fits_better = _fit_score(linear.prob, m_lin) < _fit_score(held.prob, m)
-        else:
-            fits_better = _fit_error(linear.prob, m_lin) < _fit_error(held.prob, m)
-        if lower and fits_better:
+        if lower and _fit_error(linear.prob, m_lin) < _fit_error(base.prob, m):
             answer, hold.hold = other, FIRST_ORDER
-    note = _hold_note(hold, half_sample, held_causes, linear_causes)
+    note = _hold_note(hold, half_sample, held_causes, linear_causes, held_delay)
     if note:
         answer.notes.insert(len(prep.notes), note)
     answer.input_hold = hold
