@@ -104,7 +104,19 @@ def test_a_rescaled_car_is_said_to_be_a_force_gain_too():
                      "suspension_damping": (23.7, 0.52)})
     note = choose.common_scale_note(scaled, ["force"])
     assert note is not None and "0.80" in note and "force" in note and "tire_damping" not in note
+    assert note.endswith("read parameter_mismatch here as either"), note
+    beside = choose.common_scale_note(scaled, ["force"], choose.UNEXPLAINED)  # helped, structure left
+    assert beside.endswith("the recalibration, not enough alone here, may be either"), beside
     assert choose.common_scale_note(scaled, []) is None  # no force measured: no force gain to mimic
+    # a force-only gain of 0.7 at 500 Hz (session 23): a scale left a little uneven is one still
+    uneven = _recal({"wheel_mass": (43.7, 0.07), "body_mass": (41.1, 0.72), "tire_stiffness": (42.9, 0.01),
+                     "suspension_stiffness": (41.1, 0.72), "tire_damping": (350.0, 46.0),
+                     "suspension_damping": (41.0, 0.73)})
+    assert "a gain of 0.7" in (choose.common_scale_note(uneven, ["force"]) or "")
+    half = _recal({"wheel_mass": (43.7, 0.07), "body_mass": (20.0, 0.72), "tire_stiffness": (42.9, 0.01),
+                   "suspension_stiffness": (41.1, 0.72), "tire_damping": (350.0, 46.0),
+                   "suspension_damping": (41.0, 0.73)})
+    assert choose.common_scale_note(half, ["force"]) is None  # the body off the common factor
     # one constant off (a heavier body only) is a parameter mismatch and nothing else
     one = _recal({"wheel_mass": (0.1, 0.4), "body_mass": (30.0, 0.5), "tire_stiffness": (0.2, 0.4),
                   "suspension_stiffness": (-0.1, 0.5), "tire_damping": (5.0, 30.0),

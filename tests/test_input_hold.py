@@ -246,6 +246,7 @@ def test_outside_force_gain_alone_is_the_constants_scaled_not_a_delay():
     assert gain.input_hold.hold in (MIDPOINT, FIRST_ORDER), gain.input_hold
     scale = gain.extended.constants.body_mass / NORMAL.body_mass
     assert scale == pytest.approx(1 / 0.7, rel=0.03) or gain.causes == ["input_gain"], (scale, gain.causes)
+    assert gain.causes or any("that is what a gain of 0.7" in n for n in gain.notes), gain.notes
 
 
 def test_the_midpoint_hold_has_half_the_linear_holds_error_on_smooth_inputs():

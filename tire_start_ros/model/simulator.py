@@ -61,8 +61,9 @@ from tire_start_ros.model.terms import (
 
 # How an input sample is taken over its step: held (the node's, the contract's convention), linear
 # to the next sample (a logger that sampled a smooth signal at points), or held over the half steps
-# either side of its stamp (the same logger, the seed's midpoint rectangles: the convolution's
-# midpoint rule, whose error is half the trapezoid's). The diagnosis chooses between them
+# either side of its stamp (the same logger: each sample the signal at its cell's centre, the
+# midpoint rule, whose error is half the trapezoid's; not the seed's rectangles, whose cells start
+# at the stamps, the contract's hold). The diagnosis chooses between them
 # (analysis/diagnosis/run.py).
 ZERO_ORDER = "zero_order"
 FIRST_ORDER = "first_order"

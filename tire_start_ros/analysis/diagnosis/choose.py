@@ -272,14 +272,20 @@ def _passed_but_unexplained(effects: list[Kept], recal: Recalibration, recalibra
     )
 
 
-def common_scale_note(recal: Recalibration, force_inputs: list[str]) -> str | None:
+def common_scale_note(recal: Recalibration, force_inputs: list[str], verdict: str = PARAMETER_MISMATCH
+                      ) -> str | None:
     """A note when the recalibration scaled the whole car: at least ``COMMON_SCALE_MIN`` of the
-    constants determined to 10 % moved, all by one factor f (their log factors within 3σ + 1 % of
-    their mean). Scaling the masses, springs and dampers together leaves the road's response (it
-    depends on their ratios) and divides every force's by f: exactly what force inputs with a
-    gain of 1/f do, so `parameter_mismatch` and `input_gain` on the forces are one answer there and
-    the data cannot tell them apart (found by the sweep's edge of a wheel-force gain of 0.8, named
-    `parameter_mismatch` with five constants +23.7..24.5 %)."""
+    constants determined to 10 % moved, all by one factor f (their log factors within 3σ of their
+    mean, plus a tenth of ln f or 1 %, whichever is more: a scale the fit leaves a little uneven,
+    as the sampling's own error did to a force-only gain of 0.7, wheel mass +43.7 % beside the
+    others' +41.0..42.9 %, is still a scale). Scaling the masses, springs and dampers together
+    leaves the road's response (it depends on their ratios) and divides every force's by f:
+    exactly what force inputs with a gain of 1/f do, so `parameter_mismatch` and `input_gain` on
+    the forces are one answer there and the data cannot tell them apart (found by the sweep's edge
+    of a wheel-force gain of 0.8, named `parameter_mismatch` with five constants +23.7..24.5 %).
+    ``verdict``: said beside `unexplained` too, where the recalibration helped but left structure
+    (found from outside: a force-only gain of 0.7, every constant x1.42, the residual at 1.2 x its
+    bound)."""
     if not force_inputs:
         return None
     logs = [(n, math.log(v.fitted / v.nominal), v.uncertainty_percent / 100.0)
@@ -291,13 +297,15 @@ def common_scale_note(recal: Recalibration, force_inputs: list[str]) -> str | No
     mean = float(np.mean([lf for _, lf, _ in logs]))
     if abs(mean) < math.log1p(MOVED_PERCENT / 100.0):
         return None
-    if any(abs(lf - mean) > 3.0 * sd + 0.01 for _, lf, sd in logs):
+    if any(abs(lf - mean) > 3.0 * sd + max(0.01, 0.1 * abs(mean)) for _, lf, sd in logs):
         return None
     f = math.exp(mean)
     return (f"the recalibration scaled the car: {', '.join(n for n, _, _ in logs)} all moved by x{f:.3f}; "
             f"that is what a gain of {1.0 / f:.3f} on {' and '.join(force_inputs)} does with the constants "
             "at nominal (the road's response depends only on the constants' ratios), so the data cannot "
-            "tell a rescaled car from a force calibration error: read parameter_mismatch here as either")
+            "tell a rescaled car from a force calibration error: "
+            + ("read parameter_mismatch here as either" if verdict == PARAMETER_MISMATCH
+               else "the recalibration, not enough alone here, may be either"))
 
 
 def believable(names: list[str], sigmas: float = IMPLAUSIBLE_SIGMAS) -> str:

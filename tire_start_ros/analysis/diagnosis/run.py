@@ -341,7 +341,7 @@ def _diagnose(
     half_sample = "sensor_delay" in named and _half_sample_delay(answer, prep.source_dt)
     looks_like_hold = answer.cause != "none" and (not named or "sensor_delay" in named)
     ambiguous = abs(first_delta) < choose.SIGNIFICANCE and looks_like_hold
-    base, held_delay, held_causes = held, None, None
+    base, held_delay = held, None
     if half_sample:
         # Held, the model needed minus half a sample of delay: the midpoint hold is that model with
         # the half sample as the convention instead of a cause, one parameter fewer. Inputs sampled
@@ -350,16 +350,13 @@ def _diagnose(
         # from outside (session 22): an RK4 simulator's AR(1)-noise record and a 0.7 force gain
         # with no road were named `sensor_delay` -0.95 and -0.98 ms at 500 Hz.
         held_delay = _named_delay(answer)
-        held_causes = list(answer.causes)
         base = _front(prepare.with_hold(prep, params, MIDPOINT), params, _silent)
         answer, (e, m) = _explain(base, params, _silent, first_delta)
         hold = InputHold(MIDPOINT, first_delta, None)
-    linear_causes = None
+    held_causes = linear_causes = None
     if first_delta < -choose.SIGNIFICANCE or ambiguous or half_sample:
         other, (e_lin, m_lin) = _explain(linear, params, _silent, first_delta)
-        if not half_sample:
-            held_causes = list(answer.causes)
-        linear_causes = list(other.causes)
+        held_causes, linear_causes = list(answer.causes), list(other.causes)
         with_causes = held.val.criterion(e_lin, m_lin.k, m_lin.x) - held.val.criterion(e, m.k, m.x)
         hold.delta_criterion_with_causes = with_causes
         # The held inputs, the convention, win unless the linear hold is lower by SIGNIFICANCE; the
@@ -449,8 +446,11 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
                    if cause == choose.NONE else None)
     if offset_note:
         notes.append(offset_note)
-    if cause == choose.PARAMETER_MISMATCH:
-        scaled = choose.common_scale_note(recal, [n for n in ("force", "actuator_force") if n in val.inputs])
+    recal_unexplained = cause == choose.UNEXPLAINED and bool(getattr(detail, "evidence", {}).get(
+        "recalibration_significant"))
+    if cause == choose.PARAMETER_MISMATCH or recal_unexplained:
+        scaled = choose.common_scale_note(recal, [n for n in ("force", "actuator_force") if n in val.inputs],
+                                          cause)
         if scaled:
             notes.append(scaled)
     residual_analysis.acf_extended = val.acf(e_ext)

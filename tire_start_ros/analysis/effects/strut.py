@@ -152,6 +152,16 @@ class BumpStopEffect(Effect):
     def neutral(self, data):
         return np.zeros(3)
 
+    # Start clearances (RMS travels of the recalibrated model) and stiffness ratios, both sides and
+    # each side alone. The fit error is sharp in them (a stop passed often moves the whole
+    # trajectory after it), so a stop is found from a start near it only: one passed 0.5 % of the
+    # time lies near 3 travels (session 22), one the linear car passes 20 % of the time each way
+    # near 0.7 (session 23: from starts of 1 travel and more such generator records were fitted at
+    # ratios of 2-6 for 10, x2 67-85 % against the truth's 99 %; with the close starts, 3 of 4 at
+    # the truth).
+    CLOSE_TRAVELS = (0.5, 0.75)
+    CLOSE_RATIOS = (3.0, 10.0, 30.0)
+
     def starts(self, ctx, data):
         s, far = ctx["travel"], self.FAR * ctx["travel"]
         out = [np.array([far, far, 0.0])]
@@ -160,6 +170,7 @@ class BumpStopEffect(Effect):
                 out += [np.array([k * s, k * s, ratio]), np.array([k * s, far, ratio]),
                         np.array([far, k * s, ratio])]
         out += [np.array([k * s, k * s, 10.0]) for k in (1.5, 3.0)]
+        out += [np.array([k * s, k * s, ratio]) for k in self.CLOSE_TRAVELS for ratio in self.CLOSE_RATIOS]
         return out
 
     def terms(self, params, data, theta, ctx=None):
