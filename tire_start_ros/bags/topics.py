@@ -53,6 +53,15 @@ def qualify(topic: str) -> str:
     return "/" + topic.strip("/")
 
 
+def resolve(namespace: str | None, topic: str) -> str:
+    """A topic name as a node in ``namespace`` resolves it, qualified (absolute names stay as they
+    are): ``resolve("front_left", "suspension/x1")`` → ``/front_left/suspension/x1``."""
+    if topic.startswith("/"):
+        return qualify(topic)
+    ns = (namespace or "").strip().strip("/")
+    return qualify(f"{ns}/{topic}" if ns else topic)
+
+
 def topic_type(topic: str) -> str:
     """The contract's type for a topic, with or without the leading slash."""
     key = topic.strip("/")

@@ -40,16 +40,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 _TOPIC = re.compile(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 
 
-def _resolve(namespace: str, topic: str) -> str:
-    """A topic name as a node in ``namespace`` resolves it (absolute names stay as they are)."""
-    from tire_start_ros.bags.topics import qualify
-
-    if topic.startswith("/"):
-        return qualify(topic)
-    ns = namespace.strip().strip("/")
-    return qualify(f"{ns}/{topic}" if ns else topic)
-
-
 def _qos_for(publishers: list) -> object:
     """A subscription QoS every publisher can serve (best effort if any offers only that)."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -106,7 +96,9 @@ def run(args: argparse.Namespace) -> int:
     if bad:
         raise UserError(f"not a ROS topic name: {', '.join(map(repr, bad))} (names are tokens of letters, "
                         "digits and _, not starting with a digit, separated by /)")
-    wanted = list(dict.fromkeys(_resolve(args.namespace, t) for t in args.topics))
+    from tire_start_ros.bags.topics import resolve
+
+    wanted = list(dict.fromkeys(resolve(args.namespace, t) for t in args.topics))
     session = RosSession()
     context, stop = session.context, session.stop
     writer = None

@@ -30,7 +30,7 @@ from tire_start_ros.bags import cdr
 from tire_start_ros.bags.arrays import payload_misfit
 from tire_start_ros.bags.reader import BagError, BagReader, relative_topic
 from tire_start_ros.bags.schemas import SchemaError, full_type
-from tire_start_ros.bags.topics import INPUT_TOPICS, message_value, stamp_ns
+from tire_start_ros.bags.topics import INPUT_TOPICS, message_value, resolve, stamp_ns
 from tire_start_ros.bags.writer import BagWriter
 from tire_start_ros.config.settings import Settings
 from tire_start_ros.runtime.output_columns import ColumnEncoder
@@ -113,17 +113,13 @@ def replay(
     every = max(1, reader.topics()[present["wheel/force"]][1] // PLOT_POINTS)
     n_out = 0
     t_first = t_last = None
-    prefix = (namespace or "").strip("/")
-
-    def out_name(t: str) -> str:
-        return f"{prefix}/{t}" if prefix else t
-
+    out_names = {o.topic: resolve(namespace, o.topic) for o in OUTPUTS}  # as the node publishes them
     with BagWriter(out, compression=compression, wall_clock=False) as writer:
         for t in inputs:
             writer.add_topic(present[t], INPUT_TOPICS[t], reader.offered_qos(present[t]) or None)
         for o in OUTPUTS:
-            writer.add_topic(out_name(o.topic), o.type_name)
-        window = _Window(writer, frame_id, out_name)
+            writer.add_topic(out_names[o.topic], o.type_name)
+        window = _Window(writer, frame_id, out_names)
         done = 0
         total = sum(reader.topics()[present[t]][1] for t in inputs)
         name_of = {present[t]: t for t in inputs}  # stored topic → the contract's name
@@ -190,9 +186,9 @@ class _Window:
     time, so the chunks close as the per-message writer would close them.
     """
 
-    def __init__(self, writer: BagWriter, frame_id: str, out_name: Callable[[str], str]) -> None:
+    def __init__(self, writer: BagWriter, frame_id: str, out_names: dict[str, str]) -> None:
         self.writer = writer
-        self.out_name = out_name
+        self.out_names = out_names
         self.span_ns = writer.chunk_interval_ns // 4
         self.encoders = {o.topic: _encoder(o, frame_id) for o in OUTPUTS}
         self.runs: list[tuple[str, list[int], list[bytes]]] = []  # (topic, log times, payloads)
@@ -218,7 +214,7 @@ class _Window:
         for o in OUTPUTS:
             samples = self.samples if o.schedule == SAMPLE else self.tire
             if samples:
-                groups.append((self.out_name(o.topic), [s.stamp_ns for s in samples],
+                groups.append((self.out_names[o.topic], [s.stamp_ns for s in samples],
                                self.encoders[o.topic](samples)))
         self.writer.write_block(groups)
         self.runs, self.samples, self.tire, self.count = [], [], [], 0
