@@ -21,9 +21,14 @@ $(DEPS_STAMP): pyproject.toml
 	$(PY) -m pip install --quiet '.[ros,dev,fleet]'
 	touch $(DEPS_STAMP)
 
+# The numba loops are compiled here, once for the source tree (what pytest imports) and once for
+# the installed copy (what the commands import), not by the first processes to need them
+# (tire_start_ros/testing/precompile.py; a fresh clone's test workers each compiled them).
 $(STAMP): $(DEPS_STAMP) $(SOURCES) $(wildcard scripts/*) setup.cfg setup.py package.xml resource/tire_start_ros
 	$(PY) -m pip install --quiet --no-deps --force-reinstall .
 	rm -rf build
+	OPENBLAS_NUM_THREADS=1 $(PY) -m tire_start_ros.testing.precompile
+	cd / && OPENBLAS_NUM_THREADS=1 $(abspath $(PY)) -m tire_start_ros.testing.precompile
 	touch $(STAMP)
 
 # The main job: the node's model over the bundled cold-start drive (-30 degC), then the paper, then
