@@ -40,3 +40,26 @@ def test_a_stop_passed_often_is_fitted_at_its_clearance_and_stiffness():
     truth = fit.Model(eff.id, eff, np.concatenate([front.nominal_offsets.x[:first], theta]), m.k, m.ctx)
     fitted, true = (front.val.fit_percent(front.val.simulate(x)[0]) for x in (m, truth))
     assert all(fitted[o] > true[o] - 1.0 for o in true), (fitted, true)
+
+
+def test_a_stop_the_offsets_absorbed_is_fitted_from_the_seed_model():
+    """Found by session 24's full sweep: three of 60 generator stops (seeds 1593, 1814, 1933) were
+    `none` or `unexplained`. The nominal-with-offsets start carried an x2 offset that had taken the
+    stop's lift of the body's mean travel (0.14 of x2's scale), and from there the joint fit ended
+    with the wheel mass and the tire stiffness 17 % low, at 8x the truth's cost (13.4 against 1.73),
+    fitting x1 worse than the linear recalibration: the criterion then refused a stop that removed
+    98 % of the residual power. From the seed model itself (nominal, no offsets) it reaches the
+    truth. This is seed 1593, as the sweep draws it."""
+    from tire_start_ros.analysis.diagnosis import diagnose
+    from tire_start_ros.analysis.stats import fit_percent
+
+    syn = synth.generate("bump_stop", 1.0, 1593, 60.0, 200.0, NORMAL)
+    d = diagnose(syn.data, NORMAL)
+    assert d.causes == ["bump_stop"], (d.cause, d.causes)
+    assert d.detail.params["compression_clearance"] == pytest.approx(syn.truth["clearance"], rel=0.03)
+    eff, data = get_effect("bump_stop"), syn.data
+    theta = np.array([syn.truth["clearance"], eff.parameters(data)[1].upper, 5.0])  # 110 kN/m = 5 x c2
+    y = eff.simulate(NORMAL, data, theta, eff.prepare(data, NORMAL))
+    v0 = len(d.predictions.t)  # the validation part is the record's last samples
+    true = {o: fit_percent(getattr(data, o)[-v0:], y[-v0:, j]) for j, o in enumerate(("x1", "x2"))}
+    assert all(d.extended.fit_percent[o] > true[o] - 1.0 for o in true), (d.extended.fit_percent, true)

@@ -11,10 +11,15 @@
   from an unpenalised recalibration), and the criterion as Σ(ln factor/σ)², so an explanation that
   keeps the masses physical wins over one that needs a wheel of 0.1 kg.
 * **Candidates.** Every effect fitted jointly with the six constants and the offsets. Its starts
-  (a scan of the effect's own parameters) are scored twice, with the constants at the
-  recalibration and at the nominal values (an effect the recalibration has partly absorbed, e.g. a
-  delay mimicked by heavier masses, starts better from the nominal ones), and the best few
-  (``GRID_STARTS``) are refined jointly; the lowest penalised simulation error is kept.
+  (a scan of the effect's own parameters) are scored three times, with the constants and offsets
+  of the recalibration, the nominal constants with their offsets, and the seed model itself
+  (nominal, no offsets): an effect the recalibration has partly absorbed, e.g. a delay mimicked
+  by heavier masses, starts better from the nominal constants, and one whose mean the offsets
+  took, e.g. a bump stop that lifts the body's mean travel, from the seed model (found by the
+  sweep: three stops of 60 fitted from the offsets' start ended with the wheel and the tire
+  stiffness 6-17 % low at 2.5-8x the truth's cost, and were `none` or `unexplained`). The best few
+  (``GRID_STARTS``) are refined jointly, and the best of each other base too where it beats the
+  recalibration's; the lowest penalised simulation error is kept.
 * **Additions.** :func:`fit_addition` fits one more effect on top of a fitted model (forward
   selection): from the kept model with the new effect at its null (so never worse than the kept
   model), and warm-started from both fits; an effect with a ``level_constant`` also from a scan of
@@ -428,7 +433,7 @@ def effect_at_bound(prob: Problem, m: Model) -> list[str]:
 
 def fit_candidate(prob: Problem, eff: Effect, recal: Model, nominal: Model | None = None) -> Model:
     """The effect fitted jointly with the constants and offsets, from the recalibration and (when
-    given) from the nominal constants with offsets (module docstring)."""
+    given) from the nominal constants with offsets and from the seed model (module docstring)."""
     fit_data = prob.fit
     ctx = eff.prepare(fit_data, prob.params(recal.x))
     if prob.rows is not None:  # the samples the windows simulate: effects may evaluate only those
@@ -440,7 +445,7 @@ def fit_candidate(prob: Problem, eff: Effect, recal: Model, nominal: Model | Non
     first = prob.first_effect_index
     # The starts of the effect's own parameters scored with the constants held (at each base); the
     # joint fit then runs from the best few and keeps the lowest cost on the fit data.
-    bases = [recal.x[:first]] + ([nominal.x[:first]] if nominal is not None else [])
+    bases = [recal.x[:first]] + ([nominal.x[:first], np.zeros(first)] if nominal is not None else [])
     thetas = [np.clip(prob.effect_internal(eff, fit_data, th), elo, ehi) for th in eff.starts(ctx, fit_data)]
     scored = []
     for b, base in enumerate(bases):
