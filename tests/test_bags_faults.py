@@ -6,6 +6,7 @@ import os
 import resource
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -114,6 +115,21 @@ def test_truncated_file_recovers(tmp_path):
             assert n == 3000 and "no message was lost" in r.warnings[0], r.warnings
             said = r.warnings[0]
             assert "bytes were the end of the file" in said and "incomplete chunk" not in said
+    # Cut among the message indexes after the first chunk (found from outside: "the end of the file's
+    # index and summary records ... no message was lost" while every later chunk was gone).
+    records, o = [], 8
+    while o + 9 <= len(data):
+        opcode, length = struct.unpack_from("<BQ", data, o)
+        records.append((opcode, o))
+        o += 9 + length
+    index_at = next(at for (op, at), (nxt, _) in zip(records, records[1:], strict=False)
+                    if op == 0x07 and nxt in (0x06, 0x07))
+    f = tmp_path / "cut_index.mcap"
+    f.write_bytes(data[: index_at + 5])
+    r = BagReader(f)
+    said = r.warnings[0]
+    assert 0 < r.message_count < 3000 and "no message was lost" not in said, said
+    assert "message index of a chunk) were lost, and with them any message recorded after it" in said, said
     f = tmp_path / "tiny.mcap"
     f.write_bytes(data[:5])
     with pytest.raises(BagError, match="not an MCAP"):

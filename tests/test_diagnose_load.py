@@ -78,7 +78,10 @@ def test_zero_order_hold_of_a_slower_input(tmp_path):
                                      "measured/x1": (t, x1), "measured/x2": (t, x2)})
     d = load_bag(bag)
     assert d.force[0] == 0.0  # before the first input sample: zero, as for an absent input
-    assert d.force[1] == 0.0 and d.force[4] == 0.0 and d.force[5] == 1.0  # the last sample at or before
+    # held from its stamps, each grid cell the mean over it: the sample stamped a quarter of a
+    # sample into cell 4 acts over three quarters of it (until session 25 the last sample at or
+    # before each grid point: 0 there, a whole cell of the next value late)
+    assert d.force[1] == 0.0 and d.force[4] == pytest.approx(0.75) and d.force[5] == 1.0
     assert any("wheel/force at 62.5 Hz" in n and "zero-order hold" in n for n in d.notes)
     assert any("wheel/force: starts 0.004 s after" in n for n in d.notes)
 

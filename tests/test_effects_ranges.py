@@ -4,6 +4,7 @@ signed sensor delay of the simulator, and every effect at its null reproducing t
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -158,6 +159,23 @@ def test_departure_z_describe_and_combinations(record):
     th = np.array([1.0, -1.02])
     assert gain.departure_z(record, th, {"force_gain": 0.01, "road_height_gain": 0.1}) == pytest.approx(20.2)
     assert gain.describe(record, th)["input"] == "road_height" and gain.describe(record, th)["gain"] == -1.02
+    # Both forces: each gain trades with the constants' common scale, their ratio does not; its
+    # departure from 1, with σ from the covariance, counts too (an outside record: 1.10 ± 0.11 and
+    # 0.936 ± 0.093, each under 1σ from 1, the ratio 1.176 the truth's).
+    both_forces = replace(record, actuator_force=300.0 * np.sin(2.0 * np.pi * record.t))
+    assert [q.name for q in gain.parameters(both_forces)] == ["force_gain", "road_height_gain",
+                                                             "actuator_force_gain"]
+    th3, sig = np.array([1.10, 1.0, 0.936]), np.array([0.11, 0.01, 0.093])
+    unc3 = dict(zip(["force_gain", "road_height_gain", "actuator_force_gain"], sig, strict=True))
+    corr = np.array([[1.0, 0.0, 0.998], [0.0, 1.0, 0.0], [0.998, 0.0, 1.0]])
+    cov = corr * np.outer(sig, sig)
+    assert gain.departure_z(both_forces, th3, unc3) == pytest.approx(0.1 / 0.11)  # no covariance: each alone
+    z = gain.departure_z(both_forces, th3, unc3, cov)
+    grad = np.array([1 / 0.936, 0.0, -1.10 / 0.936**2])
+    assert z == pytest.approx((1.10 / 0.936 - 1.0) / np.sqrt(grad @ cov @ grad)) and z > 2.0
+    assert gain.describe(both_forces, th3)["force_to_actuator_gain_ratio"] == pytest.approx(1.1752, abs=1e-4)
+    uncorrelated = np.diag(sig**2)  # the same gains, each free of the other: the ratio is no better known
+    assert gain.departure_z(both_forces, th3, unc3, uncorrelated) < 2.0
     sg = E.get_effect("sensor_gain")
     assert sg.describe(record, np.array([1.0, 0.92])) == {"output": "x2", "gain": 0.92,
                                                           "gains": {"x1": 1.0, "x2": 0.92}}

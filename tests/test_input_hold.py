@@ -174,33 +174,48 @@ def smooth_inputs(rng: np.random.Generator, duration: float, road: bool = True):
     return force, CubicSpline(tk, height if road else 0.0 * height)
 
 
-def lsim_points(truth, force, road, m: int, rate: float, fine: int = 16, force_gain: float = 1.0):
+def lsim_points(truth, force, road, m: int, rate: float, fine: int = 16, force_gain: float = 1.0,
+                actuator=None):
     """x1, x2 (m, 2) of ``truth`` under the splines, by lsim on a grid ``fine`` times finer."""
     tf = np.arange((m - 1) * fine + 1) / (rate * fine)
     A, B, C = state_matrices(truth)
-    u = np.column_stack([force_gain * force(tf), road(tf), np.zeros_like(tf)])
+    act = np.zeros_like(tf) if actuator is None else actuator(tf)
+    u = np.column_stack([force_gain * force(tf), road(tf), act])
     return signal.lsim((A, B, C, np.zeros((2, 3))), u, tf, interp=True)[1][::fine]
 
 
+def smooth_actuator(rng: np.random.Generator, duration: float):
+    """A spline of a band-limited actuator force (0.5-8 Hz, 300 N RMS) through 1 kHz knots."""
+    from scipy.interpolate import CubicSpline
+
+    n = int(duration * 1000) + 1
+    sos = signal.butter(4, [0.5, 8.0], btype="band", fs=1000.0, output="sos")
+    y = signal.sosfiltfilt(sos, rng.standard_normal(n + 4000))[2000:-2000]
+    ramp = np.clip(np.arange(n) / 2000.0, 0, 1) ** 2
+    return CubicSpline(np.arange(n) / 1000.0, y * 300.0 / np.std(y) * ramp)
+
+
 def smooth_record(seed: int, duration: float, truth, rate: float = 500.0, fine: int = 16, ar: float = 0.0,
-                  force_gain: float = 1.0, road: bool = True):
+                  force_gain: float = 1.0, road: bool = True, actuator: bool = False):
     """An outside simulator's kind of record (session 22): :func:`smooth_inputs` sampled at
     ``rate``, x1 and x2 of ``truth`` (:func:`lsim_points`) under the force times ``force_gain``
-    (the record holds the force itself); noise of 1 % of RMS, white, or of 2 % and first-order
-    autoregressive (``ar`` > 0: coloured)."""
+    (the record holds the force itself) and, with ``actuator``, an actuator force
+    (:func:`smooth_actuator`, recorded as it acts); noise of 1 % of RMS, white, or of 2 % and
+    first-order autoregressive (``ar`` > 0: coloured)."""
     from tire_start_ros.analysis.dataset import Dataset
 
     rng = np.random.default_rng(seed)
     force, road_height = smooth_inputs(rng, duration, road)
+    act = smooth_actuator(rng, duration) if actuator else None
     m = int(duration * rate)
     t = np.arange(m) / rate
-    y = lsim_points(truth, force, road_height, m, rate, fine, force_gain)
+    y = lsim_points(truth, force, road_height, m, rate, fine, force_gain, act)
     w = rng.standard_normal(y.shape)
     if ar:
         w = signal.lfilter([1.0], [1.0, -ar], w, axis=0)
         w /= np.std(w, axis=0)
     y = y + w * (0.02 if ar else 0.01) * np.sqrt(np.mean(y**2, axis=0))
-    return Dataset(t, force(t), road_height(t), np.zeros(m), y[:, 0], y[:, 1])
+    return Dataset(t, force(t), road_height(t), np.zeros(m) if act is None else act(t), y[:, 0], y[:, 1])
 
 
 def test_a_heavier_body_under_smooth_point_sampled_inputs_is_a_mismatch_not_a_delay():

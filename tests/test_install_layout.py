@@ -83,3 +83,17 @@ def test_the_project_venv_has_the_layout_too():
     found = ros2_run_lookup(venv, dict(os.environ))
     assert Path(found["prefix"]).resolve() == venv.resolve()
     assert "tire-start" in found["executables"]
+
+
+def test_the_installed_node_answers_help_without_starting(prefix_install):
+    """``ros2 run tire_start_ros suspension_node --help`` ran the node on (rclpy ignores the flag;
+    found from outside); now the usage with every parameter of the table, exit 0, no DDS."""
+    from tire_start_ros.config.schema import all_specs
+
+    purelib = sysconfig.get_path("purelib", vars={"base": str(prefix_install)})
+    env = {**os.environ, "PYTHONPATH": purelib}
+    exe = prefix_install / "lib" / "tire_start_ros" / "suspension_node"
+    for flag in ("--help", "-h"):
+        out = subprocess.run([str(exe), flag], env=env, capture_output=True, text=True, cwd="/", timeout=60)
+        assert out.returncode == 0 and out.stdout.startswith("usage: ros2 run tire_start_ros suspension_node")
+        assert all(f"  {name} (" in out.stdout for name in all_specs()), out.stdout

@@ -18,7 +18,8 @@ grid therefore follows the stamps rather than any one interval:
   scatter, as with a hardware-clocked sensor stamped in software). An output sample far off its
   point or behind one already placed (logged late) is dropped and its point interpolated, with a
   note. Stamps further off the line: the outputs are resampled onto the fitted grid (linear
-  interpolation) and inputs held from their stamps (zero-order hold).
+  interpolation) and inputs held from their stamps (zero-order hold), each grid cell fed the held
+  input's mean over it.
 * **Zero stamps** (``header.stamp`` 0, unstamped): the log time is used, as the live node uses its
   clock for them; noted.
 * **Repeated stamps:** the repeat is dropped (the first kept). **Missing samples** (gaps): outputs
@@ -30,9 +31,12 @@ grid therefore follows the stamps rather than any one interval:
   sample period) is removed and noted. An offset of whole samples is kept: it cannot be told from a
   delay, which is for the analysis to estimate; when an input's samples are the outputs' shifted by a
   constant whole number of samples from first to last, the note says so.
-* **Other inputs** (other rates, drifting clocks, scattered stamps): the last sample stamped at or
-  before each grid instant (to within :data:`SNAP_TOLERANCE` of a sample) is held (zero-order
-  hold, contract §1): an input stamped t_n acts on the outputs after t_n.
+* **Other inputs** (other rates, drifting clocks, scattered stamps): held from their own stamps
+  (zero-order hold, contract §1: an input stamped t_n acts on the outputs after t_n), and each grid
+  cell [t_k, t_k+1) gets that held input's mean over it, so that every cell carries the impulse that
+  acted in it (:func:`_cell_means`; until session 25 the last sample at or before each grid
+  instant, which made each change act up to a sample late where the stamps are off the grid). The
+  side inputs (ambient, speed), slow by nature, keep the last sample at or before each instant.
 * ``measured/x1`` and ``measured/x2`` at different rates or off each other's grid: the slower or
   shifted one is resampled (a cubic spline) onto the grid.
 * NaN/Inf samples: dropped; outputs are interpolated across them, inputs hold the previous value.
@@ -200,6 +204,37 @@ def _zoh(p_in: np.ndarray, v_in: np.ndarray, grid: np.ndarray, before: float | N
     return out
 
 
+def _cell_means(p_in: np.ndarray, v_in: np.ndarray, j: np.ndarray, before: float | None) -> np.ndarray:
+    """The mean over each grid cell [j, j + 1) of the input held from its own stamps ``p_in`` (in
+    grid samples, increasing): what the model, holding each grid value over its cell, must be fed
+    for the input's impulse in every cell to be the one that acted (contract §1: a sample holds
+    until the next). ``before`` (or the first value) before the first stamp.
+
+    Why not the last sample at or before each grid point: where the stamps are off the grid (a
+    free-running logger's period jitters, so its stamps wander off any line), each change of the
+    input then acts up to a whole sample late, at random; found from outside: a record of an exact
+    zero-order-hold simulation at stamps 2 ms ± 0.3 ms apart fitted the true constants at 89.5 %
+    and was called ``unexplained`` (99.0 % with the stamps on a grid)."""
+    p = np.asarray(p_in, float)
+    v = np.asarray(v_in, float)
+    first = float(v[0]) if before is None else float(before)
+    # the running integral of the held input at each stamp, from the first cell edge on
+    x0 = min(float(j[0]), float(p[0]))
+    widths = np.diff(np.concatenate([p, [max(float(j[-1]) + 1.0, float(p[-1]))]]))
+    at_stamp = np.concatenate([[0.0], np.cumsum(v * widths)])[:-1] + first * (p[0] - x0)
+
+    def integral(x: np.ndarray) -> np.ndarray:
+        i = np.searchsorted(p, x, side="right") - 1
+        inside = i >= 0
+        out = first * (x - x0)
+        k = i[inside]
+        out[inside] = at_stamp[k] + v[k] * (x[inside] - p[k])
+        return out
+
+    edges = np.concatenate([j, [float(j[-1]) + 1.0]])
+    return np.diff(integral(edges))
+
+
 def _gap_note(key: str, line: StampLine, g0: float, dt_s: float, how: str, made_up: str) -> str | None:
     gaps = line.gaps()
     if not gaps:
@@ -299,11 +334,12 @@ def _input_positions(key: str, t: np.ndarray, line: StampLine | None, a: float, 
     if slip > SNAP_TOLERANCE:
         notes.append(f"{key}: at {_hz(line.step * 1e-9)} against the measurements' {_hz(b * 1e-9)} "
                      f"({(line.step / b - 1.0) * 1e6:+.0f} ppm: two clocks?); its samples slip by {slip:.2g} "
-                     "against the grid over the record; held from its stamps (zero-order hold)")
+                     "against the grid over the record; held from its stamps (zero-order hold), averaged "
+                     "over each grid cell")
         return p, None
     if not _uniform((t - line.origin) / line.step):
         notes.append(f"{key}: stamps scattered by up to {line.scatter / line.step:.2g} of a sample about a "
-                     "uniform grid; held from its stamps (zero-order hold)")
+                     "uniform grid; held from its stamps (zero-order hold), averaged over each grid cell")
         return p, None
     if not line.uniform:  # as uniform as the outputs are asked to be: the scatter is in the stamps
         notes.append(_scatter_note(key, line, b))
@@ -438,7 +474,10 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         line = lines[k]
         side = k in SIDE_INPUTS  # slow signals: the first value also before it arrived
         p, shift = _input_positions(k, t, line, a, b, n, lines[ref], notes)
-        held[k] = _zoh(p, v, j + SNAP_TOLERANCE, None if side else 0.0)
+        if shift is None and not side:  # stamps as they are: the held input's mean over each cell
+            held[k] = _cell_means(p, v, j, 0.0)
+        else:
+            held[k] = _zoh(p, v, j + SNAP_TOLERANCE, None if side else 0.0)
         step_in = line.step / b if line is not None else 1.0  # its interval, in samples of the grid
         if shift is not None:
             held[k] = _bridge_short_gaps(held[k], line, shift, p, v, j0)

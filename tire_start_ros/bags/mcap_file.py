@@ -19,7 +19,7 @@ import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Message, Schema
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 
@@ -91,7 +91,8 @@ def _kb(n: int) -> str:
 # What the record a file was cut in held, by its MCAP opcode (the summary section's records
 # carry no message: a file cut there lost none). Found from outside: a file 10 bytes short
 # said "the last 0.0 kB (an incomplete chunk) were lost" although every message was read.
-_CUT_RECORD = {0x05: "an incomplete message", 0x06: "an incomplete chunk"}
+_CUT_RECORD = {0x03: "an incomplete schema", 0x04: "an incomplete channel", 0x05: "an incomplete message",
+               0x06: "an incomplete chunk", 0x07: "an incomplete message index of a chunk"}
 _NO_MESSAGES = "the end of the file's index and summary records, which hold no messages"
 
 
@@ -138,6 +139,7 @@ class McapFile:
         chunks = bad_chunks = 0
         good_end = salvaged = 0
         reason = "an incomplete record"
+        summary_reached = False  # the data section's end read: what follows holds no messages
         with open(self.path, "rb") as fh:
             reader = StreamReader(fh, emit_chunks=True, record_size_limit=self.size)
             stream = reader._stream  # noqa: SLF001 - its byte count marks the last complete record
@@ -156,6 +158,7 @@ class McapFile:
                     else:
                         self._take(rec, msgs)
                     good_end = stream.count
+                    summary_reached = summary_reached or isinstance(rec, DataEnd)
                     if isinstance(rec, Footer):
                         break
             except _DECODE_ERRORS as exc:
@@ -163,7 +166,13 @@ class McapFile:
                     raise BagError(f"{self.shown}: not an MCAP file ({type(exc).__name__}: {exc})") from None
                 fh.seek(good_end)
                 opcode = fh.read(1)
-                reason = _CUT_RECORD.get(opcode[0], _NO_MESSAGES) if opcode else _NO_MESSAGES
+                # Only past the data section's end is a cut record sure to hold no messages: a cut
+                # among a chunk's message indexes or a schema (found from outside) loses every chunk
+                # after it. Messages of a chunk that was cut are lost in any case.
+                if summary_reached:
+                    reason = _NO_MESSAGES
+                elif opcode:
+                    reason = _CUT_RECORD.get(opcode[0], "an incomplete record")
                 salvaged = self._salvage_cut_chunk(fh, good_end, msgs)
         msgs.sort(key=lambda m: (m[0], m[1]))
         self.recovered = msgs
@@ -178,7 +187,8 @@ class McapFile:
         elif lost > 0 and reason == _NO_MESSAGES:
             text += f"; the last {_kb(lost)} were {reason}: no message was lost"
         elif lost > 0:
-            text += f"; the last {_kb(lost)} ({reason}) were lost"
+            text += (f"; the last {_kb(lost)} ({reason}) were lost, and with them any message "
+                     "recorded after it")
         if bad_chunks:
             text += f"; {bad_chunks} corrupt chunks were skipped"
         warnings.append(text)

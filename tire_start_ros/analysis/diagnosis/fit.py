@@ -577,6 +577,18 @@ def level_scan(prob: Problem, m: Model, constant: str, starts: list[np.ndarray])
     return best
 
 
+def effect_covariance(prob: Problem, m: Model) -> np.ndarray | None:
+    """The covariance of the effect's parameters θ of a fitted candidate, in the parameters'
+    units (to first order where a parameter is fitted in log space); None without one."""
+    if m.cov is None or m.effect is None:
+        return None
+    ps = m.effect.parameters(prob.fit)
+    first = prob.first_effect_index
+    theta = prob.effect_theta(m.effect, prob.fit, m.x[first:])
+    d = np.array([t if q.log else 1.0 for t, q in zip(theta, ps, strict=True)])
+    return m.cov[first:, first:] * np.outer(d, d)
+
+
 def effect_estimates(prob: Problem, m: Model) -> tuple[np.ndarray, dict[str, float]]:
     """The effect's parameters θ of a fitted candidate and their 1σ, in the parameters' units."""
     ps = m.effect.parameters(prob.fit)

@@ -20,6 +20,7 @@ from tire_start_ros.analysis.diagnosis.fit import (
     Problem,
     at_bound,
     effect_at_bound,
+    effect_covariance,
     effect_estimates,
     factor_ranges,
     sd,
@@ -246,17 +247,18 @@ def candidate(
         fit_percent=val.fit_percent(y),
         fit_seconds=m.fit_seconds,
         signature=signature(eff, val, constants, theta, y, e),
-        departure_z=departure_z(eff, prob.fit, theta, unc),
+        departure_z=departure_z(eff, prob.fit, theta, unc, effect_covariance(prob, m)),
         describe=describe(eff, prob.fit, theta),
         params_at_bound=effect_at_bound(prob, m),
     )
 
 
-def departure_z(eff: Effect, data: Dataset, theta: np.ndarray, unc: dict[str, float]) -> float:
-    """How many σ the effect's size stands from its null (:meth:`Effect.departure_z`); NaN where
-    the effect cannot say (a parameter vector it does not accept)."""
+def departure_z(eff: Effect, data: Dataset, theta: np.ndarray, unc: dict[str, float],
+                cov: np.ndarray | None = None) -> float:
+    """How many σ the effect's size stands from its null (:meth:`Effect.departure_z`; ``cov``:
+    θ's covariance); NaN where the effect cannot say (a parameter vector it does not accept)."""
     try:
-        return float(eff.departure_z(data, theta, unc))
+        return float(eff.departure_z(data, theta, unc, cov))
     except (ValueError, KeyError, ZeroDivisionError, IndexError):
         return float("nan")
 

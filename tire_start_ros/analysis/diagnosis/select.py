@@ -191,11 +191,13 @@ def _refined(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.n
 def _parts(prob: fit.Problem, m: fit.Model) -> list[Kept]:
     """Each effect of m with its parameters and 1σ from m's (joint) fit."""
     theta, unc = fit.effect_estimates(prob, m)
+    cov = fit.effect_covariance(prob, m)
     effects = m.effect.effects if isinstance(m.effect, Combination) else (m.effect,)
     out, j = [], 0
     for e in effects:
         ps = e.parameters(prob.fit)
         th = np.asarray(theta[j : j + len(ps)], float)
+        block = None if cov is None else cov[j : j + len(ps), j : j + len(ps)]
         prefix = f"{e.id}." if len(effects) > 1 else ""
         u = {q.name: unc.get(prefix + q.name, float("nan")) for q in ps}
         out.append(Kept(
@@ -204,7 +206,7 @@ def _parts(prob: fit.Problem, m: fit.Model) -> list[Kept]:
             uncertainty=u,
             units={q.name: q.unit for q in ps},
             describe=score.describe(e, prob.fit, th),
-            departure_z=score.departure_z(e, prob.fit, th, u),
+            departure_z=score.departure_z(e, prob.fit, th, u, block),
             delta_criterion=float("nan"),
         ))
         j += len(ps)

@@ -90,11 +90,14 @@ class Effect:
         ``flat_spot``: neutral is the node's warm-up, null no warm-up)."""
         return self.neutral(data)
 
-    def departure_z(self, data: Dataset, theta: np.ndarray, uncertainty: dict[str, float]) -> float:
+    def departure_z(self, data: Dataset, theta: np.ndarray, uncertainty: dict[str, float],
+                    cov: np.ndarray | None = None) -> float:
         """How many σ the effect stands from its null: the max over its magnitude parameters of
         |θ − θ_null| / σ (σ the 1σ uncertainty in the parameters' units, by parameter name, as
         ``fit.effect_estimates`` returns them). 0 when no magnitude parameter has a finite σ > 0
-        (an undetermined size is no evidence). The diagnosis names an effect only above 2."""
+        (an undetermined size is no evidence). The diagnosis names an effect only above 2.
+        ``cov``: θ's covariance (``fit.effect_covariance``), for effects whose size the data
+        determine only in a combination of parameters (``input_gain``); unused here."""
         ps = self.parameters(data)
         null = self.null(data)
         theta = np.asarray(theta, dtype=float)
@@ -207,13 +210,17 @@ class Combination(Effect):
     def null(self, data: Dataset) -> np.ndarray:
         return np.concatenate([e.null(data) for e in self.effects])
 
-    def departure_z(self, data: Dataset, theta: np.ndarray, uncertainty: dict[str, float]) -> float:
-        """The largest of the parts' (their uncertainties by the unprefixed names)."""
-        best = 0.0
+    def departure_z(self, data: Dataset, theta: np.ndarray, uncertainty: dict[str, float],
+                    cov: np.ndarray | None = None) -> float:
+        """The largest of the parts' (their uncertainties by the unprefixed names, their blocks of
+        ``cov``)."""
+        best, k = 0.0, 0
         for e, th in zip(self.effects, self._split(data, theta), strict=True):
             prefix = f"{e.id}."
-            sub = {k[len(prefix):]: v for k, v in uncertainty.items() if k.startswith(prefix)}
-            best = max(best, e.departure_z(data, th, sub))
+            sub = {k_[len(prefix):]: v for k_, v in uncertainty.items() if k_.startswith(prefix)}
+            block = None if cov is None else cov[k : k + len(th), k : k + len(th)]
+            best = max(best, e.departure_z(data, th, sub, block))
+            k += len(th)
         return best
 
     def describe(self, data: Dataset, theta: np.ndarray) -> dict[str, Any]:

@@ -9,6 +9,8 @@ to mimic an 8 % sensor gain).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tire_start_ros.analysis.dataset import Dataset
@@ -57,6 +59,25 @@ def _gain_starts(n: int) -> list[np.ndarray]:
     return out
 
 
+def _force_ratio(data: Dataset, theta: np.ndarray,
+                 cov: np.ndarray | None = None) -> tuple[float, float] | None:
+    """(g_force/g_actuator, its 1σ from ``cov``, NaN without) when both forces have a gain."""
+    names = [name for name, _ in _present_inputs(data)]
+    if "force" not in names or "actuator_force" not in names or len(names) != len(theta):
+        return None
+    i, j = names.index("force"), names.index("actuator_force")
+    gf, ga = float(theta[i]), float(theta[j])
+    if ga == 0.0 or not (math.isfinite(gf) and math.isfinite(ga)):
+        return None
+    r, sigma = gf / ga, math.nan
+    if cov is not None and np.shape(cov) == (len(theta), len(theta)):
+        grad = np.zeros(len(theta))
+        grad[i], grad[j] = 1.0 / ga, -gf / ga**2
+        var = float(grad @ np.asarray(cov, float) @ grad)
+        sigma = math.sqrt(var) if math.isfinite(var) and var > 0.0 else math.nan
+    return r, sigma
+
+
 def _largest(names: list[str], theta: np.ndarray) -> int:
     return int(np.argmax(np.abs(np.asarray(theta, float) - 1.0))) if names else 0
 
@@ -70,8 +91,10 @@ class InputGainEffect(Effect):
     force inputs alone trades with the six constants: all of them scaled by 1/g give the same
     outputs, the road's response included (it depends on their ratios only), so the constants'
     plausibility prior decides, and a recalibration that scaled them all is flagged as possibly this
-    gain (``choose.common_scale_note``). A gain on the road height, or on one of two forces (the
-    other pins the scale), is identifiable.
+    gain (``choose.common_scale_note``). A gain on the road height is identifiable; of the two
+    forces (the wheel's and the actuator's) only the ratio of their gains is, as the constants'
+    common scale moves both: its departure from 1 counts as the effect's size too
+    (:meth:`departure_z`).
     """
 
     id = "input_gain"
@@ -100,13 +123,32 @@ class InputGainEffect(Effect):
                       for (_, ch), g in zip(present, theta, strict=True) if float(g) != 1.0)
         return Terms(inputs=extra)
 
+    def departure_z(self, data, theta, uncertainty, cov=None):
+        """The largest of each gain's |g − 1|/σ and, with both forces present and ``cov`` given,
+        |r − 1|/σ_r of their ratio r = g_force/g_actuator (σ_r to first order from ``cov``).
+
+        Why the ratio: both force gains trade with the constants' common scale (the class
+        docstring), so neither alone is determined where their ratio is. Found from outside: a
+        wheel force logged at 0.85× the truth beside a correct actuator force fitted gains 1.10 ±
+        0.11 and 0.936 ± 0.093, each under 1σ from 1, their ratio 1.176 the truth's, and the
+        diagnosis named a sensor delay of −0.27 ms instead."""
+        best = super().departure_z(data, theta, uncertainty)
+        ratio = _force_ratio(data, theta, cov)
+        if ratio is not None and ratio[1] > 0.0:
+            best = max(best, abs(ratio[0] - 1.0) / ratio[1])
+        return best
+
     def describe(self, data, theta):
         names = [name for name, _ in _present_inputs(data)]
         if len(names) != len(theta):
             return {"gains": [round(float(g), 4) for g in theta]}
         j = _largest(names, theta)
-        return {"input": names[j], "gain": round(float(theta[j]), 4),
-                "gains": {n: round(float(g), 4) for n, g in zip(names, theta, strict=True)}}
+        out = {"input": names[j], "gain": round(float(theta[j]), 4),
+               "gains": {n: round(float(g), 4) for n, g in zip(names, theta, strict=True)}}
+        ratio = _force_ratio(data, theta)
+        if ratio is not None:
+            out["force_to_actuator_gain_ratio"] = round(ratio[0], 4)
+        return out
 
     def signature(self, data, residual, prediction, params=None, theta=None):
         e, output = sg.first_residual(residual)

@@ -195,7 +195,7 @@ class TireLiftoffEffect(Effect):
     def neutral(self, data):
         return np.array([math.inf])  # an infinite static load never lifts off
 
-    def departure_z(self, data, theta, uncertainty):
+    def departure_z(self, data, theta, uncertainty, cov=None):
         """In 1/F_s (0 at the neutral infinite load): |1/F_s| / (σ_F/F_s²) = F_s/σ_F."""
         load, sigma = float(theta[0]), float(uncertainty.get("static_load", math.nan))
         if not (math.isfinite(load) and math.isfinite(sigma) and sigma > 0.0):
