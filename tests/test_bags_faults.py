@@ -130,13 +130,17 @@ def test_truncated_file_recovers(tmp_path):
     said = r.warnings[0]
     assert 0 < r.message_count < 3000 and "no message was lost" not in said, said
     assert "message index of a chunk) were lost, and with them any message recorded after it" in said, said
-    f = tmp_path / "tiny.mcap"
-    f.write_bytes(data[:5])
-    with pytest.raises(BagError, match="not an MCAP"):
-        BagReader(f)
-    p = cli("info", str(f))
-    no_traceback(p)
-    assert p.returncode == 2 and "not an MCAP" in p.stderr
+    from tire_start_ros.fleet.jobs import classify
+
+    for cut in (5, 30):  # inside the magic, inside the header record (found from outside: "not an
+        f = tmp_path / f"tiny{cut}.mcap"  # MCAP file (error: unpack requires a buffer of 8 bytes)")
+        f.write_bytes(data[:cut])
+        with pytest.raises(BagError, match=f"a truncated MCAP file: only {cut} bytes") as err:
+            BagReader(f)
+        assert classify(str(err.value)) == "truncated bag"
+        p = cli("info", str(f))
+        no_traceback(p)
+        assert p.returncode == 2 and "a truncated MCAP file" in p.stderr
 
 
 def test_empty_missing_and_not_a_bag(tmp_path):

@@ -381,16 +381,14 @@ def test_an_unreadable_command_line_exits_with_rcls_reason_in_one_line(tmp_path,
     assert reason in line and "/project/src" not in line, out.stderr
 
 
-def test_a_misspelt_name_in_a_parameter_file_is_named_at_start_up(tmp_path):
-    """Found from outside: the node started on its default k1 when the file said `tire_dampning`."""
-    typo = tmp_path / "typo.yaml"
-    preset = (REPO / "msg_config" / "adverse.yaml").read_text()
-    typo.write_text(preset.replace("tire_damping:", "tire_dampning:"))
+def _start_up_log(tmp_path, ros_args: list[str]) -> str:
+    """What the installed node logs from its start with ``--ros-args ros_args`` to its ready line
+    (then SIGINT)."""
     exe = ros2_run_executable("suspension_node")
     log = tmp_path / "node.log"
     with open(log, "wb") as fh:
-        proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(typo)], env=dict(os.environ),
-                                cwd=tmp_path, stdout=fh, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen([str(exe), "--ros-args", *ros_args], env=dict(os.environ), cwd=tmp_path,
+                                stdout=fh, stderr=subprocess.STDOUT)
     try:
         wait_for(lambda: "ready:" in log.read_text(errors="replace") or proc.poll() is not None,
                  lambda: time.sleep(0.1), timeout=60.0, what="the node's ready line")
@@ -401,6 +399,25 @@ def test_a_misspelt_name_in_a_parameter_file_is_named_at_start_up(tmp_path):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
-    text = log.read_text(errors="replace")
+    return log.read_text(errors="replace")
+
+
+def test_a_preset_that_does_not_apply_in_a_namespace_is_said_at_start_up(tmp_path):
+    """Found from outside (session 25): ``-r __ns:=/rl --params-file adverse.yaml`` started the
+    corner on its defaults without a word (the preset's key ``suspension_node`` is /suspension_node
+    only; rcl's rule). The node now says so; the defaults stay (rcl applied nothing)."""
+    preset = REPO / "msg_config" / "adverse.yaml"
+    text = _start_up_log(tmp_path, ["-r", "__ns:=/rl", "--params-file", str(preset)])
+    assert (f"--params-file {preset}: no section of it applies to this node /rl/suspension_node "
+            "(its sections: suspension_node;") in text, text
+    assert "key the section '/**' or '/rl/suspension_node'" in text and "k1=10 N*s/m" in text, text
+
+
+def test_a_misspelt_name_in_a_parameter_file_is_named_at_start_up(tmp_path):
+    """Found from outside: the node started on its default k1 when the file said `tire_dampning`."""
+    typo = tmp_path / "typo.yaml"
+    preset = (REPO / "msg_config" / "adverse.yaml").read_text()
+    typo.write_text(preset.replace("tire_damping:", "tire_dampning:"))
+    text = _start_up_log(tmp_path, ["--params-file", str(typo)])
     assert "ignored start-up parameter(s) this node does not have: tire_dampning" in text, text
     assert "k1=10 N*s/m" in text  # the default: the misspelt value really did not arrive

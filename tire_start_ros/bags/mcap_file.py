@@ -28,6 +28,7 @@ class BagError(Exception):
 
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # the first and last bytes of every MCAP file
 ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"  # a zstd frame; CDR data starts with 0x00 (its encapsulation id)
 
 _DECODE_ERRORS = (McapError, ValueError, EOFError, OSError, IndexError, KeyError, TypeError,
@@ -94,6 +95,21 @@ def _kb(n: int) -> str:
 _CUT_RECORD = {0x03: "an incomplete schema", 0x04: "an incomplete channel", 0x05: "an incomplete message",
                0x06: "an incomplete chunk", 0x07: "an incomplete message index of a chunk"}
 _NO_MESSAGES = "the end of the file's index and summary records, which hold no messages"
+
+
+def _cut_in_header(fh: Any, size: int) -> bool:
+    """Whether the file is an MCAP file's start cut inside its magic or its header record (a
+    magic with garbage after it is corrupt, not cut)."""
+    fh.seek(0)
+    head = fh.read(len(MCAP_MAGIC) + 9)
+    if len(head) <= len(MCAP_MAGIC):
+        return bool(head) and MCAP_MAGIC.startswith(head)
+    if not head.startswith(MCAP_MAGIC):
+        return False
+    if len(head) < len(MCAP_MAGIC) + 9:
+        return head[len(MCAP_MAGIC)] == 0x01
+    opcode, length = struct.unpack_from("<BQ", head, len(MCAP_MAGIC))
+    return opcode == 0x01 and len(MCAP_MAGIC) + 9 + length > size
 
 
 class McapFile:
@@ -163,6 +179,10 @@ class McapFile:
                         break
             except _DECODE_ERRORS as exc:
                 if good_end == 0:
+                    if _cut_in_header(fh, self.size):  # found from outside: 5-30 byte cuts
+                        raise BagError(f"{self.shown}: a truncated MCAP file: only {self.size} bytes, cut "
+                                       "before its first complete record, so no message can be recovered"
+                                       ) from None
                     raise BagError(f"{self.shown}: not an MCAP file ({type(exc).__name__}: {exc})") from None
                 fh.seek(good_end)
                 opcode = fh.read(1)

@@ -90,6 +90,34 @@ def matching_sections(doc: dict, node: str = DEFAULT_NODE) -> list[str]:
     return [k for k in doc if isinstance(k, str) and _node_pattern(k).fullmatch(node)]
 
 
+def params_files_not_applied(argv: list[str], node: str) -> list[str]:
+    """One warning per ``--params-file`` of the ROS arguments in ``argv`` of which no section
+    applies to ``node`` (fully qualified): rcl then applies nothing of it, without a word (found
+    from outside: ``-r __ns:=/rl --params-file adverse.yaml`` started a corner on the defaults;
+    the presets' key ``suspension_node`` is the root namespace's node only). A file that cannot be
+    read is rcl's to refuse, not this check's."""
+    files, ros = [], False
+    for i, arg in enumerate(argv):
+        if arg == "--ros-args":
+            ros = True
+        elif arg == "--":
+            ros = False
+        elif ros and arg == "--params-file" and i + 1 < len(argv):
+            files.append(argv[i + 1])
+    out = []
+    for name in files:
+        try:
+            doc = yaml.load(Path(name).read_text(encoding="utf-8"), Loader=_RosYamlLoader)
+        except (OSError, UnicodeDecodeError, yaml.YAMLError):
+            continue
+        if isinstance(doc, dict) and not matching_sections(doc, node):
+            out.append(f"--params-file {name}: no section of it applies to this node {node} (its sections: "
+                       f"{', '.join(map(str, doc)) or 'none'}; a key without a namespace, such as "
+                       f"'{NODE_NAME}', is /{NODE_NAME} only), so nothing of it was applied: key the "
+                       f"section '/**' or '{node}'")
+    return out
+
+
 def parse_params_document(doc: Any, source: str = "<params>", node: str = DEFAULT_NODE) -> dict[str, Any]:
     """This node's ``ros__parameters`` out of a loaded YAML document, merged as rclpy merges them,
     with every value checked."""

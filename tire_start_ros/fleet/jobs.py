@@ -74,6 +74,7 @@ def classify(message: str) -> str:
         ("no such bag", "missing bag"),
         ("not a bag", "not a bag"),
         ("(truncated or unfinished)", "truncated bag"),  # before "no ... topic": the cut is the why
+        ("a truncated mcap file", "truncated bag"),  # cut inside its header
         ("no measured/x1 or measured/x2", "no measured topic"),
         ("no input topic", "no input topic"),
         ("no wheel/force", "no input topic"),

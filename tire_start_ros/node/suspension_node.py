@@ -48,7 +48,7 @@ from sensor_msgs.msg import Temperature
 from std_msgs.msg import Float64
 
 from tire_start_ros.bags.topics import INPUT_TOPICS, OUTPUT_TOPICS
-from tire_start_ros.config.params_file import NODE_NAME
+from tire_start_ros.config.params_file import NODE_NAME, params_files_not_applied
 from tire_start_ros.config.settings import Settings
 from tire_start_ros.core.errors import ParameterError
 from tire_start_ros.node import diagnostics as diag
@@ -563,6 +563,9 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = SuspensionNode()
+        for warning in params_files_not_applied(sys.argv[1:] if args is None else list(args),
+                                                node.get_fully_qualified_name()):
+            node.get_logger().warn(warning)
         collector = ScheduledCollector()  # no collection inside a callback (see its docstring)
         node.collect_garbage = collector
         executor = make_executor(node.executor_kind)
