@@ -279,6 +279,40 @@ def test_a_forward_jump_of_any_size_never_raises_and_restarts_the_tire_sensibly(
     assert warm.tire_temperature_c < hot
 
 
+def test_one_glitched_stamp_far_ahead_is_undone_by_the_next_sample():
+    """Found from outside (session 25): one sample stamped sec 2147483647 in a 200 Hz stream was a
+    stamp_jump (state at rest) and the next a stamp_backwards (reset again). Now the next sample,
+    back between the two, undoes the jump: every later output equals a run without that sample."""
+
+    def drive(glitch: bool) -> tuple[RealtimeSuspension, dict[int, object]]:
+        rt = RealtimeSuspension.from_values(load_params_file("normal"))
+        rt.on_ambient_temperature(-20.0)
+        rt.on_speed(15.0)
+        forces = np.random.default_rng(1).normal(0.0, 500.0, 1200)
+        outs = {}
+        for k, force in enumerate(forces):
+            if k == 600:
+                if glitch:
+                    assert rt.on_force((2**31 - 1) * 10**9, 100.0) is not None
+                continue
+            outs[k] = rt.on_force(EPOCH_NS + k * 5 * MS, float(force))
+        return rt, outs
+
+    clean, expected = drive(False)
+    rt, got = drive(True)
+    assert rt.counters["stamp_jump"] == 1 and rt.counters["stamp_glitch"] == 1
+    assert rt.counters["stamp_backwards"] == 0, rt.counters
+    assert "glitched stamp, undone" in rt.last_problem
+    assert all(got[k] == expected[k] for k in expected)  # the state, the tire and every output exact
+    # a real jump (a new drive in the same stream) stays one: the sample after it confirms it
+    later = EPOCH_NS + 3 * 3600 * 10**9
+    rt.on_force(later, 100.0)
+    rt.on_force(later + 5 * MS, 100.0)
+    assert rt.counters["stamp_jump"] == 2 and rt.counters["stamp_glitch"] == 1
+    back = rt.on_force(later - 3600 * 10**9, 100.0)  # long after, back before it: a reset as before
+    assert back is not None and rt.counters["stamp_backwards"] == 1
+
+
 @pytest.mark.parametrize("jump_s", [0.6, 30.0, 1800.0, 3 * 3600.0, 1e7, 1e9, 2.1e9])
 def test_forward_jumps_from_seconds_to_centuries_are_handled(jump_s):
     """Shorter than tau_parked (1 h): a gap, bridged exactly, the tire still warm; longer: a jump."""

@@ -31,6 +31,12 @@ Bad input never raises and never reaches the state; what happened is counted in 
   road height and actuator force cleared, and the tire has cooled towards the ambient air over
   the jump (:meth:`TireWarmup.park`; after a few τ it is at ambient, the flat spot set again).
   A jump of any size is handled; the node never stops on it;
+- ``stamp_glitch``: the sample right after a ``stamp_jump`` is stamped back between the last
+  sample before the jump and the jump (one glitched stamp, as a clock read wrongly once: found
+  from outside, ``sec: 2147483647`` in a 200 Hz stream): the jump is undone, the state, the tire
+  and the held inputs as they were before it, and the sample goes on from there (until session 25
+  a ``stamp_backwards`` reset the state a second time). The jumped sample's output, at rest, was
+  published already;
 - ``temperature_out_of_range``: ambient outside -60..+60 °C (a kelvin value, say): dropped;
 - ``speed_out_of_range``: speed below 0 or above 100 m/s: dropped;
 - ``value_out_of_range``: a force above 10 MN or a road height above 10 m in magnitude, which no
@@ -45,6 +51,7 @@ Bad input never raises and never reaches the state; what happened is counted in 
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -59,8 +66,8 @@ from tire_start_ros.tire.schedule import coefficients_due
 from tire_start_ros.tire.warmup import MAX_DT_S, TireWarmup
 
 COUNTERS = ("non_finite", "stamp_repeated", "stamp_late", "stamp_backwards", "gap", "stamp_jump",
-            "stamp_out_of_range", "temperature_out_of_range", "speed_out_of_range", "value_out_of_range",
-            "no_temperature")
+            "stamp_glitch", "stamp_out_of_range", "temperature_out_of_range", "speed_out_of_range",
+            "value_out_of_range", "no_temperature")
 AMBIENT_RANGE_C = (-60.0, 60.0)
 MAX_SPEED_MPS = 100.0
 MAX_FORCE_N = 1e7
@@ -168,6 +175,7 @@ class RealtimeSuspension:
         self.last_stamp_ns: int | None = None
         self._last_update_ns: int | None = None
         self._tire_state = None
+        self._before_jump: tuple[dict[str, Any], int] | None = None  # (state, stamp) before a jump
 
     # --- inputs -------------------------------------------------------------------------------
 
@@ -237,7 +245,11 @@ class RealtimeSuspension:
             self._reject("stamp_late", f"wheel force stamp {(last - stamp_ns) / 1e6:.3f} ms before the "
                          "previous one (a late, reordered sample): dropped")
             return None
-        if last is not None and stamp_ns < last:
+        before = self._before_jump
+        if before is not None and stamp_ns < last and stamp_ns > before[1]:
+            self._undo_jump(stamp_ns, last)
+            last = self.last_stamp_ns
+        elif last is not None and stamp_ns < last:
             self._reject("stamp_backwards",
                          f"wheel force stamp went back by {(last - stamp_ns) / 1e9:.3f} s: state reset")
             ambient, speed = self.ambient_c, self.speed
@@ -246,8 +258,12 @@ class RealtimeSuspension:
             if ambient is not None:
                 self.on_ambient_temperature(ambient)
             last = None
+        elif before is not None:  # the jump was confirmed by a sample after it
+            self._before_jump = None
         if last is not None and stamp_ns - last > self.max_jump_ns:
+            saved = self._saved_state()
             self._restart_after_jump(stamp_ns - last)
+            self._before_jump = (saved, last)
             last = None
         if last is not None:
             gap = stamp_ns - last
@@ -264,6 +280,24 @@ class RealtimeSuspension:
         return out
 
     # --- internals ----------------------------------------------------------------------------
+
+    # what reset() sets: the state a glitched jump returns to
+    _STATE = ("stepper", "tire", "ambient_c", "speed", "road_height", "actuator_force", "last_stamp_ns",
+              "_last_update_ns", "_tire_state")
+
+    def _saved_state(self) -> dict[str, Any]:
+        """A copy of everything :meth:`reset` sets, to return to when a jump was a glitch."""
+        return {name: copy.deepcopy(getattr(self, name)) for name in self._STATE}
+
+    def _undo_jump(self, stamp_ns: int, jumped_ns: int) -> None:
+        """The sample after a jump came back before it: the jump was one glitched stamp."""
+        saved, before_ns = self._before_jump
+        self._before_jump = None
+        for name, value in saved.items():  # the stepper's c1, k1 with it, as last scheduled
+            setattr(self, name, value)
+        self._reject("stamp_glitch", f"wheel force stamp {stamp_ns / 1e9:.9f} s came back from a jump to "
+                     f"{jumped_ns / 1e9:.9f} s (the sample before it {before_ns / 1e9:.9f} s): that jump "
+                     "was one glitched stamp, undone; the state as before it")
 
     def _restart_after_jump(self, jump_ns: int) -> None:
         """A forward jump past τ_parked: a new run from rest; the tire cooled over the jump."""
