@@ -107,8 +107,8 @@ def params_files_not_applied(argv: list[str], node: str) -> list[str]:
     out = []
     for name in files:
         try:
-            doc = yaml.load(Path(name).read_text(encoding="utf-8"), Loader=_RosYamlLoader)
-        except (OSError, UnicodeDecodeError, yaml.YAMLError):
+            doc = _read_yaml(Path(name))
+        except ParameterError:
             continue
         if isinstance(doc, dict) and not matching_sections(doc, node):
             out.append(f"--params-file {name}: no section of it applies to this node {node} (its sections: "
@@ -159,13 +159,17 @@ def load_params_file(name_or_path: str | Path, node: str | None = None) -> dict[
     name_or_path, selected = split_node_selector(name_or_path)
     node = node or selected or DEFAULT_NODE
     path = resolve_params_path(name_or_path)
+    return parse_params_document(_read_yaml(path), str(path), node)
+
+
+def _read_yaml(path: Path) -> Any:
+    """The YAML document of a parameter file, read as rcl reads it; ParameterError if it cannot be."""
     try:
-        doc = yaml.load(path.read_text(encoding="utf-8"), Loader=_RosYamlLoader)
+        return yaml.load(path.read_text(encoding="utf-8"), Loader=_RosYamlLoader)
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{path}: cannot read ({exc})") from None
     except yaml.YAMLError as exc:
         raise ParameterError(f"{path}: not valid YAML ({exc})".replace("\n", " ")) from None
-    return parse_params_document(doc, str(path), node)
 
 
 def model_params(values: dict[str, Any]) -> QuarterCarParams:
