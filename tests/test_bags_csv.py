@@ -95,7 +95,8 @@ def test_stamped_types_and_scale(tmp_path):
     ("t,a\n0,1\n1,2\n", ["--map", "b=road/height"], "row 1: no column 'b'"),
     ("t,a\n0,1\n1,2\n", ["--map", "3=road/height"], "row 1: no column 3"),
     ("t,a\n0,1\n1,x\n", ["--map", "a=road/height"], "row 3, column 'a': not a number ('x')"),
-    ("t,a\n0,1\n1,nan\n", ["--map", "a=road/height"], "row 3, column 'a': not finite"),
+    # NaN (like an empty cell) is no sample now (tests/test_import_csv_outside.py); inf stays an error
+    ("t,a\n0,1\n1,inf\n", ["--map", "a=road/height"], "row 3, column 'a': not finite"),
     ("t,a\n0,1\n2,2\n1,3\n", ["--map", "a=road/height"], "row 4, column 1 ('t'): time does not increase"),
     ("t,a\n0,1\n1\n", ["--map", "a=road/height"], "row 3, column 'a': missing"),
     ("t,a\n0,1\n", ["--map", "a=road/hight"], "not a topic of the contract"),

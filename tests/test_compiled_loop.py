@@ -147,7 +147,9 @@ def reference(p: QuarterCarParams, dt: float, u: np.ndarray, terms: Terms) -> tu
             z[1] += -r * zr if contact else r * zr
             v = np.array([fw + fs if contact else fw - fs, zr, fa])
             z = step(q if contact else flight, h * (K - k) / K, z, v)
-    return _reference_delay(out, hist, h, sub, terms.delay), changes
+    common, other = terms.delays  # the reference reads one delay for both outputs
+    assert common == other
+    return _reference_delay(out, hist, h, sub, common), changes
 
 
 def _reference_delay(out: np.ndarray, hist: list, h: float, sub: int, delay: float) -> np.ndarray:

@@ -231,6 +231,20 @@ def test_bad_input_messages():
         diagnose(Dataset(d.t, d.force, d.road_height, d.actuator_force, x1, d.x2), NORMAL)
 
 
+def test_a_rate_below_the_models_modes_is_said_first():
+    """Found from outside (session 26): a CSV's time column in ms imported as seconds gave a
+    0.2 Hz record, diagnosed `unexplained` without a word that no mode can be seen at that rate."""
+    from tire_start_ros.analysis.diagnosis import prepare
+
+    d = _small()
+    slow = d.with_signals(t=d.t * 1000.0)  # 5 ms read as 5 s
+    notes = prepare.prepare(slow, NORMAL, None, lambda data, outputs: 1.0).notes
+    assert notes[0].startswith("sampled at 0.2 Hz, below twice the highest mode"), notes
+    assert "milliseconds read as seconds" in notes[0]
+    assert not any("below twice the highest mode" in n
+                   for n in prepare.prepare(d, NORMAL, None, lambda data, outputs: 1.0).notes)
+
+
 def test_missing_signals_skip_candidates_with_a_note_and_validate_resamples():
     d = _small()
     bare = Dataset(d.t, d.force, d.road_height, d.actuator_force, d.x1, None)

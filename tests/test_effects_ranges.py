@@ -66,6 +66,25 @@ def test_delays_of_either_sign_are_exact_against_a_fine_grid(record, tau):
     assert _rel(fast, simulate_record(NORMAL, dt, u)) > 1e-2  # the delay did something
 
 
+def test_each_output_its_own_delay_is_exact_against_a_fine_grid(record):
+    """OutputDelay(τ, output): only that sensor lags (x1 23.5 ms late, x2 10 ms early here), the
+    other output as without it; fast path and per-sample loop alike."""
+    sub, n, dt = 10, 1500, record.dt
+    u = record.inputs[:n]
+    fine = simulate_record(NORMAL, dt / sub, np.repeat(u, sub, axis=0))
+    terms = (OutputDelay(0.0235, 0), OutputDelay(-0.010, 1))
+    expected = np.zeros((n, 2))
+    for col, tau in ((0, 0.0235), (1, -0.010)):
+        idx = np.arange(n) * sub - int(round(tau / dt * sub))
+        expected[:, col] = np.where(idx >= 0, fine[np.clip(idx, 0, len(fine) - 1), col], 0.0)
+    fast = simulate_record(NORMAL, dt, u, Terms(outputs=terms))
+    loop = simulate_record(NORMAL, dt, u, Terms(forces=(ZeroForce(),), outputs=terms))
+    inner = slice(0, n - 3)  # x2's lead holds the last samples at the record's end
+    assert _rel(fast[inner], expected[inner]) < 1e-9
+    assert _rel(loop[inner], expected[inner]) < 1e-9
+    common = simulate_record(NORMAL, dt, u, Terms(outputs=(OutputDelay(0.0235),)))
+    assert np.array_equal(fast[:, 0], common[:, 0]) and not np.allclose(fast[:, 1], common[:, 1])
+
 def test_the_sensor_delay_effect_against_the_rk4_truth_both_signs(record):
     eff = E.get_effect("sensor_delay")
     for tau in (-0.03, 0.024):
@@ -80,6 +99,9 @@ def test_the_sensor_delay_effect_against_the_rk4_truth_both_signs(record):
 def test_delay_range_scan_and_seed(record):
     eff = E.get_effect("sensor_delay")
     assert eff.bounds({}, record) == [(-0.1, 0.1)]
+    per_output = eff.variants(record)[1]  # the mean delay and the difference x2 - x1
+    assert per_output.bounds({}, record) == [(-0.1, 0.1)] * 2
+    assert eff.variants(record.with_signals(x2=None)) == (eff,)  # one output: one delay
     short = record.slice(0, 300)  # 1.5 s: 5 % of the record
     assert eff.bounds({}, short)[0] == pytest.approx((-0.075, 0.075))
     # the seed: a 24 ms delay on data the linear model otherwise explains, found to a fraction of a sample
@@ -93,6 +115,15 @@ def test_delay_range_scan_and_seed(record):
     y = truth_simulate(NORMAL, record.dt, record.inputs, {}, delay=-0.03)
     d = record.with_signals(x1=y[:, 0], x2=y[:, 1])
     assert eff.prepare(d, NORMAL)["seed"] == pytest.approx(-0.03, abs=0.5 * record.dt)
+    # one sensor alone late (found from outside: x1 8 ms late, x2 on time): its own seed finds it,
+    # and a start puts the whole lag on that output (tau = 12 ms, difference -24 ms: x1 24, x2 0)
+    y = truth_simulate(NORMAL, record.dt, record.inputs, {}, delay=0.024)
+    d = record.with_signals(x1=y[:, 0], x2=record.x2)
+    ctx = per_output.prepare(d, NORMAL)
+    assert ctx["output_seeds"][0] == pytest.approx(0.024, abs=0.5 * record.dt)
+    assert ctx["output_seeds"][1] == pytest.approx(0.0, abs=0.5 * record.dt)
+    alone = [s for s in per_output.starts(ctx, d) if s[1] != 0.0]
+    assert any(per_output.output_delays(d, s) == pytest.approx((ctx["output_seeds"][0], 0.0)) for s in alone)
 
 
 def _bounds(eid: str, data: Dataset, params: QuarterCarParams) -> list[tuple[float, float]]:
@@ -150,6 +181,12 @@ def test_departure_z_describe_and_combinations(record):
     assert delay.departure_z(record, np.array([0.024]), {"delay": 0.002}) == pytest.approx(12.0)
     assert delay.departure_z(record, np.array([0.024]), {"delay": math.nan}) == 0.0
     assert delay.describe(record, np.array([0.0241])) == {"delay_ms": 24.1}
+    per_output = delay.variants(record)[1]
+    unc = {"delay": 0.002, "delay_difference": 0.004}
+    assert per_output.departure_z(record, np.array([0.004, -0.008]), unc) == pytest.approx(2.0)  # x1 alone
+    assert per_output.describe(record, np.array([0.004, -0.008])) == {
+        "delay_ms": 4.0, "x1_delay_ms": 8.0, "x2_delay_ms": 0.0}
+    one = record
     friction = E.get_effect("damper_friction")  # the smoothing velocity is no magnitude
     unc = {"friction_force": 10.0, "smoothing_velocity": 1e-6}
     assert friction.departure_z(record, np.array([30.0, 0.5]), unc) == pytest.approx(3.0)
@@ -182,13 +219,14 @@ def test_departure_z_describe_and_combinations(record):
     flat = E.get_effect("flat_spot")  # null: no dip; neutral: the node's
     assert flat.null(record)[0] == 0.0 and flat.neutral(record)[0] > 0.0
     both = E.combined([delay, gain])
-    assert [q.name for q in both.parameters(record)] == [
+    assert [q.name for q in both.parameters(one)] == [
         "sensor_delay.delay", "input_gain.force_gain", "input_gain.road_height_gain"]
-    assert all(q.magnitude for q in both.parameters(record))
+    assert all(q.magnitude for q in both.parameters(one))
     unc = {"sensor_delay.delay": 0.001, "input_gain.force_gain": 0.01, "input_gain.road_height_gain": 0.1}
-    assert both.departure_z(record, np.array([0.003, 1.0, 1.0]), unc) == pytest.approx(3.0)
-    assert both.departure_z(record, np.array([0.0, 1.5, 1.0]), unc) == pytest.approx(50.0)
-    assert both.describe(record, np.array([0.003, 1.0, 1.0]))["sensor_delay"] == {"delay_ms": 3.0}
+    assert both.departure_z(one, np.array([0.003, 1.0, 1.0]), unc) == pytest.approx(3.0)
+    assert both.departure_z(one, np.array([0.0, 1.5, 1.0]), unc) == pytest.approx(50.0)
+    assert both.describe(one, np.array([0.003, 1.0, 1.0]))["sensor_delay"] == {"delay_ms": 3.0}
+    assert len(E.combined([per_output, gain]).parameters(record)) == 4  # the delays' difference too
     assert both.per_sample is False and E.combined([delay, friction]).per_sample is True
 
 

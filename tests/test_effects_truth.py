@@ -97,18 +97,20 @@ def test_the_flat_spot_profile_keeps_tires_law_at_its_defaults(fine):
 
 
 def test_a_combination_of_new_effects_simulates_in_one_pass(fine):
-    """Asymmetric damping + a sensor gain + a negative delay: one simulation with all the terms,
-    equal to the terms added by hand, different from each alone."""
+    """Asymmetric damping + a sensor gain + a negative delay of each output: one simulation with
+    all the terms, equal to the terms added by hand, different from each alone."""
     from tire_start_ros.model.simulator import simulate_record
 
     d, p = fine, NORMAL
-    parts = [E.get_effect("damper_asymmetry"), E.get_effect("sensor_gain"), E.get_effect("sensor_delay")]
+    # the delay of each output's own (the variant the diagnosis fits beside the common delay)
+    parts = [E.get_effect("damper_asymmetry"), E.get_effect("sensor_gain"),
+             E.SensorDelayEffect(per_output=True)]
     both = E.combined(parts)
     assert [q.name for q in both.parameters(d)] == [
         "damper_asymmetry.rebound_compression_ratio", "sensor_gain.x1_gain", "sensor_gain.x2_gain",
-        "sensor_delay.delay"]
+        "sensor_delay.delay", "sensor_delay.delay_difference"]
     ctx = both.prepare(d, p)
-    theta = np.array([2.5, 1.0, 1.05, -0.012])
+    theta = np.array([2.5, 1.0, 1.05, -0.012, 0.004])
     y = both.simulate(p, d, theta, ctx)
     thetas = [theta[:1], theta[1:3], theta[3:]]
     terms = sum((e.terms(p, d, th) for e, th in zip(parts[1:], thetas[1:], strict=True)),

@@ -108,7 +108,8 @@ def test_a_jacobian_with_reuse_equals_one_computed_afresh(effect_id, record):
 
 def test_a_diagnosis_fits_each_effect_once_per_input_hold(monkeypatch):
     """The hold comparison and the candidates both need the sensor delay on the same
-    recalibration: it is fitted once per preparation (run._Front.fit_candidate), and named."""
+    recalibration: it is fitted once per preparation (run._Front.fit_candidate), and named; its
+    form with a delay of each output's own (a variant) once too."""
     from tire_start_ros.analysis.diagnosis import diagnose
 
     p = load_model_params("normal")
@@ -117,7 +118,7 @@ def test_a_diagnosis_fits_each_effect_once_per_input_hold(monkeypatch):
     plain = fit.fit_candidate
 
     def counted(prob, eff, recal, nominal=None):
-        calls.append((id(prob), eff.id))
+        calls.append((id(prob), f"{eff.id}/{eff.variant}" if eff.variant else eff.id))
         return plain(prob, eff, recal, nominal)
 
     monkeypatch.setattr(fit, "fit_candidate", counted)
@@ -125,3 +126,4 @@ def test_a_diagnosis_fits_each_effect_once_per_input_hold(monkeypatch):
     assert d.cause == "sensor_delay"
     assert sum(1 for _, e in calls if e == "sensor_delay") >= 2  # held and linear holds
     assert len(calls) == len(set(calls)), [c for c in calls if calls.count(c) > 1]
+    assert any(e == "sensor_delay/per_output" for _, e in calls)

@@ -300,6 +300,25 @@ def test_fleet_summary_counts_them(fleet, two_workers, capsys):
     text = capsys.readouterr().out
     assert f"bags: {N_BAGS}, diagnosed {N_RECORDS}, failed {N_BAGS - N_RECORDS}" in text
     assert "empty bag" in text
+    assert doc["parameter_sets"] == 1 and "different parameter sets" not in text
+
+
+def test_summary_says_when_the_counted_diagnoses_were_made_with_different_parameters(fleet, cluster, tmp_path,
+                                                                                      capsys):
+    """Found from outside (session 26): two bags rediagnosed with the adverse preset into a store
+    of normal ones changed the causes' counts without a word (the replay part said it already)."""
+    paths = sorted(fleet["truth"])[:2]
+    out = tmp_path / "mixed"
+    for params, bags in (("normal", paths), ("adverse", paths[:1])):
+        assert main(["fleet", "diagnose", *bags, "--params", params, "--out", str(out), "--address",
+                     cluster.scheduler_address]) == 0
+    capsys.readouterr()
+    assert main(["fleet", "summary", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["diagnosed"] == 2 and doc["parameter_sets"] == 2
+    assert sorted(doc["bags_per_parameter_set"].values()) == [1, 1]
+    assert main(["fleet", "summary", str(out)]) == 0
+    assert "made with 2 different parameter sets" in capsys.readouterr().out
 
 
 def test_second_run_recomputes_nothing(fleet, two_workers, capsys):
@@ -516,6 +535,42 @@ def test_replay_of_a_truncated_file_gives_the_worst_instant_from_its_start(recor
     assert out["status"] == "ok", out
     worst = [t["worst_time"] for t in out["topics"] if not t["passed"]]
     assert worst and all(0.0 <= w <= 3.0 for w in worst), worst
+    # Its span is the messages it still holds (found from outside, session 26: NULL for the bare
+    # cut file, the original metadata.yaml's 3 s for the cut file in its directory)
+    whole = BagReader(recorded["bags"]["c"]).time_range_ns()
+    kept = BagReader(cut).time_range_ns()
+    assert kept[1] < whole[1]
+    assert out["bag"]["start_time"] == pytest.approx(whole[0] * 1e-9)
+    assert out["bag"]["duration_s"] == pytest.approx((kept[1] - kept[0]) * 1e-9)
+    folder = tmp_path / "cut_dir"
+    folder.mkdir()
+    (folder / "metadata.yaml").write_bytes((Path(recorded["bags"]["c"]) / "metadata.yaml").read_bytes())
+    (folder / mcap.name).write_bytes(cut.read_bytes())
+    in_dir = replay_bag(str(folder), load_params_file("normal"), None, 1e-6)
+    assert in_dir["bag"]["duration_s"] == pytest.approx(out["bag"]["duration_s"]), in_dir["bag"]
+
+
+def test_replay_of_a_corner_recorded_in_a_namespace_compares_its_own_topics(recorded, tmp_path):
+    """Found from outside (session 26): a bag recorded under /fl (a corner node's own recording,
+    or ``tire-start replay --namespace /fl``) was never compared ("0 samples matched" on every
+    topic): the replay wrote /fl/suspension/x1 and was read back at /suspension/x1."""
+    from tire_start_ros.config.params_file import load_params_file
+    from tire_start_ros.config.settings import settings_from_values
+    from tire_start_ros.fleet.jobs import replay_bag
+    from tire_start_ros.runtime.replay import replay
+
+    corner = tmp_path / "fl"
+    _namespaced_copy(Path(recorded["inputs"]), tmp_path / "in_fl", "fl")
+    replay(tmp_path / "in_fl", settings_from_values(load_params_file("normal")), corner, namespace="/fl")
+    assert "/fl/suspension/x1" in BagReader(corner).topics()
+    out = replay_bag(str(corner), load_params_file("normal"), None, 1e-6)
+    assert out["status"] == "ok" and out["bag"]["namespace"] == "fl", out
+    assert out["bag"]["vehicle"] is None  # a corner of a car, not a vehicle of its own
+    assert len(out["topics"]) == 4 and all(t["passed"] and t["samples"] == 600 for t in out["topics"]), out
+    normal = load_params_file("normal")
+    moved = replay_bag(str(corner), dict(normal, suspension_damping=normal["suspension_damping"] * 1.1),
+                       ["suspension/x1"], 1e-6)
+    assert [t["passed"] for t in moved["topics"]] == [False] and moved["topics"][0]["samples"] == 600
 
 
 def test_summary_of_a_store_of_replays_only_counts_them_and_their_errors(recorded, cluster, capsys):
@@ -534,6 +589,7 @@ def test_summary_of_a_store_of_replays_only_counts_them_and_their_errors(recorde
     assert main(["fleet", "summary", str(out)]) == 0
     text = capsys.readouterr().out
     assert "bags: 0" not in text
+    assert "fit % (validation data)" not in text  # no diagnosis: no empty table head (session 26)
     assert "replays: 2 bag(s) compared, 1 within tolerance, 1 not; 1 could not be replayed" in text, text
     worst = [line for line in text.splitlines() if "suspension/x1" in line]
     m = re.search(r"max \|diff\| (\S+) \(tolerance 1e-06, parameters \w{8}\)", worst[0]) if worst else None

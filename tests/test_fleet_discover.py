@@ -59,3 +59,26 @@ def test_a_glob_over_mcap_files_names_each_bag_directory_once(tmp_path):
         drive.resolve(), (tmp_path / "fleet" / "other.mcap").resolve()]
     named, _ = find_bags([drive / "drive01_1.mcap"])  # one of its files, named alone: the bag
     assert [b.path for b in named] == [drive.resolve()]
+
+
+def test_a_bare_mcap_copied_out_of_its_bag_directory_is_the_same_bag(tmp_path):
+    """Found from outside (session 26): ``loose/lone.mcap``, a byte copy of a rosbag2 directory's
+    only file, was diagnosed and counted twice (the hash took metadata.yaml and the names in)."""
+    from tire_start_ros.fleet.discover import content_hash
+
+    drive = tmp_path / "drive"
+    drive.mkdir()
+    (drive / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    (drive / "drive_0.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 10)
+    lone = tmp_path / "lone.mcap"
+    lone.write_bytes((drive / "drive_0.mcap").read_bytes())
+    assert content_hash(lone) == content_hash(drive)
+    changed = tmp_path / "changed.mcap"
+    changed.write_bytes(lone.read_bytes()[:-1] + b"\x00")
+    assert content_hash(changed) != content_hash(lone)
+    split = tmp_path / "split"  # the same bytes cut into two files are another recording's layout
+    split.mkdir()
+    data = lone.read_bytes()
+    (split / "split_0.mcap").write_bytes(data[:100])
+    (split / "split_1.mcap").write_bytes(data[100:])
+    assert content_hash(split) != content_hash(lone)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from tire_start_ros.cli.common import UserError, print_json
+from tire_start_ros.cli.csv_table import DELIMITERS, Table, parse_number, read_table
 
 # Relative CSV times (below 1e9 s) are placed after this epoch: 2000-01-01T00:00:00Z.
 DEFAULT_EPOCH_S = 946_684_800
@@ -18,17 +19,31 @@ BAG_TIME_LIMIT_S = 2**63 / 1e9
 
 HELP = """\
 Each CSV file forms a group with the options that follow it: FILE.csv is the first group, and
-every --csv FILE starts another. --map, --time-column and --scale apply to the group they follow.
+every --csv FILE starts another. --map, --time-column, --time-unit, --scale, --delimiter and
+--decimal apply to the group they follow.
 COLUMN is the exact header text or a 1-based column number (use numbers for long or repeated
 headers). The message type of each topic comes from the contract's table; the CSV value is
 force.z (wheel/force), temperature, fluid_pressure or data. Log time (and header.stamp where the
-type has one) is the time column in seconds; times below 1e9 s are relative and are offset by
---epoch (default 946684800 s = 2000-01-01T00:00:00Z), times above are taken as Unix time.
+type has one) is the time column in --time-unit (default seconds; --scale on the time column
+multiplies it instead). Per file, times below 1e9 s are relative and are offset by --epoch
+(default 946684800 s = 2000-01-01T00:00:00Z), times above are taken as Unix time.
+
+The file: columns separated by ',', ';' or tab (detected; --delimiter forces one), numbers with
+a decimal point, or a decimal comma when the delimiter is not ',' (--decimal forces one). '#'
+lines before the header are skipped. A first row of numbers only is data (no header: give
+columns by number). Text that is not UTF-8 is read as cp1252 (a note says so).
+An empty cell, or NaN, in a mapped column is no sample: that topic gets no message at that row
+(a 1 Hz temperature beside 200 Hz data); the summary counts them per topic.
 
 Example (the Quanser rig):
   tire-start import-csv run1_plates.csv --map 2=road/height --map 4=measured/x1 --time-column 1
       --map 6=measured/x2 --csv run1_actuator.csv --map 2=suspension/actuator_force --out run1
 """
+
+# Units per second: dividing by an exact integer keeps 1718000000250 ms at exactly .25 s.
+TIME_UNITS = {"s": 1, "ms": 1000, "us": 10**6, "ns": 10**9}
+# A time header such as "t_ms", "time [ms]" or "stamp (us)": the unit it names.
+_UNIT_IN_NAME = re.compile(r"(?:^|[_\s\[(])(ms|us|[µμ]s|ns)[\])]?$")
 
 
 @dataclass
@@ -37,6 +52,9 @@ class _Group:
     maps: list[tuple[str, str]] = field(default_factory=list)
     scales: dict[str, float] = field(default_factory=dict)
     time_column: str = "1"
+    time_unit: str | None = None  # None: not given (seconds)
+    delimiter: str | None = None  # None: detect
+    decimal: str | None = None  # None: follow the delimiter
 
 
 class _Event(argparse.Action):
@@ -44,6 +62,13 @@ class _Event(argparse.Action):
         events = getattr(namespace, "events", None) or []
         events.append((self.dest, values))
         namespace.events = events
+
+
+def _delimiter(text: str) -> str:
+    try:
+        return DELIMITERS[text.lower()]
+    except KeyError:
+        raise argparse.ArgumentTypeError("choose ',', ';' or tab ('\\t' or 'tab')") from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,9 +82,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--map", dest="map", action=_Event, metavar="COLUMN=TOPIC", required=True,
                    help="write COLUMN to TOPIC (repeatable)")
     p.add_argument("--time-column", dest="time", action=_Event, metavar="COLUMN",
-                   help="time column in seconds (default: the first column)")
+                   help="the time column (default: the first column)")
+    p.add_argument("--time-unit", dest="time_unit", action=_Event, choices=tuple(TIME_UNITS),
+                   help="unit of the time column (default s); a header such as t_ms needs it")
     p.add_argument("--scale", dest="scale", action=_Event, metavar="COLUMN=K",
-                   help="multiply COLUMN by K before writing (repeatable)")
+                   help="multiply COLUMN by K before writing (repeatable; also the time column)")
+    p.add_argument("--delimiter", dest="delimiter", action=_Event, type=_delimiter, metavar="{,|;|tab}",
+                   help="the column separator (default: detected among ',', ';' and tab)")
+    p.add_argument("--decimal", dest="decimal", action=_Event, choices=(".", ","),
+                   help="the decimal mark (default: ',' when the delimiter is not ',', else '.')")
     p.add_argument("--out", type=Path, required=True, help="the bag directory to create")
     p.add_argument("--epoch", type=float, default=None,
                    help=f"seconds added to relative times (default {DEFAULT_EPOCH_S})")
@@ -93,60 +124,86 @@ def _groups(args: argparse.Namespace) -> list[_Group]:
                 raise UserError(f"--scale {value}: the factor must be finite")
         elif kind == "time":
             g.time_column = value.strip()
+        else:  # time_unit, delimiter, decimal
+            setattr(g, kind, value)
     for g in groups:
         if not g.maps:
             raise UserError(f"{g.path}: no --map for this file")
     return groups
 
 
-def _column(path: Path, header: list[str], spec: str) -> tuple[int, str]:
+def _column(path: Path, table: Table, spec: str) -> tuple[int, str]:
     """(0-based index, name for messages) of a column given by header text or 1-based number."""
-    if spec in header:
+    header, row = table.header, table.header_row
+    width = len(header) if header is not None else len(table.rows[0][1])
+    if header is not None and spec in header:
         return header.index(spec), repr(spec)
     if spec.isdigit():
         i = int(spec)
-        if 1 <= i <= len(header):
-            return i - 1, f"{i} ({header[i - 1]!r})" if header[i - 1] else str(i)
-        raise UserError(f"{path}: row 1: no column {i} (the file has {len(header)} columns)")
+        if 1 <= i <= width:
+            return i - 1, f"{i} ({header[i - 1]!r})" if header and header[i - 1] else str(i)
+        hint = f": not separated by {table.delimiter!r}? see --delimiter" if width == 1 else ""
+        raise UserError(f"{path}: row {row}: no column {i} (the file has {width} columns{hint})")
+    if header is None:
+        raise UserError(f"{path}: no column {spec!r}: the file has no header (row {row} is numbers), "
+                        f"give columns by number (1 to {width})")
     listed = ", ".join(f"{i + 1}={h!r}" for i, h in enumerate(header[:12]))
-    raise UserError(f"{path}: row 1: no column {spec!r} (columns: {listed})")
+    raise UserError(f"{path}: row {row}: no column {spec!r} (columns: {listed})")
 
 
-def _read(path: Path) -> list[list[str]]:
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            return list(csv.reader(fh))
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except csv.Error as exc:
-        raise UserError(f"{path}: not a readable CSV file ({exc})") from None
-
-
-def _number(path: Path, row: list[str], r: int, idx: int, name: str) -> float:
+def _cell(path: Path, row: list[str], r: int, idx: int, name: str) -> str:
     if idx >= len(row):
         raise UserError(f"{path}: row {r}, column {name}: missing (the row has {len(row)} cells)")
-    cell = row[idx].strip()
+    return row[idx].strip()
+
+
+def _number(path: Path, cell: str, r: int, name: str, decimal: str) -> float:
+    """The cell's value; NaN for an empty cell or a literal NaN (no sample), else an error."""
+    if not cell:
+        return math.nan
     try:
-        v = float(cell)
+        v = parse_number(cell, decimal)
     except ValueError:
         raise UserError(f"{path}: row {r}, column {name}: not a number ({cell!r})") from None
-    if not math.isfinite(v):
+    if math.isinf(v):
         raise UserError(f"{path}: row {r}, column {name}: not finite ({cell!r})")
     return v
 
 
-def load_group(g: _Group) -> tuple[list[float], dict[str, list[float]]]:
-    """(times in s, topic → values) of one CSV group; every problem names its row and column."""
+def _time_factor(g: _Group, header_name: str | None, scale: float | None) -> tuple[float, int]:
+    """(K, units per second): seconds are cell * K / units, from --scale K or from --time-unit.
+
+    A header naming a unit (t_ms) without --time-unit is refused, not followed: a guess that is
+    wrong for one logger makes every time 1000 times off without a word, while the refusal costs
+    one option and names it.
+    """
+    if scale is not None and g.time_unit is not None:
+        raise UserError(f"{g.path}: give --time-unit or --scale for the time column, not both")
+    if scale is not None:
+        return scale, 1
+    if g.time_unit is None and header_name:
+        m = _UNIT_IN_NAME.search(header_name.lower())
+        if m:
+            unit = "us" if m.group(1)[0] in "µμ" else m.group(1)
+            word = {"ms": "milliseconds", "us": "microseconds", "ns": "nanoseconds"}[unit]
+            raise UserError(f"{g.path}: the time column {header_name!r} looks like {word}, not seconds: "
+                            f"add --time-unit {unit} (or --time-unit s if it is seconds)")
+    return 1.0, TIME_UNITS[g.time_unit or "s"]
+
+
+def load_group(g: _Group, notes: list[str] | None = None) -> tuple[list[float], dict[str, list[float]]]:
+    """(times in s, topic → values) of one CSV group; a NaN value is no sample at that row.
+
+    Every problem names its row and column; what the reader chose (delimiter, encoding, no
+    header) is appended to ``notes``.
+    """
     from tire_start_ros.bags.topics import DIAGNOSTICS, topic_type
 
-    rows = _read(g.path)
-    if not rows:
-        raise UserError(f"{g.path}: empty file")
-    header = [h.strip() for h in rows[0]]
-    ti, tname = _column(g.path, header, g.time_column)
-    cols: list[tuple[str, int, str, float]] = []
+    table = read_table(g.path, g.delimiter, g.decimal)
+    if notes is not None:
+        notes += table.notes
+    ti, tname = _column(g.path, table, g.time_column)
+    cols: list[tuple[str, int, str]] = []
     for col, topic in g.maps:
         try:
             if topic_type(topic) == DIAGNOSTICS:
@@ -156,30 +213,44 @@ def load_group(g: _Group) -> tuple[list[float], dict[str, list[float]]]:
 
             raise UserError(f"--map {col}={topic}: not a topic of the contract "
                             f"(choose from {', '.join(VALUE_TOPICS)})") from None
-        idx, name = _column(g.path, header, col)
-        scale = g.scales.get(col, 1.0)
-        cols.append((topic.strip("/"), idx, name, scale))
-    for col in g.scales:
-        if col not in {c for c, _ in g.maps}:
-            raise UserError(f"--scale {col}=...: column {col!r} is not mapped in {g.path}")
-    data = [r for r in rows[1:] if any(c.strip() for c in r)]
-    if not data:
+        idx, name = _column(g.path, table, col)
+        cols.append((topic.strip("/"), idx, name))
+    scales: dict[int, float] = {}  # by column index: a column given by name and by number is one
+    for col, k in g.scales.items():
+        idx, _ = _column(g.path, table, col)
+        if idx != ti and idx not in {c[1] for c in cols}:
+            raise UserError(f"--scale {col}=...: column {col!r} is neither mapped nor the time column "
+                            f"in {g.path}")
+        scales[idx] = k
+    t_mult, per_s = _time_factor(g, table.header[ti] if table.header else None, scales.get(ti))
+    if not table.rows:
         raise UserError(f"{g.path}: no data rows after the header")
     times: list[float] = []
     values: dict[str, list[float]] = {c[0]: [] for c in cols}
     prev = -math.inf
-    for r, row in enumerate(rows[1:], start=2):
-        if not any(c.strip() for c in row):
-            continue
-        t = _number(g.path, row, r, ti, tname)
+    for r, row in table.rows:
+        t = _number(g.path, _cell(g.path, row, r, ti, tname), r, tname, table.decimal) * t_mult / per_s
+        if math.isnan(t):
+            raise UserError(f"{g.path}: row {r}, column {tname}: no time ({row[ti].strip()!r})")
         if t <= prev:
             raise UserError(f"{g.path}: row {r}, column {tname}: time does not increase "
                             f"({t:g} s after {prev:g} s)")
         prev = t
         times.append(t)
-        for topic, idx, name, scale in cols:
-            values[topic].append(_number(g.path, row, r, idx, name) * scale)
+        for topic, idx, name in cols:
+            v = _number(g.path, _cell(g.path, row, r, idx, name), r, name, table.decimal)
+            values[topic].append(v * scales.get(idx, 1.0))
+    for topic, _, name in cols:
+        if all(math.isnan(v) for v in values[topic]):
+            raise UserError(f"{g.path}: column {name} ({topic}): every cell is empty or NaN")
     return times, values
+
+
+def _ns(t: float) -> int:
+    """Nanoseconds of ``t`` s; whole and fractional seconds apart, since at Unix times t * 1e9 is
+    a float 256 ns coarse (1718000000.25 s would become ...249999872 ns)."""
+    whole = math.floor(t)
+    return int(whole) * 10**9 + round((t - whole) * 1e9)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -195,24 +266,34 @@ def run(args: argparse.Namespace) -> int:
             if key in seen:
                 raise UserError(f"topic {key} is mapped twice ({seen[key]} and {g.path})")
             seen[key] = g.path
-    loaded = [load_group(g) for g in groups]
+    notes: list[str] = []
+    loaded = [load_group(g, notes) for g in groups]
     if args.out.exists():
         raise UserError(f"{args.out} already exists; choose a new bag path")
-    first = min(ts[0] for ts, _ in loaded)
-    epoch = args.epoch if args.epoch is not None else (0.0 if first >= _ABSOLUTE_S else DEFAULT_EPOCH_S)
+    relative = [ts[0] < _ABSOLUTE_S for ts, _ in loaded]  # each file its own kind (the help says so)
+    epoch = args.epoch if args.epoch is not None else (DEFAULT_EPOCH_S if any(relative) else 0.0)
     if not math.isfinite(epoch):
         raise UserError("--epoch must be finite")
     out_of_range = UserError("times out of range for a bag (before 1970 or after 2262)")
     if not abs(epoch) < BAG_TIME_LIMIT_S:
         raise out_of_range
     epoch_ns = int(round(epoch * 1e9))
+    if args.epoch is not None and not any(relative):
+        notes.append("--epoch is not used: every file has absolute (Unix) times")
+    if any(relative) and not all(relative):
+        rel = ", ".join(str(g.path) for g, r in zip(groups, relative, strict=True) if r)
+        notes.append(f"relative times ({rel}) are placed after --epoch {epoch:.10g} s, the other files "
+                     "keep their Unix times; give --epoch to line them up")
     events = []
-    for ts, vals in loaded:
+    empty: dict[str, int] = {}
+    for (ts, vals), rel in zip(loaded, relative, strict=True):
         if ts and not (abs(ts[0]) < BAG_TIME_LIMIT_S and abs(ts[-1]) < BAG_TIME_LIMIT_S):
             raise out_of_range  # checked before converting: 1e299 s is finite, its nanoseconds are not
-        ns = [epoch_ns + int(round(t * 1e9)) for t in ts]
+        offset = epoch_ns if rel else 0
+        ns = [offset + _ns(t) for t in ts]
         for topic, vs in vals.items():
-            events += [(n, topic, v) for n, v in zip(ns, vs, strict=True)]
+            events += [(n, topic, v) for n, v in zip(ns, vs, strict=True) if not math.isnan(v)]
+            empty[topic] = sum(math.isnan(v) for v in vs)
     events.sort(key=lambda e: e[0])  # stable: equal times keep file and column order
     if events and (events[0][0] < 0 or events[-1][0] >= 2**63):
         raise out_of_range
@@ -227,11 +308,15 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     doc = {"out": str(args.out), "epoch_s": epoch,
            "topics": {qualify(t): counts[qualify(t)] for t in seen},
-           "start_ns": events[0][0], "end_ns": events[-1][0]}
+           "empty_cells": {qualify(t): empty[t] for t in seen},
+           "start_ns": events[0][0], "end_ns": events[-1][0], "notes": notes}
     if args.json:
         print_json(doc)
     else:
+        for n in notes:
+            print(f"note: {n}")
         for t, n in doc["topics"].items():
-            print(f"{t}: {n} messages")
+            k = doc["empty_cells"][t]
+            print(f"{t}: {n} messages" + (f" ({k} empty or NaN cells: no sample there)" if k else ""))
         print(f"wrote {args.out}")
     return 0

@@ -4,8 +4,9 @@ BAGS arguments (``tire-start fleet diagnose BAGS...``) are rosbag2 directories (
 or ``.mcap`` files inside), bare ``.mcap`` files, folders searched recursively for those, or glob
 patterns (``'runs/**/*.mcap'``, expanded here so a quoted pattern works the same as the shell's; an
 ``.mcap`` file inside a rosbag2 directory stands for that directory, so each bag is named once).
-The content hash is the sha256 of the bag's files (name and bytes, in name order), so a bag that is
-moved or renamed is still the same bag, and a changed byte is a new one.
+The content hash is the sha256 of the bag's MCAP files (their bytes, in name order), so a bag that is
+moved or renamed, or copied out of its rosbag2 directory, is still the same bag, and a changed byte
+is a new one.
 """
 
 from __future__ import annotations
@@ -123,20 +124,26 @@ def find_bags(args: Sequence[str | os.PathLike[str]]) -> tuple[list[BagPath], li
 
 
 def content_hash(path: Path) -> str:
-    """sha256 over the bag's files: for each, its name relative to the bag and its bytes."""
+    """sha256 over the bag's recorded data: its MCAP files' bytes in name order, each after its
+    length (a directory with no MCAP file: all its files). Not the names nor ``metadata.yaml``
+    (rosbag2's index of the same messages): a bare ``.mcap`` copied out of its rosbag2 directory is
+    the same recording (found from outside: it was diagnosed twice and counted twice)."""
+    files = bag_files(path)
+    data = [f for f in files if is_mcap_name(f.name)] or files
     h = hashlib.sha256()
-    for f in bag_files(path):
-        h.update(f.name.encode() + b"\0")
+    for f in data:
+        h.update(f.stat().st_size.to_bytes(8, "little"))
         with open(f, "rb") as fh:
             while block := fh.read(READ_BLOCK):
                 h.update(block)
-        h.update(b"\0")
     return h.hexdigest()
 
 
 # The contract's topic names (§2), longest first, to find the namespace a bag's topics live under.
 _KNOWN = sorted(TOPIC_TYPES, key=len, reverse=True)
-CORNERS = ("front_left", "front_right", "rear_left", "rear_right")
+# The launch file's corner namespaces, and the short forms stacks use as often (found from outside:
+# /fl ... /rr counted one car as four vehicles).
+CORNERS = ("front_left", "front_right", "rear_left", "rear_right", "fl", "fr", "rl", "rr", "lf", "rf", "lr")
 
 
 def topic_namespace(topics: Iterable[str]) -> str | None:
@@ -163,7 +170,7 @@ def topic_namespace(topics: Iterable[str]) -> str | None:
 def vehicle_of(metadata: dict | None, namespace: str | None) -> str | None:
     """The vehicle a bag comes from: rosbag2 ``custom_data`` (``vehicle``, ``vehicle_id`` or ``car``,
     as ``ros2 bag record --custom-data vehicle=...`` writes it), else the first part of the
-    namespace unless that is a wheel corner (``front_left``...: a corner, not a car)."""
+    namespace unless that is a wheel corner (``front_left``, ``fl``...: a corner, not a car)."""
     custom = (metadata or {}).get("custom_data") or {}
     if isinstance(custom, dict):
         for key in ("vehicle", "vehicle_id", "car"):
@@ -171,6 +178,6 @@ def vehicle_of(metadata: dict | None, namespace: str | None) -> str | None:
                 return str(custom[key])
     if namespace:
         first = namespace.split("/")[0]
-        if first not in CORNERS:
+        if first.lower() not in CORNERS:
             return first
     return None

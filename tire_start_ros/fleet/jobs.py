@@ -40,14 +40,21 @@ def _bag_info(path: Path) -> tuple[BagReader, dict[str, Any]]:
     namespace = topic_namespace(reader.topics())
     start = duration = None
     meta = reader.metadata
-    if meta is not None:
+    # metadata.yaml counts only where the file agrees with it and is whole (found from outside: a
+    # cut file beside its original metadata.yaml was stored as 20 s long, 12 s of it diagnosed)
+    agrees = not reader.recovered and not any("disagrees" in w for w in reader.warnings)
+    if meta is not None and agrees:
         try:
             start = int(meta["starting_time"]["nanoseconds_since_epoch"]) * 1e-9
             duration = int(meta["duration"]["nanoseconds"]) * 1e-9
         except (KeyError, TypeError, ValueError):
             start = duration = None
-    if start is None and path.is_file():
+    if start is None and path.is_file() and not reader.recovered:
         start, duration = _mcap_span(path)
+    if start is None:  # a truncated file (no summary): from the messages it still holds
+        span = reader.time_range_ns()
+        if span is not None:
+            start, duration = span[0] * 1e-9, (span[1] - span[0]) * 1e-9
     return reader, {"namespace": namespace, "vehicle": vehicle_of(meta, namespace),
                     "start_time": start, "duration_s": duration}
 
@@ -203,7 +210,10 @@ def replay_bag(path: str, params_values: dict[str, Any], against: list[str] | No
         try:
             replay(bag, settings, scratch / "replayed", compression="none", namespace=ns)
             rec = reader.read_arrays(recorded.values())
-            rep = BagReader(scratch / "replayed").read_arrays([f"/{t}" for t in recorded])
+            replayed = BagReader(scratch / "replayed")  # its outputs in the bag's namespace, as recorded
+            names = {t: name for t in recorded if (name := replayed.resolve(t, ns)) is not None}
+            arrays = replayed.read_arrays(names.values())
+            rep = {t: arrays[name] for t, name in names.items() if name in arrays}
         except (BagError, BagWriteError) as exc:
             return _error(info, str(exc), t0)
         except ValueError as exc:  # no wheel/force, or an --against topic that carries no one value
@@ -217,7 +227,7 @@ def replay_bag(path: str, params_values: dict[str, Any], against: list[str] | No
     topics = []
     for topic in sorted(set(wanted) if against else set(recorded)):
         name = recorded.get(topic)
-        r, p = (rec.get(name), rep.get(f"/{topic}")) if name else (None, None)
+        r, p = (rec.get(name), rep.get(topic)) if name else (None, None)
         empty = np.zeros(0, dtype=np.int64)
         row = compare_samples(r.stamps_ns if r else empty, r.values if r else np.zeros(0),
                               p.stamps_ns if p else empty, p.values if p else np.zeros(0))

@@ -1,7 +1,8 @@
 """``fleet summary``: the tables people want from a results store.
 
 For each bag the latest diagnosis (or diagnose error) counts, whatever parameters or code made it
-(a store can hold several runs); the replay part is the latest replay per bag and topic.
+(a store can hold several runs; how many parameter sets made the counted ones is said); the replay
+part is the latest replay per bag and topic.
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ QUANTILES = (0.0, 0.1, 0.5, 0.9, 1.0)
 # The latest diagnose outcome per bag: a diagnosis or an error row, whichever finished last.
 LATEST = """
 WITH outcome AS (
-    SELECT bag_hash, finished_at, cause, causes, baseline_fit_x1, baseline_fit_x2, extended_fit_x1,
-           extended_fit_x2, reference_fit_x1, reference_fit_x2, NULL AS reason, NULL AS error
+    SELECT bag_hash, params_hash, finished_at, cause, causes, baseline_fit_x1, baseline_fit_x2,
+           extended_fit_x1, extended_fit_x2, reference_fit_x1, reference_fit_x2, NULL AS reason, NULL AS error
     FROM diagnoses
     UNION ALL
-    SELECT bag_hash, finished_at, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, reason, error
+    SELECT bag_hash, params_hash, finished_at, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, reason, error
     FROM errors WHERE job = 'diagnose' AND bag_hash IS NOT NULL
 ), ranked AS (
     SELECT *, row_number() OVER (PARTITION BY bag_hash ORDER BY finished_at DESC) AS k FROM outcome
@@ -77,8 +78,17 @@ def summarize(store: Store, worst: int = WORST) -> dict[str, Any]:
     worst_rows = sorted(diag, key=lambda r: (worst_fit(r), r["path"]))[:worst]
     fits = {f"{kind}_{o}": _quantiles([r[f"{kind}_fit_{o}"] for r in diag])
             for kind in ("baseline", "extended", "reference") for o in ("x1", "x2")}
+    per_set: dict[str, int] = {}
+    for r in latest:
+        key = str(r["params_hash"])[:8]
+        per_set[key] = per_set.get(key, 0) + 1
     return {
         "bags": len(latest) + int(unreadable),
+        # Each bag's latest diagnosis counts whatever parameters made it: when those differ, say so
+        # (found from outside: a rerun of two bags with other parameters changed the causes' counts
+        # without a word).
+        "parameter_sets": len(per_set),
+        "bags_per_parameter_set": dict(sorted(per_set.items(), key=lambda kv: (-kv[1], kv[0]))),
         "diagnosed": len(diag),
         "failed": len(failed) + int(unreadable),
         "failures_by_reason": dict(sorted(by_reason.items(), key=lambda kv: (-kv[1], kv[0]))),
@@ -132,6 +142,10 @@ def format_text(doc: dict[str, Any]) -> str:
     rep = doc["replays"]
     replay_only = not doc["bags"] and (rep["bags"] or rep["errors"])
     head = f"bags: {doc['bags']}, diagnosed {doc['diagnosed']}, failed {doc['failed']}"
+    if doc.get("parameter_sets", 0) > 1:
+        sets = ", ".join(f"{k} {v}" for k, v in doc["bags_per_parameter_set"].items())
+        head += (f" (each bag's latest diagnosis, made with {doc['parameter_sets']} different parameter "
+                 f"sets: {sets} bag(s))")
     lines = [] if replay_only else [head]
     if doc["failures_by_reason"]:
         lines.append("failures by reason:")
@@ -143,7 +157,8 @@ def format_text(doc: dict[str, Any]) -> str:
         lines.append("causes per vehicle:")
         for veh, counts in doc["causes_per_vehicle"].items():
             lines.append(f"  {veh:<24} " + ", ".join(f"{k} {v}" for k, v in counts.items()))
-    lines.append("fit % (validation data)    n      min    p10  median    p90    max")
+    if any(q.get("n") for q in doc["fit_percent"].values()):
+        lines.append("fit % (validation data)    n      min    p10  median    p90    max")
     for name, q in doc["fit_percent"].items():
         if q.get("n"):
             lines.append(f"  {name:<22} {q['n']:>4} " + " ".join(

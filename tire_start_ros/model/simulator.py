@@ -274,6 +274,21 @@ def _delayed(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: StepMod
     return out
 
 
+def _delayed_outputs(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: StepModels,
+                     h: float, delays: tuple[float, float], u_next: np.ndarray | None = None) -> np.ndarray:
+    """[x1, x2], x1 at t_j − delays[0] and x2 at t_j − delays[1] (:func:`_delayed`: one pass when
+    both sensors lag alike, one per output when they do not)."""
+    if delays[0] == delays[1]:
+        return _delayed(z, u, model_of, models, h, delays[0], u_next)
+    out = np.empty((len(z), 2))
+    for j, delay in enumerate(delays):
+        if delay == 0.0:
+            out[:, j] = z[:, 2 * j]
+        else:
+            out[:, j] = _delayed(z, u, model_of, models, h, delay, u_next)[:, j]
+    return out
+
+
 def _advanced(z: np.ndarray, u: np.ndarray, model_of: np.ndarray, models: StepModels,
               h: float, lead: float, u_next: np.ndarray | None = None) -> np.ndarray:
     """[x1, x2] at t_j + lead (lead > 0: the outputs lead the inputs), exact for held inputs:
@@ -331,8 +346,8 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, bounds: list[int],
     sub = max([1 if u_next is None else FIRST_ORDER_SUBSTEPS, *(int(f.substeps(params, dt)) for f in forces)])
     h = dt / sub
     n = len(u)
-    delay = terms.delay
-    keep = delay != 0.0
+    delays = terms.delays
+    keep = delays != (0.0, 0.0)
 
     # [Φ | Γ] of every step the loop takes: k·h/K (k = 1 .. K: the pieces of a step split at a
     # contact crossing, K the whole step) and h/2 (the midpoint predictor), per segment in contact
@@ -396,7 +411,7 @@ def _loop(params: QuarterCarParams, dt: float, u: np.ndarray, bounds: list[int],
         return out
     models = _of_modes(modes) if modes is not None else _of_constants(one_by_one)
     model_of = np.where(flying, len(c1), _segment_of(bounds, sub))  # the flight model last
-    return _delayed(zs, us, model_of, _joined(models, _of_constants([flight])), h, delay)[::sub]
+    return _delayed_outputs(zs, us, model_of, _joined(models, _of_constants([flight])), h, delays)[::sub]
 
 
 # --- the one entry -------------------------------------------------------------------------------
@@ -422,13 +437,13 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
     for extra in terms.inputs:
         u[:, extra.channel] += extra.values
     coefficients = terms.coefficients or Coefficients((0,))
-    delay = terms.delay
+    delays = terms.delays
     u_next = _next_or_none(u, hold)
     bounds, c1, k1 = coefficients.segment_values(params, n)
     if terms.per_sample:
         y = _loop(params, dt, u, bounds, c1, k1, terms, u_next)
     else:
-        C = EYE4 if delay != 0.0 else C_OUT  # the delay needs the states
+        C = EYE4 if delays != (0.0, 0.0) else C_OUT  # the delay needs the states
         forms = batched_modal_forms(params, c1, k1) if len(c1) > BATCHED_FROM else None
         if forms is not None:  # all segments at once
             y = _linear_batched(forms, params, bounds, c1, k1, dt, u, C, u_next)
@@ -437,8 +452,8 @@ def simulate_record(params: QuarterCarParams, dt: float, inputs: np.ndarray, ter
             segments = _segments(params, bounds, c1, k1)
             y = _linear(segments, dt, u, C, u_next)
             models = _of_constants([q for _, _, q in segments])
-        if delay != 0.0:
-            y = _delayed(y, u, _segment_of(bounds), models, dt, delay, u_next)
+        if delays != (0.0, 0.0):
+            y = _delayed_outputs(y, u, _segment_of(bounds), models, dt, delays, u_next)
     for t in terms.outputs:
         if isinstance(t, OutputScale):
             y[:, t.output] = t.gain * y[:, t.output] + t.offset

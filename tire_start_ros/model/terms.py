@@ -158,9 +158,11 @@ class Contact:
 @dataclass(frozen=True)
 class OutputDelay:
     """The outputs are the exact state at t_n − delay (s): a sensor that lags (delay > 0), or
-    inputs that lag the outputs (delay < 0: the outputs lead, contract §5)."""
+    inputs that lag the outputs (delay < 0: the outputs lead, contract §5). ``output`` (0: x1,
+    1: x2): only that output's sensor lags; None: both."""
 
     delay: float
+    output: int | None = None
 
 
 @dataclass(frozen=True)
@@ -193,9 +195,10 @@ class Terms:
                      self.contact or other.contact, self.outputs + other.outputs)
 
     @property
-    def delay(self) -> float:
-        """The total signed delay (s) of the outputs (several delays add)."""
-        return float(sum(t.delay for t in self.outputs if isinstance(t, OutputDelay)))
+    def delays(self) -> tuple[float, float]:
+        """The total signed delay (s) of x1 and of x2 (several delays add)."""
+        return tuple(float(sum(t.delay for t in self.outputs if isinstance(t, OutputDelay)
+                               and t.output in (None, j))) for j in (0, 1))  # type: ignore[return-value]
 
     @property
     def per_sample(self) -> bool:

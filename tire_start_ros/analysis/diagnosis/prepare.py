@@ -248,6 +248,11 @@ def prepare(
     # recalibration at that rate (a nominal model far off may have its modes much lower).
     fs = 1.0 / fit.dt
     f_mode = highest_mode_hz(params)
+    if fs < 2.0 * f_mode:  # below Nyquist of the model's fastest mode (found from outside: ms read as s)
+        notes.insert(0, f"sampled at {fs:.3g} Hz, below twice the highest mode of the given constants "
+                        f"({f_mode:.1f} Hz): the data cannot show that mode, so this diagnosis says little "
+                        "about the car; if the rate is not the logger's, check the time column's unit "
+                        "(milliseconds read as seconds are a rate 1000 times too low)")
     q = decimation_factor(fs, f_mode)
     if q > 1:
         first = decimate(fit, q)

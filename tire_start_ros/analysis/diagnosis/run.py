@@ -139,13 +139,14 @@ class _Front:
     def fit_candidate(self, eff: Effect) -> fit.Model:
         """``fit.fit_candidate`` of ``eff`` on this recalibration, computed once: the hold
         comparison and the candidates both fit the sensor delay, with the same arguments."""
-        hit = self.fits.get(eff.id)
+        key = f"{eff.id}/{eff.variant}" if eff.variant else eff.id
+        hit = self.fits.get(key)
         if hit is None:
             try:
                 hit = fit.fit_candidate(self.prob, eff, self.recal_model, self.nominal_offsets)
             except _FIT_ERRORS as exc:
                 hit = exc
-            self.fits[eff.id] = hit
+            self.fits[key] = hit
         if isinstance(hit, Exception):
             raise hit
         return hit
@@ -187,6 +188,35 @@ def _hold_score(front: _Front, common: score.Validation) -> float:
     except _FIT_ERRORS:
         return best
     return min(best, common.criterion(e, m.k, m.x))
+
+
+def _best_variant(front: _Front, eff: Effect, first: tuple[fit.Model, np.ndarray, Candidate],
+                  recal: Recalibration, rec_power: float) -> tuple[Effect, fit.Model, np.ndarray, Candidate]:
+    """The effect's candidate: its first form (``first``: model, validation outputs, scored
+    candidate), or a later one of :meth:`Effect.variants` that passes against it the test an added
+    effect passes (criterion lower by ``choose.SIGNIFICANCE``, residual power by
+    ``choose.MIN_IMPROVEMENT``, and its parameters beyond the first form's determined)."""
+    m, y, cand = first
+    best = (eff, m, y, cand)
+    power = cand.residual_power_ratio
+    for other in eff.variants(front.prep.fit)[1:]:
+        try:
+            m_v = front.fit_candidate(other)
+            y_v, e_v = front.val.simulate(m_v)
+        except _FIT_ERRORS:
+            continue
+        c_v = score.candidate(other, front.val, m_v, y_v, e_v, recal, rec_power)
+        extra = [q.name for q in other.parameters(front.prep.fit)
+                 if q.magnitude and q.name not in cand.params]
+        null = dict(zip([q.name for q in other.parameters(front.prep.fit)], other.null(front.prep.fit),
+                        strict=True))
+        z = max((abs(c_v.params[n] - float(null[n])) / c_v.uncertainty[n] for n in extra
+                 if math.isfinite(c_v.uncertainty.get(n, math.nan)) and c_v.uncertainty[n] > 0.0),
+                default=0.0)
+        ratio = c_v.residual_power_ratio / max(power, 1e-300)
+        if choose.significant(c_v.criterion - best[3].criterion, ratio) and choose.determined(z):
+            best, power = (other, m_v, y_v, c_v), c_v.residual_power_ratio
+    return best
 
 
 def _gains_on_fit_data(prob: fit.Problem, base: fit.Model,
@@ -235,28 +265,42 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
     delay = next((k for k in kept if k.effect == "sensor_delay"), None)
     if delay is None or abs(delta) >= choose.SIGNIFICANCE or prep.hold == MIDPOINT:
         return None
-    d = 1e3 * float(delay.params["delay"])
-    half = 0.5e3 * prep.source_dt
     linear = prep.hold == FIRST_ORDER
     taken = "linear between samples" if linear else "held"
+    shift = 0.5e3 * prep.source_dt * (-1.0 if linear else 1.0)  # half a sample, in ms
+    d = 1e3 * float(delay.params["delay"])
+    step = 0.5e3 * float(delay.params.get("delay_difference", 0.0))
+    taus = [d - step, d + step] if "delay_difference" in delay.params else [d]  # each output's own, or one
+
+    def said(offset: float) -> str:
+        ms = [f"{t + offset:.2f} ms" for t in taus]
+        return ms[0] if len(ms) == 1 else f"x1 {ms[0]} and x2 {ms[1]}"
+
     return (f"the data barely tell held inputs from inputs sampled at points (criteria {abs(delta):.1f} "
-            f"apart): the delay is {d:.2f} ms with the inputs {taken}, about "
-            f"{d - half if linear else d + half:.2f} ms the other way (half a sample)")
+            f"apart): the delay is {said(0.0)} with the inputs {taken}, about {said(shift)} the other way "
+            "(half a sample)")
 
 
-def _named_delay(answer: Diagnosis) -> float | None:
-    """The named sensor delay (s), None when none is named."""
+def _named_delays(answer: Diagnosis) -> tuple[float, float] | None:
+    """The named sensor delay (s) of x1 and of x2 (the same for a common delay), None when none
+    is named."""
     kept = getattr(answer.detail, "causes", None) or []
-    delay = next((k.params.get("delay") for k in kept if k.effect == "sensor_delay"), None)
-    return None if delay is None else float(delay)
+    cause = next((k for k in kept if k.effect == "sensor_delay"), None)
+    if cause is None or "delay" not in cause.params:
+        return None
+    delay, half = float(cause.params["delay"]), 0.5 * float(cause.params.get("delay_difference", 0.0))
+    return delay - half, delay + half
 
 
-def _half_sample_delay(answer: Diagnosis, dt: float) -> bool:
-    """Whether the named sensor delay is minus half a sample, within a quarter of one
+def _half_sample_delay(answer: Diagnosis, dt: float) -> float | None:
+    """The named sensor delay (s) when it is minus half a sample, within a quarter of one
     (``HALF_SAMPLE_TOLERANCE``): what inputs sampled at points look like when held, to first order
-    in dt, rather than a lag of the sensors."""
-    delay = _named_delay(answer)
-    return delay is not None and abs(delay + 0.5 * dt) <= HALF_SAMPLE_TOLERANCE * dt
+    in dt, rather than a lag of the sensors; None otherwise. With a delay of each output's own,
+    that of an output which is so: the midpoint hold is the held model with both outputs half a
+    sample early, so under it that output has no delay of its own (found: x1 8 ms late of smooth
+    inputs at 250 Hz, held, x1 6.0 and x2 −2.1 ms)."""
+    delays = _named_delays(answer)
+    return next((tau for tau in delays or () if abs(tau + 0.5 * dt) <= HALF_SAMPLE_TOLERANCE * dt), None)
 
 
 def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None = None,
@@ -338,10 +382,11 @@ def _diagnose(
     # -dt/2 within 0.2 samples; its clean 2 kHz records were `parameter_mismatch` (body mass,
     # spring and damper -12 %, criteria 8.5 apart): `none` with the inputs linear.
     named = answer.causes
-    half_sample = "sensor_delay" in named and _half_sample_delay(answer, prep.source_dt)
+    held_delay = _half_sample_delay(answer, prep.source_dt) if "sensor_delay" in named else None
+    half_sample = held_delay is not None
     looks_like_hold = answer.cause != "none" and (not named or "sensor_delay" in named)
     ambiguous = abs(first_delta) < choose.SIGNIFICANCE and looks_like_hold
-    base, held_delay = held, None
+    base = held
     if half_sample:
         # Held, the model needed minus half a sample of delay: the midpoint hold is that model with
         # the half sample as the convention instead of a cause, one parameter fewer. Inputs sampled
@@ -349,7 +394,6 @@ def _diagnose(
         # so do inputs stamped half a sample late, and the data cannot tell the two apart. Found
         # from outside (session 22): an RK4 simulator's AR(1)-noise record and a 0.7 force gain
         # with no road were named `sensor_delay` -0.95 and -0.98 ms at 500 Hz.
-        held_delay = _named_delay(answer)
         base = _front(prepare.with_hold(prep, params, MIDPOINT), params, _silent)
         answer, (e, m) = _explain(base, params, _silent, first_delta)
         hold = InputHold(MIDPOINT, first_delta, None)
@@ -410,8 +454,10 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
         except _FIT_ERRORS as exc:
             notes.append(f"{eff.id} skipped: {exc}")
             continue
+        cand = score.candidate(eff, val, m, y_c, e_c, recal, rec_power)
+        eff, m, y_c, cand = _best_variant(front, eff, (m, y_c, cand), recal, rec_power)
         fitted[eff.id] = (eff, m, y_c)
-        candidates.append(score.candidate(eff, val, m, y_c, e_c, recal, rec_power))
+        candidates.append(cand)
 
     report("choosing", 0.75)
     choose.rank(candidates)

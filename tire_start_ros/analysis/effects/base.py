@@ -59,9 +59,18 @@ class Effect:
     # other model's level the effect has no gradient (a shape times a negligible damping).
     level_constant: str | None = None
 
+    # Which form of the effect this is, where it has several (:meth:`variants`); "" the first.
+    variant = ""
+
     def unavailable(self, data: Dataset) -> str | None:
         """Why the effect cannot be tested on this data (None: it can)."""
         return None
+
+    def variants(self, data: Dataset) -> tuple[Effect, ...]:
+        """The forms of the effect the diagnosis fits on ``data``, simplest first: a later one is
+        its candidate only when it beats the first as an added effect would (``sensor_delay``: one
+        delay of each output beside the common one). Default: this one alone."""
+        return (self,)
 
     def parameters(self, data: Dataset) -> tuple[Param, ...]:
         """The parameters fitted on this data (some effects drop one when a signal is measured)."""

@@ -155,50 +155,87 @@ class SensorDelayEffect(Effect):
     Γ(dt−f) u_{n−m−1}) with τ = m·dt + f; for τ < 0, C(Φ(f) z_{n+m} + Γ(f) u_{n+m}) with |τ| = m·dt
     + f, the last |τ| of the record (whose inputs lie beyond it) held (model/simulator.py).
 
-    Range: |τ| ≤ min(0.1 s, 5 % of the fit record). 100 ms covers the sensor and logging chains
-    contract §5 names (a CAN or ROS transport with buffering, an anti-alias filter of a few Hz, a
-    clock offset between two loggers): assumption, there is no single source for a bound; the
-    5 % keeps the held end of a short record from dominating its fit. Either sign: a mis-stamped
-    input is as common as a late sensor (assumption).
+    ``SensorDelayEffect(per_output=True)`` (:meth:`variants`, with both outputs measured): each
+    sensor its own delay, τ1 for x1 and τ2 for x2 (two loggers, or one sensor behind a filter),
+    fitted as their mean τ = (τ1 + τ2)/2 (``delay``) and their difference Δ = τ2 − τ1
+    (``delay_difference``); one sensor alone lagging is |Δ| = 2|τ|. The diagnosis takes it
+    instead of the common delay only when it passes the test an added effect passes (a lower
+    criterion by the significance margin, Δ determined): found from outside, an 8 ms lag of x1
+    alone, which one common delay could not fit, was named ``input_gain``; a free Δ on every record
+    fitted a coloured noise's wiggle (x1 −1.3 ms, x2 +1.0 ms).
 
-    Fitting starts: the whole range is scanned (a delay is a linear term, a trial costs one fast
-    simulation), seeded by the lag of the best correlation between the sample differences of the
-    measured and the recalibrated model's outputs (:meth:`prepare`), refined to a fraction of a
-    sample by a parabola through the peak: a recalibration may have moved the wheel mode to mimic
-    the delay, but the difference correlation still peaks near it.
+    Range: |τ| ≤ b = min(0.1 s, 5 % of the fit record), |Δ| ≤ b (either sensor alone may lag by up
+    to b). 100 ms covers the sensor and logging chains contract §5 names (a CAN or ROS transport
+    with buffering, an anti-alias filter of a few Hz, a clock offset between two loggers):
+    assumption, there is no single source for a bound; the 5 % keeps the held end of a short
+    record from dominating its fit. Either sign: a mis-stamped input is as common as a late
+    sensor (assumption).
+
+    Fitting starts: the whole range of τ is scanned (at Δ = 0; a delay is a linear term, a trial
+    costs one fast simulation), seeded by the lag of the best correlation between the sample
+    differences of the measured and the recalibrated model's outputs (:meth:`prepare`), refined
+    to a fraction of a sample by a parabola through the peak (a recalibration may have moved the
+    wheel mode to mimic the delay, but the difference correlation still peaks near it); per
+    output, also the same seed of each output: both at their own lag, and each alone.
     """
 
     id = "sensor_delay"
     terms_use_params = False
     summary = "the measurements lag the inputs"
-    params = (Param("delay", "s", -0.1, 0.1, magnitude=True),)
+    params = (Param("delay", "s", -0.1, 0.1, magnitude=True),
+              Param("delay_difference", "s", -0.1, 0.1, magnitude=True))
     MAX_DELAY_S = 0.1
     RECORD_FRACTION = 0.05
     SCAN_POINTS = 21
 
+    def __init__(self, per_output: bool = False) -> None:
+        self.per_output = per_output
+        self.variant = "per_output" if per_output else ""
+
+    def variants(self, data: Dataset) -> tuple[Effect, ...]:
+        """The common delay, and with both outputs measured a delay of each output's own."""
+        if self.per_output or data.x1 is None or data.x2 is None:
+            return (self,)
+        return (self, SensorDelayEffect(per_output=True))
+
     def max_delay(self, data: Dataset) -> float:
         return min(self.MAX_DELAY_S, self.RECORD_FRACTION * data.n * data.dt)
 
+    def parameters(self, data):
+        return self.params if self.per_output else self.params[:1]
+
     def bounds(self, ctx, data):
         b = self.max_delay(data)
-        return [(-b, b)]
+        return [(-b, b)] * len(self.parameters(data))
 
     def neutral(self, data):
-        return np.zeros(1)
+        return np.zeros(len(self.parameters(data)))
+
+    def output_delays(self, data: Dataset, theta: np.ndarray) -> tuple[float, float]:
+        """(τ1, τ2) in s at ``theta``."""
+        tau = float(theta[0])
+        half = 0.5 * float(theta[1]) if len(theta) > 1 else 0.0
+        return tau - half, tau + half
 
     def prepare(self, data, params):
-        return {"seed": self.seed(data, params) if params is not None else 0.0}
+        if params is None:
+            return {"seed": 0.0, "output_seeds": (0.0, 0.0)}
+        model = linear_outputs(params, data.dt, data.inputs, data.hold)
+        ctx = {"seed": self.seed(data, model)}
+        if self.per_output:
+            ctx["output_seeds"] = (self.seed(data, model, (0,)), self.seed(data, model, (1,)))
+        return ctx
 
-    def seed(self, data: Dataset, params) -> float:
-        """The lag (s) of the best correlation of sample differences, measured against the model
-        at ``params``, over the whole range; 0 when nothing is measured."""
+    def seed(self, data: Dataset, model: np.ndarray, outputs: tuple[int, ...] = (0, 1)) -> float:
+        """The lag (s) of the best correlation of sample differences of ``outputs`` (0: x1, 1:
+        x2), measured against ``model``'s [x1, x2] (the linear model at the recalibrated
+        constants), over the whole range; 0 when nothing is measured."""
         b = self.max_delay(data)
         k_max = max(1, int(math.floor(b / data.dt)))
         lags = np.arange(-k_max, k_max + 1)
-        model = linear_outputs(params, data.dt, data.inputs, data.hold)
         total = np.zeros(len(lags))
         for col, y in ((0, data.x1), (1, data.x2)):
-            if y is None or not np.all(np.isfinite(y)) or np.std(model[:, col]) == 0.0:
+            if col not in outputs or y is None or not np.all(np.isfinite(y)) or np.std(model[:, col]) == 0.0:
                 continue
             total += np.asarray(sg.lag_correlation(np.asarray(y, float), model[:, col], lags))
         if not np.any(total):
@@ -214,14 +251,26 @@ class SensorDelayEffect(Effect):
     def starts(self, ctx, data):
         b = self.max_delay(data)
         seed = float(ctx.get("seed", 0.0)) if ctx else 0.0
-        grid = np.linspace(-b, b, self.SCAN_POINTS)
-        return [np.array([seed]), np.array([0.0])] + [np.array([v]) for v in grid if v != 0.0]
+        grid = [v for v in np.linspace(-b, b, self.SCAN_POINTS) if v != 0.0]
+        if not self.per_output:
+            return [np.array([v]) for v in (seed, 0.0, *grid)]
+        s1, s2 = ctx.get("output_seeds", (0.0, 0.0)) if ctx else (0.0, 0.0)
+        own = [((s1 + s2) / 2.0, s2 - s1), (s1 / 2.0, -s1), (s2 / 2.0, s2)]  # both, x1 alone, x2 alone
+        out = [np.array([v, 0.0]) for v in (seed, 0.0, *grid)]
+        return out + [np.clip(np.array(p), -b, b) for p in own if p[1] != 0.0]
 
     def terms(self, params, data, theta, ctx=None):
-        return Terms(outputs=(OutputDelay(float(theta[0])),))
+        tau1, tau2 = self.output_delays(data, theta)
+        if tau1 == tau2:
+            return Terms(outputs=(OutputDelay(tau1),))
+        return Terms(outputs=(OutputDelay(tau1, 0), OutputDelay(tau2, 1)))
 
     def describe(self, data, theta):
-        return {"delay_ms": round(float(theta[0]) * 1e3, 2)}
+        out = {"delay_ms": round(float(theta[0]) * 1e3, 2)}
+        if len(theta) > 1:
+            tau1, tau2 = self.output_delays(data, theta)
+            out.update(x1_delay_ms=round(tau1 * 1e3, 2), x2_delay_ms=round(tau2 * 1e3, 2))
+        return out
 
     def signature(self, data, residual, prediction, params=None, theta=None):
         col = 0 if data.x1 is not None else 1

@@ -23,6 +23,9 @@ def kept_words(k: Kept) -> str:
     """``sensor_delay (the measurements lag the inputs; delay = 0.0241 ± 0.0003 s)``."""
     params = "; ".join(f"{n} = {_value(v, k.uncertainty.get(n), k.units.get(n, ''))}"
                        for n, v in k.params.items())
+    own = k.describe or {}
+    if "x1_delay_ms" in own and "x2_delay_ms" in own:  # a delay of each output's own: say each
+        params += f"; x1 {own['x1_delay_ms']:g} ms late, x2 {own['x2_delay_ms']:g} ms late"
     return f"{k.effect} ({effect_text(k.effect)}{'; ' + params if params else ''})"
 
 
