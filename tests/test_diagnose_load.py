@@ -60,7 +60,8 @@ def test_namespace_and_side_signals(tmp_path):
         "vehicle/speed": (slow, 10 + slow), "ambient/temperature": (slow, -30 + 0 * slow),
         "measured/tire_temperature": (slow, -30 + slow), "measured/tire_pressure": (slow, 2e5 + slow),
     }, namespace="car1")
-    with pytest.raises(LoadError, match="no measured/x1 or measured/x2 topic"):
+    with pytest.raises(LoadError, match="no measured/x1 or measured/x2 topic.*measured topics are under "
+                       "/car1: give --namespace /car1$"):  # the way out named (found from outside)
         load_bag(bag)
     d = load_bag(bag, namespace="car1")
     assert d.speed is not None and d.speed[30] == pytest.approx(10 + 0.1)  # held from t = 0.1 s

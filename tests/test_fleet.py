@@ -64,6 +64,19 @@ def _namespaced_copy(src: Path, dst: Path, namespace: str) -> None:
             w.write(f"{namespace}/{topic.strip('/')}", data, log_ns)
 
 
+def _car_bag(corner_bags: dict[str, Path], dst: Path) -> None:
+    """One bag of a whole car: each source bag's topics under its corner's namespace."""
+    readers = {ns: BagReader(src) for ns, src in corner_bags.items()}
+    with BagWriter(dst, wall_clock=False) as w:
+        for ns, reader in readers.items():
+            for topic, (type_name, _) in sorted(reader.topics().items()):
+                w.add_topic(f"/{ns}/{topic.strip('/')}", type_name)
+        events = sorted((log_ns, f"/{ns}/{topic.strip('/')}", data) for ns, reader in readers.items()
+                        for topic, _, log_ns, data in reader.raw_messages())
+        for log_ns, topic, data in events:
+            w.write(topic, data, log_ns)
+
+
 def _set_vehicle(bag: Path, vehicle: str) -> None:
     """rosbag2's ``custom_data`` (``ros2 bag record --custom-data vehicle=...``) in metadata.yaml."""
     import yaml
@@ -303,6 +316,57 @@ def test_fleet_summary_counts_them(fleet, two_workers, capsys):
     assert doc["parameter_sets"] == 1 and "different parameter sets" not in text
 
 
+def test_a_whole_cars_bag_is_diagnosed_corner_by_corner(cluster, tmp_path, capsys):
+    """Found from outside (session 26): a bag of a whole car (/front_left clean, /front_right with a
+    sensor delay, ...) was diagnosed on its most common namespace only, without a word about the
+    others. Each corner is now a job of its own, keyed HASH/NAMESPACE, equal to that corner's bag
+    diagnosed alone."""
+    from tire_start_ros.config.params_file import load_params_file
+    from tire_start_ros.fleet.jobs import diagnose_bag
+
+    sources = {}
+    for ns, effect, seed in (("front_left", "none", 301), ("front_right", "sensor_delay", 302)):
+        sources[ns] = tmp_path / "corners" / ns
+        write_bag(generate(effect, STRENGTH, seed=seed, duration=DURATION, rate=RATE).data, sources[ns])
+    car = tmp_path / "bags" / "car"
+    _car_bag(sources, car)
+    out = tmp_path / "results"
+    assert main(["fleet", "diagnose", str(car), "--params", "normal", "--out", str(out), "--address",
+                 cluster.scheduler_address]) == 0
+    err = capsys.readouterr().err
+    assert "2 corners (front_left, front_right), each taken on its own" in err, err
+    with Store(out, read_only=True) as store:
+        rows = store.con.execute(
+            "SELECT b.bag_hash, b.path, b.namespace, d.cause, d.extended_fit_x1 FROM diagnoses d "
+            "JOIN bags b USING (bag_hash) ORDER BY b.namespace").fetchall()
+    path = str(car.resolve())
+    assert [(r[1], r[2]) for r in rows] == [(path, "front_left"), (path, "front_right")]
+    assert rows[0][0].endswith("/front_left") and rows[0][0].split("/")[0] == rows[1][0].split("/")[0]
+    values = load_params_file("normal")
+    for (_, _, ns, cause, fit_x1) in rows:
+        alone = diagnose_bag(str(sources[ns]), values, "normal")["document"]
+        assert (cause, fit_x1) == (alone["cause"], alone["extended"]["fit_percent"]["x1"]), ns
+    assert [r[3] for r in rows] == ["none", "sensor_delay"]
+    assert main(["fleet", "diagnose", str(car), "--params", "normal", "--out", str(out), "--address",
+                 cluster.scheduler_address]) == 0  # resumable per corner
+    assert "2 skipped" in capsys.readouterr().err
+
+
+def test_fleet_replay_of_a_whole_car_fails_on_the_corner_that_is_off(recorded, cluster, tmp_path, capsys):
+    """Found from outside (session 26): /front_left right and /front_right recorded with other
+    constants, replayed with the right ones, passed with exit 0 (only front_left was compared)."""
+    car = tmp_path / "car"
+    _car_bag({"fl": Path(recorded["bags"]["a"]), "fr": Path(recorded["bags"]["c"])}, car)
+    rc, doc = _replay({"bags": {"car": str(car)}, "root": tmp_path}, cluster.scheduler_address, "rep",
+                      "normal")
+    assert rc == 1 and doc["passed"] is False
+    assert {f["bag"] for f in doc["failures"]} == {f"{car.resolve()} [/fr]"}  # the corner named
+    rows = _table(tmp_path / "rep", "replays")
+    failing = {(r["bag_hash"].partition("/")[2], r["topic"]) for r in rows if not r["passed"]}
+    assert failing == {("fr", t) for t in SUSPENSION}, failing
+    assert all(r["passed"] and r["samples"] == 600 for r in rows if r["bag_hash"].endswith("/fl"))
+
+
 def test_summary_says_when_the_counted_diagnoses_were_made_with_different_parameters(fleet, cluster, tmp_path,
                                                                                       capsys):
     """Found from outside (session 26): two bags rediagnosed with the adverse preset into a store
@@ -317,6 +381,7 @@ def test_summary_says_when_the_counted_diagnoses_were_made_with_different_parame
     doc = json.loads(capsys.readouterr().out)
     assert doc["diagnosed"] == 2 and doc["parameter_sets"] == 2
     assert sorted(doc["bags_per_parameter_set"].values()) == [1, 1]
+    assert {k.split(" ")[1] for k in doc["bags_per_parameter_set"]} == {"(normal)", "(adverse)"}
     assert main(["fleet", "summary", str(out)]) == 0
     assert "made with 2 different parameter sets" in capsys.readouterr().out
 
@@ -429,8 +494,11 @@ def _replay(recorded, address: str, out: str, params: str, *extra: str) -> tuple
     return rc, json.loads(buf.getvalue())
 
 
+SUSPENSION = {"suspension/x1", "suspension/x2", "suspension/tire_wrench", "suspension/strut_wrench"}
+
+
 def test_fleet_replay_names_the_bags_and_topics_a_parameter_change_moves(recorded, cluster):
-    topics = {"suspension/x1", "suspension/x2", "suspension/tire_wrench", "suspension/strut_wrench"}
+    topics = SUSPENSION
     rc, doc = _replay(recorded, cluster.scheduler_address, "replay_normal", "normal")
     assert rc == 1 and doc["passed"] is False
     bags = recorded["bags"]

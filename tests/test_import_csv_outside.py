@@ -19,6 +19,7 @@ from test_bags_csv import run_cli  # noqa: E402
 
 from tire_start_ros.bags import BagReader  # noqa: E402
 from tire_start_ros.bags.topics import message_value, stamp_ns  # noqa: E402
+from tire_start_ros.cli.csv_table import DotInDecimalCommaError, parse_number  # noqa: E402
 from tire_start_ros.cli.import_csv import DEFAULT_EPOCH_S  # noqa: E402
 
 E = DEFAULT_EPOCH_S * 10**9
@@ -154,10 +155,13 @@ def test_delimiters_decimal_commas_and_comments(tmp_path, delim, decimal, commen
     text = COMMA.replace(",", delim).replace(".", decimal)
     if comments:
         text = "# logger v2.1, 2024-06-10\n# rate; 200 Hz\n" + text
+    # the decimal mark found from the cells: a comma when some number has one (a German export),
+    # else a point (a LabVIEW tab file), so neither needs --decimal
     got, out = imported(tmp_path, "d.csv", text, *MAPS)
     assert got == WANT
     if delim != ",":
         assert "separated by" in out
+    assert ("numbers with a decimal comma" in out) == (decimal == ",")
 
 
 def test_forced_delimiter_and_decimal(tmp_path):
@@ -168,7 +172,8 @@ def test_forced_delimiter_and_decimal(tmp_path):
     assert "row 2, column 2 ('zr'): not a number ('0,001')" in err
     assert "see --delimiter" in refused(tmp_path, text, *MAPS, "--delimiter", ",")
     assert "needs a delimiter other than" in refused(tmp_path, COMMA, *MAPS, "--decimal", ",")
-    got, _ = imported(tmp_path, "tab.csv", COMMA.replace(",", "\t"), *MAPS, "--delimiter", "tab")
+    got, _ = imported(tmp_path, "tab.csv", COMMA.replace(",", "\t"), *MAPS, "--delimiter", "tab",
+                      "--decimal", ".")
     assert got == WANT
 
 
@@ -217,3 +222,114 @@ def test_epoch_does_not_move_absolute_times(tmp_path):
     got, out = imported(tmp_path, "a.csv", ABS, "--map", "2=vehicle/speed", "--epoch", "100")
     assert got == {"/vehicle/speed": ABS_WANT}
     assert "--epoch is not used" in out
+
+
+# --- session 27: thousands separators, ambiguous columns, row indexes, epoch ms -----------------
+@pytest.mark.parametrize("cell,want", [
+    ("1.000", 1000.0), ("-1.000", -1000.0), ("1.000,5", 1000.5), ("12.345.678,25", 12345678.25),
+    ("1,5", 1.5), ("1e-3", 1e-3), ("1,5E+03", 1500.0)])
+def test_parse_number_with_a_decimal_comma(cell, want):
+    assert parse_number(cell, ",") == want
+
+
+@pytest.mark.parametrize("cell", ["2.5", "0.001", "1.0000", "1.00", "3.632E-05", "1.000e3"])
+def test_a_dot_that_is_not_thousands_grouping_is_refused(tmp_path, cell):
+    with pytest.raises(DotInDecimalCommaError):
+        parse_number(cell, ",")
+    err = refused(tmp_path, f"t;x\n0;1,5\n0,005;{cell}\n", "--map", "x=vehicle/speed")
+    assert (f"r.csv: row 3, column 'x': a '.' in a number of a decimal-comma file ({cell!r}): "
+            "give --decimal . if '.' is the decimal point") in err
+    got, _ = imported(tmp_path, "p.csv", f"t;x\n0;1.5\n0.005;{cell}\n", "--map", "x=vehicle/speed",
+                      "--decimal", ".")
+    assert got == {"/vehicle/speed": [(E, 1.5), (E + 5_000_000, float(cell))]}
+
+
+def test_german_thousands_separators(tmp_path):
+    """Excel in Germany writes 1.000 for a thousand: it was read as 1.0, and 1.000,5 was refused."""
+    text = "t;force\n0;999,5\n0,005;1.000\n0,010;1.500,25\n0,015;-2.000\n"
+    want = {"/wheel/force": [(E, 999.5), (E + 5_000_000, 1000.0), (E + 10_000_000, 1500.25),
+                             (E + 15_000_000, -2000.0)]}
+    got, out = imported(tmp_path, "de.csv", text, "--map", "force=wheel/force")
+    assert got == want
+    assert "'.' read as a thousands separator in 3 cells (row 3, column 'force': '1.000' is 1000)" in out
+    got, _ = imported(tmp_path, "de.tsv", text.replace(";", "\t"), "--map", "force=wheel/force",
+                      "--decimal", ",")
+    assert got == want
+    got, out = imported(tmp_path, "plain.csv", "t;force\n0;999,5\n0,005;1000\n", "--map", "force=wheel/force")
+    assert "thousands separator" not in out  # the note only when a '.' was removed
+    # a decimal point file keeps refusing a thousands comma
+    assert "not a number ('1,000')" in refused(tmp_path, 't,x\n0,1\n1,"1,000"\n', "--map", "x=vehicle/speed")
+
+
+DUP = "Time,Value,Time,Value\n0,1,0,10\n0.005,2,0.005,20\n0.01,3,0.01,30\n"
+
+
+@pytest.mark.parametrize("args,numbers", [
+    (["--map", "Value=measured/x1"], "2 or 4"),
+    (["--map", "2=measured/x1", "--time-column", "Time"], "1 or 3"),
+    (["--map", "2=measured/x1", "--scale", "Value=2"], "2 or 4")])
+def test_a_repeated_header_is_ambiguous(tmp_path, args, numbers):
+    err = refused(tmp_path, DUP, *args)
+    assert "is ambiguous" in err and f"give the column by number: {numbers}" in err
+    got, _ = imported(tmp_path, "dup.csv", DUP, "--map", "4=measured/x1", "--time-column", "3")
+    assert got == {"/measured/x1": [(E, 10.0), (E + 5_000_000, 20.0), (E + 10_000_000, 30.0)]}
+
+
+def test_the_time_column_is_not_also_a_topic(tmp_path):
+    text = "x1,time_s\n0.001,0\n0.002,0.005\n0.003,0.01\n"
+    err = refused(tmp_path, text, "--map", "1=measured/x1")
+    assert "column 1 ('x1') is the time column (the first column, by default)" in err
+    assert "--time-column" in err
+    err = refused(tmp_path, text, "--map", "x1=measured/x1", "--map", "time_s=measured/x2",
+                  "--time-column", "time_s")
+    assert "column 'time_s' is the time column (--time-column time_s)" in err
+    got, _ = imported(tmp_path, "tl.csv", text, "--map", "x1=measured/x1", "--time-column", "time_s")
+    assert got == {"/measured/x1": [(E, 0.001), (E + 5_000_000, 0.002), (E + 10_000_000, 0.003)]}
+
+
+def test_a_pandas_row_index_is_not_the_time(tmp_path):
+    text = ",t,x\n0,0,1\n1,0.005,2\n2,0.01,3\n"
+    err = refused(tmp_path, text, "--map", "x=vehicle/speed")
+    assert ("column 1 has no header and counts 0, 1, 2, ...: a row index (pandas to_csv writes one)? "
+            "give --time-column") in err
+    got, _ = imported(tmp_path, "pd.csv", text, "--map", "x=vehicle/speed", "--time-column", "t")
+    assert got == {"/vehicle/speed": [(E, 1.0), (E + 5_000_000, 2.0), (E + 10_000_000, 3.0)]}
+    got, _ = imported(tmp_path, "pd1.csv", text, "--map", "x=vehicle/speed", "--time-column", "1")
+    assert got == {"/vehicle/speed": [(E, 1.0), (E + 10**9, 2.0), (E + 2 * 10**9, 3.0)]}  # as told
+
+
+@pytest.mark.parametrize("text,unit", [
+    ("timestamp,x\n1718000000000,1\n1718000000250,2\n", "ms"),
+    ("timestamp,x\n1718000000000000,1\n1718000000250000,2\n", "us"),
+    ("timestamp,x\n1718000000000000000,1\n1718000000250000000,2\n", "ns")])
+def test_epoch_ms_without_time_unit_names_file_column_and_unit(tmp_path, text, unit):
+    err = refused(tmp_path, text, "--map", "x=vehicle/speed")
+    assert "r.csv: column 1 ('timestamp'): times out of range for a bag" in err
+    assert f"as {unit} they are Unix times from 2024-06-10 06:13:20 UTC: add --time-unit {unit}" in err
+    got, _ = imported(tmp_path, "e.csv", text, "--map", "x=vehicle/speed", "--time-unit", unit)
+    (t0, v0), (t1, v1) = got["/vehicle/speed"]
+    assert (t0, v0, v1) == (1718000000 * 10**9, 1.0, 2.0)
+    assert abs(t1 - 1718000000250 * 10**6) <= (1000 if unit == "ns" else 0)  # a float of ns: 256 ns steps
+    err = refused(tmp_path, text, "--map", "x=vehicle/speed", "--scale", "timestamp=1")
+    assert "out of range" in err and "--time-unit" not in err  # the user chose the unit
+
+
+def test_stamped_topics_end_in_2038(tmp_path):
+    """header.stamp.sec is an int32: a time after 2038 was a struct.error traceback."""
+    err = refused(tmp_path, "t,F\n2200000000,1\n", "--map", "F=wheel/force")
+    assert "times after 2038-01-19, beyond the header stamp of wheel/force" in err
+    got, _ = imported(tmp_path, "late.csv", "t,x\n2200000000,1\n", "--map", "x=vehicle/speed")
+    assert got == {"/vehicle/speed": [(2200000000 * 10**9, 1.0)]}  # Float64 has no header
+
+
+def test_the_epoch_hint_only_without_epoch(tmp_path):
+    (tmp_path / "rel.csv").write_text(REL)
+    (tmp_path / "abs.csv").write_text(ABS)
+    files = [str(tmp_path / "rel.csv"), "--map", "2=ambient/temperature",
+             "--csv", str(tmp_path / "abs.csv"), "--map", "2=vehicle/speed"]
+    code, out, err = run_cli("import-csv", *files, "--out", str(tmp_path / "a"))
+    assert code == 0, err
+    assert "keep their Unix times; give --epoch to line them up" in out
+    code, out, err = run_cli("import-csv", *files, "--epoch", "1718000000", "--out", str(tmp_path / "b"))
+    assert code == 0, err
+    assert "relative times" in out and "give --epoch" not in out

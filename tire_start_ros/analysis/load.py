@@ -395,8 +395,12 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     why = "".join(f"; {w}" for w in reader.warnings if "truncated" in w or "corrupt" in w)
     outputs = [k for k in OUTPUTS if k in series]
     if not outputs:
+        spaces = sorted({t.strip("/")[: -len(k) - 1] for t in reader.topics() for k in OUTPUTS
+                         if t.strip("/").endswith("/" + k)} - {(namespace or "").strip("/")})
+        hint = (f"; measured topics are under {', '.join('/' + n for n in spaces)}: give --namespace "
+                f"{'/' + spaces[0]}" if spaces else "")  # found from outside: a whole car's bag
         raise LoadError(f"{path}: no measured/x1 or measured/x2 topic{where}: nothing to compare the model "
-                        f"with (the bag has {available}{why})")
+                        f"with (the bag has {available}{why}){hint}")
     inputs = [k for k in MODEL_INPUTS if k in series]
     if not inputs:
         raise LoadError(f"{path}: no input topic{where} (wheel/force, road/height or suspension/"

@@ -7,8 +7,10 @@ a file into rows of cells; what the cells mean is the importer's business.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,20 +70,56 @@ def _sniff(lines: list[str]) -> str:
     return best if counts[best] and counts[best][0] > 1 else ","
 
 
+# German Excel groups thousands with '.': 1.000 or 1.000,5. Strict: a first group without a leading
+# zero, then groups of exactly three digits, and no exponent, so that 0.005, 1.5 or 3.632E-05 (a
+# decimal point) is not taken for one.
+_THOUSANDS = re.compile(r"[+-]?[1-9]\d{0,2}(\.\d{3})+(,\d*)?")
+
+
+class DotInDecimalCommaError(ValueError):
+    """A '.' in a decimal-comma number that is not thousands grouping: the file's decimal mark is
+    likely '.', and reading it either way would be a guess."""
+
+
 def parse_number(cell: str, decimal: str) -> float:
-    """``float`` of a stripped cell; with ``decimal == ","`` a comma is the decimal point."""
-    return float(cell.replace(",", ".") if decimal == "," else cell)
+    """``float`` of a stripped cell; with ``decimal == ","`` a comma is the decimal point and a
+    '.' only a thousands separator (1.000,5 is 1000.5), else :class:`DotInDecimalCommaError`."""
+    if decimal != ",":
+        return float(cell)
+    if "." in cell:
+        if not _THOUSANDS.fullmatch(cell):
+            try:
+                float(cell)
+            except ValueError:
+                raise ValueError(cell) from None  # not a number at all, with either mark
+            raise DotInDecimalCommaError(cell)
+        cell = cell.replace(".", "")
+    return float(cell.replace(",", "."))
 
 
 def _is_numbers(cells: list[str], decimal: str) -> bool:
-    """True if every non-empty cell is a number: such a first row is data, not a header."""
+    """True if every non-empty cell is a number: such a first row is data, not a header (a number
+    with the other decimal mark too, so that the error names it rather than taking it as a name)."""
     filled = [c.strip() for c in cells if c.strip()]
     try:
         for c in filled:
-            parse_number(c, decimal)
+            with contextlib.suppress(DotInDecimalCommaError):
+                parse_number(c, decimal)
     except ValueError:
         return False
     return bool(filled)
+
+
+_COMMA_NUMBER = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$|^[+-]?\d{1,3}(\.\d{3})+,\d*$")
+
+
+def _decimal_mark(rows: list[tuple[int, list[str]]], delimiter: str) -> str:
+    """The decimal mark of a file not told it: a comma when the delimiter is not one and some
+    cell is a number with a decimal comma (``1,25``, ``1.000,5``), else a point (LabVIEW and DAQ
+    tab exports write points; a German export writes commas)."""
+    if delimiter == ",":
+        return "."
+    return "," if any(_COMMA_NUMBER.match(c.strip()) for _, row in rows for c in row) else "."
 
 
 def read_table(path: Path, delimiter: str | None = None, decimal: str | None = None) -> Table:
@@ -104,12 +142,14 @@ def read_table(path: Path, delimiter: str | None = None, decimal: str | None = N
             delimiter = _sniff([ln for ln in lines if ln.strip()][:_SNIFF_LINES])
             if delimiter != ",":
                 notes.append(f"{path}: columns separated by {_NAMES[delimiter]}")
-        if decimal is None:
-            decimal = "." if delimiter == "," else ","
-        elif decimal == "," and delimiter == ",":
+        if decimal == "," and delimiter == ",":
             raise UserError(f"{path}: --decimal , needs a delimiter other than ',' (see --delimiter)")
         rows = [(r, row) for r, row in enumerate(csv.reader(lines, delimiter=delimiter), start=1)
                 if any(c.strip() for c in row)]
+        if decimal is None:
+            decimal = _decimal_mark(rows, delimiter)
+            if decimal == ",":
+                notes.append(f"{path}: numbers with a decimal comma")
     except csv.Error as exc:
         raise UserError(f"{path}: not a readable CSV file ({exc})") from None
     if not rows:

@@ -5,33 +5,40 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from tire_start_ros.cli.common import UserError, print_json
-from tire_start_ros.cli.csv_table import DELIMITERS, Table, parse_number, read_table
+from tire_start_ros.cli.csv_table import DELIMITERS, DotInDecimalCommaError, Table, parse_number, read_table
 
 # Relative CSV times (below 1e9 s) are placed after this epoch: 2000-01-01T00:00:00Z.
 DEFAULT_EPOCH_S = 946_684_800
 _ABSOLUTE_S = 1e9
 # A bag stamps in signed 64-bit nanoseconds: times (s) beyond this cannot be stored (the year 2262).
 BAG_TIME_LIMIT_S = 2**63 / 1e9
+# header.stamp.sec is an int32: a stamped type (wheel/force, temperature, pressure) ends in 2038.
+_STAMP_LIMIT_NS = 2**31 * 10**9
 
 HELP = """\
 Each CSV file forms a group with the options that follow it: FILE.csv is the first group, and
 every --csv FILE starts another. --map, --time-column, --time-unit, --scale, --delimiter and
 --decimal apply to the group they follow.
 COLUMN is the exact header text or a 1-based column number (use numbers for long or repeated
-headers). The message type of each topic comes from the contract's table; the CSV value is
-force.z (wheel/force), temperature, fluid_pressure or data. Log time (and header.stamp where the
-type has one) is the time column in --time-unit (default seconds; --scale on the time column
-multiplies it instead). Per file, times below 1e9 s are relative and are offset by --epoch
-(default 946684800 s = 2000-01-01T00:00:00Z), times above are taken as Unix time.
+headers: a repeated name is refused). The time column cannot also be mapped. The message type of
+each topic comes from the contract's table; the CSV value is force.z (wheel/force), temperature,
+fluid_pressure or data. Log time (and header.stamp where the type has one) is the time column in
+--time-unit (default seconds; --scale on the time column multiplies it instead). Per file, times
+below 1e9 s are relative and are offset by --epoch (default 946684800 s = 2000-01-01T00:00:00Z),
+times above are taken as Unix time.
 
 The file: columns separated by ',', ';' or tab (detected; --delimiter forces one), numbers with
-a decimal point, or a decimal comma when the delimiter is not ',' (--decimal forces one). '#'
-lines before the header are skipped. A first row of numbers only is data (no header: give
-columns by number). Text that is not UTF-8 is read as cp1252 (a note says so).
+a decimal point, or a decimal comma when the delimiter is not ',' (--decimal forces one). With a
+decimal comma a '.' may only group thousands (1.000,5 is 1000.5; a note counts such cells); any
+other '.' is refused (give --decimal .). '#' lines before the header are skipped. A first row of
+numbers only is data (no header: give columns by number). A first column without a header that
+counts 0, 1, 2, ... is a row index (pandas writes one): refused unless --time-column is given.
+Text that is not UTF-8 is read as cp1252 (a note says so).
 An empty cell, or NaN, in a mapped column is no sample: that topic gets no message at that row
 (a 1 Hz temperature beside 200 Hz data); the summary counts them per topic.
 
@@ -51,7 +58,7 @@ class _Group:
     path: Path
     maps: list[tuple[str, str]] = field(default_factory=list)
     scales: dict[str, float] = field(default_factory=dict)
-    time_column: str = "1"
+    time_column: str | None = None  # None: not given (the first column)
     time_unit: str | None = None  # None: not given (seconds)
     delimiter: str | None = None  # None: detect
     decimal: str | None = None  # None: follow the delimiter
@@ -137,6 +144,11 @@ def _column(path: Path, table: Table, spec: str) -> tuple[int, str]:
     header, row = table.header, table.header_row
     width = len(header) if header is not None else len(table.rows[0][1])
     if header is not None and spec in header:
+        found = [str(i + 1) for i, h in enumerate(header) if h == spec]
+        if len(found) > 1:  # taking the first would be a guess the user never sees
+            numbers = ", ".join(found[:-1]) + " or " + found[-1]
+            raise UserError(f"{path}: row {row}: column {spec!r} is ambiguous, the header repeats it "
+                            f"(columns {', '.join(found)}): give the column by number: {numbers}")
         return header.index(spec), repr(spec)
     if spec.isdigit():
         i = int(spec)
@@ -163,6 +175,9 @@ def _number(path: Path, cell: str, r: int, name: str, decimal: str) -> float:
         return math.nan
     try:
         v = parse_number(cell, decimal)
+    except DotInDecimalCommaError:
+        raise UserError(f"{path}: row {r}, column {name}: a '.' in a number of a decimal-comma file "
+                        f"({cell!r}): give --decimal . if '.' is the decimal point") from None
     except ValueError:
         raise UserError(f"{path}: row {r}, column {name}: not a number ({cell!r})") from None
     if math.isinf(v):
@@ -191,18 +206,48 @@ def _time_factor(g: _Group, header_name: str | None, scale: float | None) -> tup
     return 1.0, TIME_UNITS[g.time_unit or "s"]
 
 
+def _row_index(table: Table, ti: int) -> bool:
+    """True if column ``ti`` has no header and counts 0, 1, 2: pandas' ``to_csv(index=True)``
+    writes such a row index first, and taken as seconds it makes 1 Hz data without a word."""
+    if table.header is None or table.header[ti] or len(table.rows) < 3:
+        return False
+    return [row[ti].strip() if ti < len(row) else "" for _, row in table.rows[:3]] == ["0", "1", "2"]
+
+
+def _out_of_range(g: _Group, tname: str, ts: list[float], in_seconds: bool) -> UserError:
+    """The error for times a bag cannot stamp; when the column is read as seconds by default and
+    would fit as ms, us or ns (epoch milliseconds, typically), it names that --time-unit."""
+    msg = f"{g.path}: column {tname}: times out of range for a bag (before 1970 or after 2262)"
+    for unit in ("ms", "us", "ns") if in_seconds else ():
+        t0, t1 = ts[0] / TIME_UNITS[unit], ts[-1] / TIME_UNITS[unit]
+        if t0 >= 0 and t1 < BAG_TIME_LIMIT_S:
+            start = (time.strftime("Unix times from %Y-%m-%d %H:%M:%S UTC", time.gmtime(t0))
+                     if t0 >= _ABSOLUTE_S else f"times from {t0:.10g} s")
+            return UserError(f"{msg}; as {unit} they are {start}: add --time-unit {unit}")
+    return UserError(msg)
+
+
 def load_group(g: _Group, notes: list[str] | None = None) -> tuple[list[float], dict[str, list[float]]]:
     """(times in s, topic → values) of one CSV group; a NaN value is no sample at that row.
 
     Every problem names its row and column; what the reader chose (delimiter, encoding, no
-    header) is appended to ``notes``.
+    header, thousands separators) is appended to ``notes``.
     """
+    times, values, _ = _load(g, notes)
+    return times, values
+
+
+def _load(g: _Group, notes: list[str] | None) -> tuple[list[float], dict[str, list[float]], str]:
+    """:func:`load_group`, and the time column's name for messages."""
     from tire_start_ros.bags.topics import DIAGNOSTICS, topic_type
 
     table = read_table(g.path, g.delimiter, g.decimal)
     if notes is not None:
         notes += table.notes
-    ti, tname = _column(g.path, table, g.time_column)
+    ti, tname = _column(g.path, table, g.time_column or "1")
+    if g.time_column is None and _row_index(table, ti):
+        raise UserError(f"{g.path}: column {ti + 1} has no header and counts 0, 1, 2, ...: a row index "
+                        "(pandas to_csv writes one)? give --time-column")
     cols: list[tuple[str, int, str]] = []
     for col, topic in g.maps:
         try:
@@ -214,6 +259,10 @@ def load_group(g: _Group, notes: list[str] | None = None) -> tuple[list[float], 
             raise UserError(f"--map {col}={topic}: not a topic of the contract "
                             f"(choose from {', '.join(VALUE_TOPICS)})") from None
         idx, name = _column(g.path, table, col)
+        if idx == ti:  # its values would become the stamps and the real time column be ignored
+            which = f"--time-column {g.time_column}" if g.time_column else "the first column, by default"
+            raise UserError(f"{g.path}: --map {col}={topic}: column {name} is the time column ({which}): "
+                            "give --time-column for the file's time column")
         cols.append((topic.strip("/"), idx, name))
     scales: dict[int, float] = {}  # by column index: a column given by name and by number is one
     for col, k in g.scales.items():
@@ -225,11 +274,20 @@ def load_group(g: _Group, notes: list[str] | None = None) -> tuple[list[float], 
     t_mult, per_s = _time_factor(g, table.header[ti] if table.header else None, scales.get(ti))
     if not table.rows:
         raise UserError(f"{g.path}: no data rows after the header")
+    grouped: list[tuple[int, str, str]] = []  # (row, column, cell) read with thousands separators
+
+    def value(row: list[str], r: int, idx: int, name: str) -> float:
+        cell = _cell(g.path, row, r, idx, name)
+        v = _number(g.path, cell, r, name, table.decimal)
+        if table.decimal == "," and "." in cell:
+            grouped.append((r, name, cell))
+        return v
+
     times: list[float] = []
     values: dict[str, list[float]] = {c[0]: [] for c in cols}
     prev = -math.inf
     for r, row in table.rows:
-        t = _number(g.path, _cell(g.path, row, r, ti, tname), r, tname, table.decimal) * t_mult / per_s
+        t = value(row, r, ti, tname) * t_mult / per_s
         if math.isnan(t):
             raise UserError(f"{g.path}: row {r}, column {tname}: no time ({row[ti].strip()!r})")
         if t <= prev:
@@ -238,12 +296,19 @@ def load_group(g: _Group, notes: list[str] | None = None) -> tuple[list[float], 
         prev = t
         times.append(t)
         for topic, idx, name in cols:
-            v = _number(g.path, _cell(g.path, row, r, idx, name), r, name, table.decimal)
-            values[topic].append(v * scales.get(idx, 1.0))
+            values[topic].append(value(row, r, idx, name) * scales.get(idx, 1.0))
     for topic, _, name in cols:
         if all(math.isnan(v) for v in values[topic]):
             raise UserError(f"{g.path}: column {name} ({topic}): every cell is empty or NaN")
-    return times, values
+    if not (abs(times[0]) < BAG_TIME_LIMIT_S and abs(times[-1]) < BAG_TIME_LIMIT_S):
+        # checked before converting: 1e299 s is finite, its nanoseconds are not
+        raise _out_of_range(g, tname, times, g.time_unit is None and ti not in scales)
+    if grouped and notes is not None:
+        r, name, cell = grouped[0]
+        notes.append(f"{g.path}: '.' read as a thousands separator in {len(grouped)} cells (row {r}, "
+                     f"column {name}: {cell!r} is {parse_number(cell, ','):.10g}); "
+                     "give --decimal . if '.' is the decimal point")
+    return times, values, tname
 
 
 def _ns(t: float) -> int:
@@ -267,36 +332,40 @@ def run(args: argparse.Namespace) -> int:
                 raise UserError(f"topic {key} is mapped twice ({seen[key]} and {g.path})")
             seen[key] = g.path
     notes: list[str] = []
-    loaded = [load_group(g, notes) for g in groups]
+    loaded = [_load(g, notes) for g in groups]
     if args.out.exists():
         raise UserError(f"{args.out} already exists; choose a new bag path")
-    relative = [ts[0] < _ABSOLUTE_S for ts, _ in loaded]  # each file its own kind (the help says so)
+    relative = [ts[0] < _ABSOLUTE_S for ts, _, _ in loaded]  # each file its own kind (the help says so)
     epoch = args.epoch if args.epoch is not None else (DEFAULT_EPOCH_S if any(relative) else 0.0)
     if not math.isfinite(epoch):
         raise UserError("--epoch must be finite")
-    out_of_range = UserError("times out of range for a bag (before 1970 or after 2262)")
     if not abs(epoch) < BAG_TIME_LIMIT_S:
-        raise out_of_range
+        raise UserError(f"--epoch {epoch:g}: times out of range for a bag (before 1970 or after 2262)")
     epoch_ns = int(round(epoch * 1e9))
     if args.epoch is not None and not any(relative):
         notes.append("--epoch is not used: every file has absolute (Unix) times")
     if any(relative) and not all(relative):
         rel = ", ".join(str(g.path) for g, r in zip(groups, relative, strict=True) if r)
+        hint = "" if args.epoch is not None else "; give --epoch to line them up"
         notes.append(f"relative times ({rel}) are placed after --epoch {epoch:.10g} s, the other files "
-                     "keep their Unix times; give --epoch to line them up")
+                     f"keep their Unix times{hint}")
     events = []
     empty: dict[str, int] = {}
-    for (ts, vals), rel in zip(loaded, relative, strict=True):
-        if ts and not (abs(ts[0]) < BAG_TIME_LIMIT_S and abs(ts[-1]) < BAG_TIME_LIMIT_S):
-            raise out_of_range  # checked before converting: 1e299 s is finite, its nanoseconds are not
+    for g, (ts, vals, tname), rel in zip(groups, loaded, relative, strict=True):
         offset = epoch_ns if rel else 0
         ns = [offset + _ns(t) for t in ts]
+        plus = f" with --epoch {epoch:.10g} s added" if rel else ""
+        if ns[0] < 0 or ns[-1] >= 2**63:  # times increase: the ends are the extremes
+            raise UserError(f"{g.path}: column {tname}: times out of range for a bag "
+                            f"(before 1970 or after 2262){plus}")
+        stamped = [t for t in vals if topic_type(t) != "std_msgs/msg/Float64"]
+        if stamped and ns[-1] >= _STAMP_LIMIT_NS:
+            raise UserError(f"{g.path}: column {tname}: times after 2038-01-19{plus}, beyond the header "
+                            f"stamp of {stamped[0]} (its seconds are a signed 32-bit integer)")
         for topic, vs in vals.items():
             events += [(n, topic, v) for n, v in zip(ns, vs, strict=True) if not math.isnan(v)]
             empty[topic] = sum(math.isnan(v) for v in vs)
     events.sort(key=lambda e: e[0])  # stable: equal times keep file and column order
-    if events and (events[0][0] < 0 or events[-1][0] >= 2**63):
-        raise out_of_range
     try:
         with BagWriter(args.out, compression=args.compression, wall_clock=False) as w:
             for topic in seen:

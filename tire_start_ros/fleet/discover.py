@@ -167,6 +167,21 @@ def topic_namespace(topics: Iterable[str]) -> str | None:
     return best or None
 
 
+def corners(topics: Iterable[str], defining: Sequence[str]) -> list[str]:
+    """The namespaces ("" for the root) that hold one of the ``defining`` topics (a corner's own
+    measurement or output, not the car's shared ambient or speed), sorted: a whole car's bag
+    (``/front_left/measured/x1`` ... ``/rear_right/measured/x1``) has four, a corner's bag one."""
+    found = set()
+    for t in topics:
+        name = t.strip("/")
+        for key in defining:
+            if name == key:
+                found.add("")
+            elif name.endswith("/" + key):
+                found.add(name[: -len(key) - 1])
+    return sorted(found)
+
+
 def vehicle_of(metadata: dict | None, namespace: str | None) -> str | None:
     """The vehicle a bag comes from: rosbag2 ``custom_data`` (``vehicle``, ``vehicle_id`` or ``car``,
     as ``ros2 bag record --custom-data vehicle=...`` writes it), else the first part of the

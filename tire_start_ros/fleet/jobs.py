@@ -27,17 +27,27 @@ import numpy as np
 from tire_start_ros.bags.mcap_file import BagError
 from tire_start_ros.bags.reader import BagReader
 from tire_start_ros.bags.topics import DIAGNOSTICS, JOINT_STATE, OUTPUT_TOPICS
-from tire_start_ros.fleet.discover import topic_namespace, vehicle_of
+from tire_start_ros.fleet.discover import corners, topic_namespace, vehicle_of
 
 # The default --against of fleet replay: the suspension outputs (one value each) the bag holds.
 SUSPENSION_OUTPUTS = ("suspension/x1", "suspension/x2", "suspension/tire_wrench", "suspension/strut_wrench")
 COMPARABLE_OUTPUTS = tuple(t for t, ty in OUTPUT_TOPICS.items() if ty not in (DIAGNOSTICS, JOINT_STATE))
 
 
-def _bag_info(path: Path) -> tuple[BagReader, dict[str, Any]]:
-    """The reader, and the ``bags`` row's facts: namespace, vehicle, start time, duration."""
+# The topics that make a corner (a namespace of its own in a whole car's bag), per job.
+CORNER_TOPICS = {"diagnose": ("measured/x1", "measured/x2"), "replay": SUSPENSION_OUTPUTS}
+
+
+def bag_corners(path: Path, job: str) -> list[str]:
+    """The corners of the bag for ``job`` (:func:`discover.corners`; [] when it has none)."""
+    return corners(BagReader(path).topics(), CORNER_TOPICS[job])
+
+
+def _bag_info(path: Path, corner: str | None = None) -> tuple[BagReader, dict[str, Any]]:
+    """The reader, and the ``bags`` row's facts: namespace, vehicle, start time, duration.
+    ``corner``: the namespace to take ("" the root); None: the one the topics are under."""
     reader = BagReader(path)
-    namespace = topic_namespace(reader.topics())
+    namespace = topic_namespace(reader.topics()) if corner is None else (corner or None)
     start = duration = None
     meta = reader.metadata
     # metadata.yaml counts only where the file agrees with it and is whole (found from outside: a
@@ -120,9 +130,11 @@ def _mean_tire_temperature(data: Any) -> float | None:
     return float(np.mean(v)) if v.size else None
 
 
-def diagnose_bag(path: str, params_values: dict[str, Any], params_name: str) -> dict[str, Any]:
+def diagnose_bag(path: str, params_values: dict[str, Any], params_name: str,
+                 corner: str | None = None) -> dict[str, Any]:
     """``tire-start diagnose PATH --params P --json`` for one bag, as a dict (``document`` is that
-    command's JSON), with the facts of the bag; validation on the last 30 % of the same bag."""
+    command's JSON), with the facts of the bag; validation on the last 30 % of the same bag.
+    ``corner``: the namespace of one corner of a whole car's bag ("" the root; None: found)."""
     from tire_start_ros.analysis.diagnosis import DiagnoseError, diagnose
     from tire_start_ros.analysis.load import LoadError, load_bag
     from tire_start_ros.analysis.report.plots import labelled_signature
@@ -132,7 +144,7 @@ def diagnose_bag(path: str, params_values: dict[str, Any], params_name: str) -> 
     bag = Path(path)
     info: dict[str, Any] = {"namespace": None, "vehicle": None, "start_time": None, "duration_s": None}
     try:
-        _, info = _bag_info(bag)
+        _, info = _bag_info(bag, corner)
     except (BagError, OSError) as exc:
         return _error(info, f"cannot read the bag: {exc}", t0)
     settings = settings_from_values(params_values)
@@ -184,9 +196,10 @@ def compare_samples(rec_t: np.ndarray, rec_v: np.ndarray, rep_t: np.ndarray,
 
 
 def replay_bag(path: str, params_values: dict[str, Any], against: list[str] | None,
-               tolerance: float) -> dict[str, Any]:
+               tolerance: float, corner: str | None = None) -> dict[str, Any]:
     """``tire-start replay PATH --params P`` into a scratch bag, then each recorded output topic
-    (``against``, default: the suspension outputs the bag holds) compared with the replay."""
+    (``against``, default: the suspension outputs the bag holds) compared with the replay.
+    ``corner``: as for :func:`diagnose_bag`."""
     from tire_start_ros.bags.writer import BagWriteError
     from tire_start_ros.config.settings import settings_from_values
     from tire_start_ros.runtime.replay import replay
@@ -195,7 +208,7 @@ def replay_bag(path: str, params_values: dict[str, Any], against: list[str] | No
     bag = Path(path)
     info: dict[str, Any] = {"namespace": None, "vehicle": None, "start_time": None, "duration_s": None}
     try:
-        reader, info = _bag_info(bag)
+        reader, info = _bag_info(bag, corner)
     except (BagError, OSError) as exc:
         return _error(info, f"cannot read the bag: {exc}", t0)
     ns = info["namespace"]

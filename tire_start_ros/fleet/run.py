@@ -81,6 +81,28 @@ def _hashed(store: Store, bags: list[BagPath], job: str, ph: str, cv: str,
     return [(b, h) for h, b in seen.items()]
 
 
+def _units(hashed: list[tuple[BagPath, str]], job: str, log: Log) -> list[tuple[BagPath, str, str | None]]:
+    """(bag, key, corner) of every job to run: a bag of one corner (or none) is one job keyed by its
+    content hash, its namespace found by the job; a whole car's bag (the corners' own topics under
+    several namespaces) one job per corner, keyed ``HASH/NAMESPACE`` (found from outside: only the
+    most common namespace was taken, so `fleet replay` passed a car whose other corner was off)."""
+    from tire_start_ros.fleet.jobs import bag_corners
+
+    units: list[tuple[BagPath, str, str | None]] = []
+    for b, h in hashed:
+        try:
+            names = bag_corners(b.path, job)
+        except Exception:  # noqa: BLE001 - an unreadable bag: its job reports why
+            names = []
+        if len(names) <= 1:
+            units.append((b, h, None))
+            continue
+        log(f"fleet {job}: {b.path}: {len(names)} corners ({', '.join(n or '/' for n in names)}), each "
+            "taken on its own")
+        units += [(b, f"{h}/{n}", n) for n in names]
+    return units
+
+
 def _exception_row(exc: BaseException) -> tuple[str, str]:
     """(reason, message) of a task that raised twice or whose worker died twice."""
     name = type(exc).__name__
@@ -120,36 +142,42 @@ def run_fleet(job: str, bag_args: Sequence[str], params: str, out: Path, *, work
     with Store(out) as store:
         for p in problems:
             log(f"fleet {job}: warning: {p}")
-        hashed = _hashed(store, bags, job, ph, cv, report, log)
-        report.bag_hashes = [h for _, h in hashed]
+        hashed = _units(_hashed(store, bags, job, ph, cv, report, log), job, log)
+        report.bag_hashes = [h for _, h, _ in hashed]
         done = store.finished(job, ph, cv)
-        todo = [(b, h) for b, h in hashed if h not in done]
+        todo = [u for u in hashed if u[1] not in done]
         report.skipped = len(hashed) - len(todo)
-        log(f"fleet {job}: {len(bags)} bag(s) found, {report.skipped} skipped (already in the store for "
-            f"these parameters and code {cv}), {len(todo)} to {job}")
+        found = f"{len(bags)} bag(s) found"
+        if report.duplicates:
+            found += f" ({report.duplicates} the same content as another, taken once)"
+        if len(hashed) > len(bags) - report.duplicates - len(report.unreadable):
+            found += f", {len(hashed)} corner(s) to take one by one"
+        log(f"fleet {job}: {found}, {report.skipped} skipped (already in the store for these parameters "
+            f"and code {cv}), {len(todo)} to {job}")
         if todo:
             _execute(store, job, todo, values, params, against, tolerance, workers, address, report, log)
         store.export_parquet()
     return report
 
 
-def _execute(store: Store, job: str, todo: list[tuple[BagPath, str]], values: dict[str, Any], params: str,
+def _execute(store: Store, job: str, todo: list[tuple[BagPath, str, str | None]], values: dict[str, Any],
+             params: str,
              against: list[str] | None, tolerance: float, workers: int | None, address: str | None,
              report: RunReport, log: Log) -> None:
     from tire_start_ros.fleet import jobs
 
     ph, cv = report.params_hash, report.code_version
     if job == "diagnose":
-        tasks = [Task(f"diagnose-{h[:12]}", jobs.diagnose_bag, (str(b.path), values, str(params)))
-                 for b, h in todo]
+        tasks = [Task(f"diagnose-{_task_key(h)}", jobs.diagnose_bag, (str(b.path), values, str(params), c))
+                 for b, h, c in todo]
     else:
-        tasks = [Task(f"replay-{h[:12]}", jobs.replay_bag, (str(b.path), values, against, tolerance))
-                 for b, h in todo]
+        tasks = [Task(f"replay-{_task_key(h)}", jobs.replay_bag, (str(b.path), values, against, tolerance, c))
+                 for b, h, c in todo]
     with Engine(workers, address, log) as engine:
         progress = ProgressLine(job, len(todo), report.skipped)
         try:
             for outcome in engine.run(tasks):
-                b, h = todo[outcome.index]
+                b, h, _ = todo[outcome.index]
                 ok = _record(store, job, b, h, ph, cv, str(params), outcome.result, outcome.exception, log)
                 report.ran += 1
                 report.succeeded += int(ok)
@@ -157,6 +185,12 @@ def _execute(store: Store, job: str, todo: list[tuple[BagPath, str]], values: di
                 progress.update(failed=not ok)
         finally:
             progress.close()
+
+
+def _task_key(key: str) -> str:
+    """A Dask task name's part for a job key (the hash's first 12 digits, and the corner)."""
+    h, _, corner = key.partition("/")
+    return h[:12] + (f"-{corner.replace('/', '-')}" if corner else "")
 
 
 def _record(store: Store, job: str, b: BagPath, h: str, ph: str, cv: str, params_name: str,
@@ -196,8 +230,10 @@ def replay_verdict(out: Path, report: RunReport) -> tuple[bool, list[dict[str, A
             "code_version = ? ORDER BY path", [report.params_hash, report.code_version]).fetchall()
     for h, path, topic, n, unmatched, mx, rms, worst, tol, passed in rows:
         if h in want and not passed:
-            failures.append({"bag": path, "topic": topic, "samples": n, "unmatched": unmatched,
-                             "max_abs_diff": mx, "rms_diff": rms, "worst_time": worst, "tolerance": tol})
+            corner = h.partition("/")[2]  # one corner of a whole car's bag: named with the bag
+            failures.append({"bag": f"{path} [/{corner}]" if corner else path, "topic": topic, "samples": n,
+                             "unmatched": unmatched, "max_abs_diff": mx, "rms_diff": rms, "worst_time": worst,
+                             "tolerance": tol})
     for h, path, reason, error in errs:
         if (h is None and path in report.unreadable) or (h is not None and h in want):
             failures.append({"bag": path, "topic": None, "reason": reason, "error": error})

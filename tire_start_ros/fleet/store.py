@@ -147,10 +147,10 @@ class Store:
         return [r[0] for r in self.con.execute(f"DESCRIBE {table}").fetchall()]
 
     def known_hash(self, path: Path, size: int, mtime_ns: int) -> str | None:
-        """The hash stored for this path when its size and modification time are unchanged."""
+        """The content hash stored for this path when its size and modification time are unchanged."""
         row = self.con.execute("SELECT bag_hash FROM bags WHERE path = ? AND size_bytes = ? AND mtime_ns = ?",
                                [str(path), size, mtime_ns]).fetchone()
-        return row[0] if row else None
+        return row[0].partition("/")[0] if row else None  # a corner's key is HASH/NAMESPACE
 
     def finished(self, job: str, params: str, code: str) -> set[str]:
         """Bags with a result for this job, parameters and code (or an error that would recur)."""

@@ -20,11 +20,12 @@ QUANTILES = (0.0, 0.1, 0.5, 0.9, 1.0)
 # The latest diagnose outcome per bag: a diagnosis or an error row, whichever finished last.
 LATEST = """
 WITH outcome AS (
-    SELECT bag_hash, params_hash, finished_at, cause, causes, baseline_fit_x1, baseline_fit_x2,
+    SELECT bag_hash, params_hash, params_name, finished_at, cause, causes, baseline_fit_x1, baseline_fit_x2,
            extended_fit_x1, extended_fit_x2, reference_fit_x1, reference_fit_x2, NULL AS reason, NULL AS error
     FROM diagnoses
     UNION ALL
-    SELECT bag_hash, params_hash, finished_at, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, reason, error
+    SELECT bag_hash, params_hash, NULL, finished_at, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, reason,
+           error
     FROM errors WHERE job = 'diagnose' AND bag_hash IS NOT NULL
 ), ranked AS (
     SELECT *, row_number() OVER (PARTITION BY bag_hash ORDER BY finished_at DESC) AS k FROM outcome
@@ -78,9 +79,12 @@ def summarize(store: Store, worst: int = WORST) -> dict[str, Any]:
     worst_rows = sorted(diag, key=lambda r: (worst_fit(r), r["path"]))[:worst]
     fits = {f"{kind}_{o}": _quantiles([r[f"{kind}_fit_{o}"] for r in diag])
             for kind in ("baseline", "extended", "reference") for o in ("x1", "x2")}
+    names = dict(store.con.execute("SELECT params_hash, any_value(params_name) FROM diagnoses "
+                                   "GROUP BY params_hash").fetchall())
     per_set: dict[str, int] = {}
-    for r in latest:
-        key = str(r["params_hash"])[:8]
+    for r in latest:  # by the hash's first 8 digits and the --params the diagnoses were run with
+        name = names.get(r["params_hash"])
+        key = str(r["params_hash"])[:8] + (f" ({name})" if name else "")
         per_set[key] = per_set.get(key, 0) + 1
     return {
         "bags": len(latest) + int(unreadable),
