@@ -367,6 +367,27 @@ def test_fleet_replay_of_a_whole_car_fails_on_the_corner_that_is_off(recorded, c
     assert all(r["passed"] and r["samples"] == 600 for r in rows if r["bag_hash"].endswith("/fl"))
 
 
+def test_summary_names_the_bags_diagnosed_on_what_a_cut_file_still_held(fleet, cluster, tmp_path, capsys):
+    """Found from outside (session 26): a truncated bag was diagnosed on what was left and neither
+    the summary nor the page said so (only the notes inside its result)."""
+    whole = next(p for p in sorted(fleet["truth"]) if fleet["truth"][p] == "none")
+    (mcap,) = Path(whole).glob("*.mcap")
+    data = mcap.read_bytes()
+    cut = tmp_path / "bags" / "cut.mcap"
+    cut.parent.mkdir()
+    cut.write_bytes(data[: int(len(data) * 0.8)])
+    out = tmp_path / "results"
+    assert main(["fleet", "diagnose", whole, str(cut), "--params", "normal", "--out", str(out), "--address",
+                 cluster.scheduler_address]) == 0
+    capsys.readouterr()
+    assert main(["fleet", "summary", str(out), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["diagnosed"] == 2 and doc["partly_read"] == [str(cut.resolve())], doc["partly_read"]
+    assert main(["fleet", "summary", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "partly read: 1 bag(s) cut or damaged, diagnosed on what they still held" in text
+
+
 def test_summary_says_when_the_counted_diagnoses_were_made_with_different_parameters(fleet, cluster, tmp_path,
                                                                                       capsys):
     """Found from outside (session 26): two bags rediagnosed with the adverse preset into a store

@@ -21,11 +21,14 @@ QUANTILES = (0.0, 0.1, 0.5, 0.9, 1.0)
 LATEST = """
 WITH outcome AS (
     SELECT bag_hash, params_hash, params_name, finished_at, cause, causes, baseline_fit_x1, baseline_fit_x2,
-           extended_fit_x1, extended_fit_x2, reference_fit_x1, reference_fit_x2, NULL AS reason, NULL AS error
+           extended_fit_x1, extended_fit_x2, reference_fit_x1, reference_fit_x2, NULL AS reason,
+           NULL AS error,
+           (result_json LIKE '%(truncated or unfinished)%' OR result_json LIKE '%corrupt chunk at byte%')
+               AS partly_read
     FROM diagnoses
     UNION ALL
     SELECT bag_hash, params_hash, NULL, finished_at, NULL, NULL, NULL, NULL, NULL, NULL, NULL, NULL, reason,
-           error
+           error, NULL
     FROM errors WHERE job = 'diagnose' AND bag_hash IS NOT NULL
 ), ranked AS (
     SELECT *, row_number() OVER (PARTITION BY bag_hash ORDER BY finished_at DESC) AS k FROM outcome
@@ -94,6 +97,9 @@ def summarize(store: Store, worst: int = WORST) -> dict[str, Any]:
         "parameter_sets": len(per_set),
         "bags_per_parameter_set": dict(sorted(per_set.items(), key=lambda kv: (-kv[1], kv[0]))),
         "diagnosed": len(diag),
+        # Diagnosed on what a cut or damaged file still held (the reader's recovery, in the notes):
+        # found from outside, the summary did not say so.
+        "partly_read": [r["path"] for r in diag if r["partly_read"]],
         "failed": len(failed) + int(unreadable),
         "failures_by_reason": dict(sorted(by_reason.items(), key=lambda kv: (-kv[1], kv[0]))),
         "failures": [{"path": r["path"], "reason": r["reason"], "error": r["error"]} for r in failed],
@@ -151,6 +157,10 @@ def format_text(doc: dict[str, Any]) -> str:
         head += (f" (each bag's latest diagnosis, made with {doc['parameter_sets']} different parameter "
                  f"sets: {sets} bag(s))")
     lines = [] if replay_only else [head]
+    if doc.get("partly_read"):
+        cut = doc["partly_read"]
+        lines.append(f"partly read: {len(cut)} bag(s) cut or damaged, diagnosed on what they still held "
+                     "(the notes in each result say what was lost): " + ", ".join(cut))
     if doc["failures_by_reason"]:
         lines.append("failures by reason:")
         lines += [f"  {k:<24} {v}" for k, v in doc["failures_by_reason"].items()]
