@@ -403,7 +403,7 @@ def test_the_hold_note_says_why_the_held_inputs_stay():
     assert "do not agree" not in differ
     same = _hold_note(hold, False, ["bump_stop"], ["bump_stop"])
     assert same.endswith("the fit and validation data do not agree on it"), same
-    mid = _hold_note(InputHold(MIDPOINT, -8.0, 30.3), True, [], [], -1.0e-3)
+    mid = _hold_note(InputHold(MIDPOINT, -8.0, 30.3), True, [], [], "a sensor delay of -1.00 ms")
     assert "held over the half steps either side of its stamp" in mid, mid
     assert "a sensor delay of -1.00 ms, minus half a sample" in mid, mid
     assert mid.endswith("taken as linear between samples the criterion is 30.3 higher"), mid

@@ -56,8 +56,12 @@ def test_one_sensor_late_is_a_delay_of_that_output(rate, delays_ms, seconds):
     assert kept.describe["x1_delay_ms"] == pytest.approx(delays_ms[0], abs=0.3), kept.describe
     assert kept.describe["x2_delay_ms"] == pytest.approx(delays_ms[1], abs=0.3), kept.describe
     assert kept.departure_z > 2.0
-    own = kept.describe
-    assert f"x1 {own['x1_delay_ms']:g} ms late, x2 {own['x2_delay_ms']:g} ms late" in verdict(d)
+    # each output said on its own, the one on time as such (an outside check: "delay = 0.0015 s",
+    # the mean, came first, and "x2 -0.01 ms late")
+    words = verdict(d)
+    late = f"x1 {delays_ms[0]:g}" if delays_ms[0] else f"x2 {delays_ms[1]:g}"
+    assert "on time" in words and "ms late" in words and late[:4] in words, words
+    assert words.index("ms late") < words.index("as fitted: delay = "), words
     late = 0 if delays_ms[0] else 1
     output = ("x1", "x2")[late]
     assert d.extended.fit_percent[output] > d.baseline.fit_percent[output] + 5.0, (d.extended, d.baseline)
@@ -74,3 +78,12 @@ def test_a_common_delay_keeps_one_delay():
     assert set(kept.params) == {"delay"}
     # held, smooth inputs sampled at points lag half a sample (1 ms) less: 14.0 ms here, said in a note
     assert kept.params["delay"] == pytest.approx(0.015, abs=1.3e-3)
+
+
+def test_lag_words_say_late_early_and_on_time():
+    from tire_start_ros.analysis.report.verdict import _lag_words
+
+    assert _lag_words("x1", 3.01) == "x1 3.01 ms late"
+    assert _lag_words("x2", -11.03) == "x2 11.03 ms early (the inputs lag it)"
+    assert _lag_words("x2", -0.06, 0.042) == "x2 on time"  # within 2σ of none
+    assert _lag_words("x2", -0.06) == "x2 0.06 ms early (the inputs lag it)"

@@ -303,13 +303,21 @@ def _half_sample_delay(answer: Diagnosis, dt: float) -> float | None:
     return next((tau for tau in delays or () if abs(tau + 0.5 * dt) <= HALF_SAMPLE_TOLERANCE * dt), None)
 
 
+def _delay_words(answer: Diagnosis, tau: float) -> str:
+    """``a sensor delay of -0.98 ms`` (on x2, when the outputs' delays differ)."""
+    delays = _named_delays(answer) or (tau, tau)
+    which = "" if delays[0] == delays[1] else f" on {'x1' if delays[0] == tau else 'x2'}"
+    return f"a sensor delay of {1e3 * tau:.2f} ms{which}"
+
+
 def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None = None,
-               linear_causes: list[str] | None = None, held_delay: float | None = None) -> str | None:
+               linear_causes: list[str] | None = None, held_delay: str | None = None) -> str | None:
     """Say which hold was taken when the linear one was tried with the causes, and why it was tried.
     ``held_causes``, ``linear_causes``: each pass's causes; where they differ and the held inputs
     stay for the fit data's error, the note names both (found: an outside bump stop whose linear
     pass dropped the stop, so its fit-data error was higher; "the records disagree" was not it).
-    ``held_delay`` (s): the held pass's delay of minus half a sample that led to the midpoint hold."""
+    ``held_delay``: the held pass's delay of minus half a sample that led to the midpoint hold, in
+    words (:func:`_delay_words`)."""
     with_causes = hold.delta_criterion_with_causes
     if with_causes is None:
         return None
@@ -318,7 +326,7 @@ def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None
     final = f"{-with_causes:.1f} lower" if with_causes < 0.0 else f"{with_causes:.1f} higher"
     half = ""
     if half_sample and held_delay is not None:
-        half = (f"held over each step, the model needed a sensor delay of {1e3 * held_delay:.2f} ms, minus "
+        half = (f"held over each step, the model needed {held_delay}, minus "
                 "half a sample: how inputs sampled at points look held, and how inputs stamped half a "
                 "sample late look (the data cannot tell the two apart), so that half sample is taken as "
                 "the hold, not as a cause")
@@ -382,8 +390,9 @@ def _diagnose(
     # -dt/2 within 0.2 samples; its clean 2 kHz records were `parameter_mismatch` (body mass,
     # spring and damper -12 %, criteria 8.5 apart): `none` with the inputs linear.
     named = answer.causes
-    held_delay = _half_sample_delay(answer, prep.source_dt) if "sensor_delay" in named else None
-    half_sample = held_delay is not None
+    tau = _half_sample_delay(answer, prep.source_dt) if "sensor_delay" in named else None
+    half_sample = tau is not None
+    held_delay = _delay_words(answer, tau) if tau is not None else None
     looks_like_hold = answer.cause != "none" and (not named or "sensor_delay" in named)
     ambiguous = abs(first_delta) < choose.SIGNIFICANCE and looks_like_hold
     base = held

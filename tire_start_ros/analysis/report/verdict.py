@@ -19,13 +19,25 @@ def _value(v: float, s: float | None, unit: str) -> str:
     return f"{v:.4g}{sd}{(' ' + unit) if unit else ''}"
 
 
+def _lag_words(output: str, ms: float, sigma_ms: float = 0.0) -> str:
+    """``x1 3.01 ms late``, ``x2 11 ms early (the inputs lag it)``, or ``x2 on time`` when the delay
+    is within 2σ of none (as the diagnosis names no effect smaller than that)."""
+    if abs(ms) <= 2.0 * sigma_ms:
+        return f"{output} on time"
+    return f"{output} {ms:g} ms late" if ms > 0 else f"{output} {-ms:g} ms early (the inputs lag it)"
+
+
 def kept_words(k: Kept) -> str:
     """``sensor_delay (the measurements lag the inputs; delay = 0.0241 ± 0.0003 s)``."""
     params = "; ".join(f"{n} = {_value(v, k.uncertainty.get(n), k.units.get(n, ''))}"
                        for n, v in k.params.items())
     own = k.describe or {}
-    if "x1_delay_ms" in own and "x2_delay_ms" in own:  # a delay of each output's own: say each
-        params += f"; x1 {own['x1_delay_ms']:g} ms late, x2 {own['x2_delay_ms']:g} ms late"
+    if "x1_delay_ms" in own and "x2_delay_ms" in own:  # a delay of each output's own: each first
+        # τ_j = τ ∓ Δ/2: σ_j at most σ_τ + σ_Δ/2 (whatever their correlation)
+        sigma = 1e3 * (k.uncertainty.get("delay", 0.0) + 0.5 * k.uncertainty.get("delay_difference", 0.0))
+        sigma = sigma if math.isfinite(sigma) else 0.0
+        params = (f"{_lag_words('x1', own['x1_delay_ms'], sigma)}, "
+                  f"{_lag_words('x2', own['x2_delay_ms'], sigma)}; as fitted: {params}")
     return f"{k.effect} ({effect_text(k.effect)}{'; ' + params if params else ''})"
 
 
