@@ -333,3 +333,16 @@ def test_the_epoch_hint_only_without_epoch(tmp_path):
     code, out, err = run_cli("import-csv", *files, "--epoch", "1718000000", "--out", str(tmp_path / "b"))
     assert code == 0, err
     assert "relative times" in out and "give --epoch" not in out
+
+
+def test_a_corners_csv_goes_under_its_namespace(tmp_path):
+    """Found from outside (session 26): a corner's bag could not be made from CSV (/fl/measured/x1
+    is no contract topic). --namespace puts the mapped topics under it; one mapped with a leading
+    '/' (the car's ambient temperature) stays at the root, as a ROS name does."""
+    text = "t,x1,amb\n0,0.001,-30\n0.005,0.002,-30\n"
+    got, out = imported(tmp_path, "fl.csv", text, "--map", "x1=measured/x1", "--map",
+                        "amb=/ambient/temperature", "--namespace", "/front_left")
+    assert got == {"/front_left/measured/x1": [(E, 0.001), (E + 5_000_000, 0.002)],
+                   "/ambient/temperature": [(E, -30.0), (E + 5_000_000, -30.0)]}
+    assert "/front_left/measured/x1: 2 messages" in out
+    assert "not a ROS namespace" in refused(tmp_path, text, "--map", "x1=measured/x1", "--namespace", "f l")

@@ -97,7 +97,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--delimiter", dest="delimiter", action=_Event, type=_delimiter, metavar="{,|;|tab}",
                    help="the column separator (default: detected among ',', ';' and tab)")
     p.add_argument("--decimal", dest="decimal", action=_Event, choices=(".", ","),
-                   help="the decimal mark (default: ',' when the delimiter is not ',', else '.')")
+                   help="the decimal mark (default: found from the cells; ',' only when the delimiter "
+                        "is not ',')")
+    p.add_argument("--namespace", default=None, metavar="NS",
+                   help="write the mapped topics under /NS (one corner of a car: /front_left/measured/x1);"
+                        " a topic mapped with a leading '/' stays at the root (/ambient/temperature)")
     p.add_argument("--out", type=Path, required=True, help="the bag directory to create")
     p.add_argument("--epoch", type=float, default=None,
                    help=f"seconds added to relative times (default {DEFAULT_EPOCH_S})")
@@ -324,13 +328,18 @@ def run(args: argparse.Namespace) -> int:
     from tire_start_ros.bags.writer import BagWriteError, BagWriter
 
     groups = _groups(args)
+    space = (args.namespace or "").strip("/")
+    if space and not all(part.isidentifier() for part in space.split("/")):
+        raise UserError(f"--namespace {args.namespace!r}: not a ROS namespace (letters, digits, '_', '/')")
     seen: dict[str, Path] = {}
+    stored: dict[str, str] = {}  # the contract's name -> the name in the bag
     for g in groups:
         for _, topic in g.maps:
             key = topic.strip("/")
             if key in seen:
                 raise UserError(f"topic {key} is mapped twice ({seen[key]} and {g.path})")
             seen[key] = g.path
+            stored[key] = f"/{space}/{key}" if space and not topic.startswith("/") else f"/{key}"
     notes: list[str] = []
     loaded = [_load(g, notes) for g in groups]
     if args.out.exists():
@@ -369,15 +378,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         with BagWriter(args.out, compression=args.compression, wall_clock=False) as w:
             for topic in seen:
-                w.add_topic(topic, topic_type(topic))
+                w.add_topic(stored[topic], topic_type(topic))
             for n, topic, v in events:
-                w.write(topic, encode_value(topic_type(topic), v, n), n)
+                w.write(stored[topic], encode_value(topic_type(topic), v, n), n)
             counts = w.counts
     except BagWriteError as exc:
         raise UserError(str(exc)) from None
     doc = {"out": str(args.out), "epoch_s": epoch,
-           "topics": {qualify(t): counts[qualify(t)] for t in seen},
-           "empty_cells": {qualify(t): empty[t] for t in seen},
+           "topics": {qualify(stored[t]): counts[qualify(stored[t])] for t in seen},
+           "empty_cells": {qualify(stored[t]): empty[t] for t in seen},
            "start_ns": events[0][0], "end_ns": events[-1][0], "notes": notes}
     if args.json:
         print_json(doc)
