@@ -20,6 +20,7 @@ from tire_start_ros.analysis.diagnosis.result import (
     Diagnosis,
     Extended,
     InputHold,
+    Kept,
     Recalibration,
     ResidualAnalysis,
 )
@@ -268,9 +269,7 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
     linear = prep.hold == FIRST_ORDER
     taken = "linear between samples" if linear else "held"
     shift = 0.5e3 * prep.source_dt * (-1.0 if linear else 1.0)  # half a sample, in ms
-    d = 1e3 * float(delay.params["delay"])
-    step = 0.5e3 * float(delay.params.get("delay_difference", 0.0))
-    taus = [d - step, d + step] if "delay_difference" in delay.params else [d]  # each output's own, or one
+    taus = [1e3 * t for t in _cause_delays(delay)]  # ms: one, or each output's own
 
     def said(offset: float) -> str:
         ms = [f"{t + offset:.2f} ms" for t in taus]
@@ -281,6 +280,16 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
             "(half a sample)")
 
 
+def _cause_delays(cause: Kept) -> tuple[float, ...]:
+    """A kept ``sensor_delay``'s delay (s): (τ,) for the common form, (τ1, τ2) = τ ∓ Δ/2 for the
+    form with a delay of each output's own."""
+    delay = float(cause.params["delay"])
+    if "delay_difference" not in cause.params:
+        return (delay,)
+    half = 0.5 * float(cause.params["delay_difference"])
+    return delay - half, delay + half
+
+
 def _named_delays(answer: Diagnosis) -> tuple[float, float] | None:
     """The named sensor delay (s) of x1 and of x2 (the same for a common delay), None when none
     is named."""
@@ -288,8 +297,8 @@ def _named_delays(answer: Diagnosis) -> tuple[float, float] | None:
     cause = next((k for k in kept if k.effect == "sensor_delay"), None)
     if cause is None or "delay" not in cause.params:
         return None
-    delay, half = float(cause.params["delay"]), 0.5 * float(cause.params.get("delay_difference", 0.0))
-    return delay - half, delay + half
+    taus = _cause_delays(cause)
+    return taus[0], taus[-1]
 
 
 def _half_sample_delay(answer: Diagnosis, dt: float) -> float | None:
