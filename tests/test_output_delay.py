@@ -87,3 +87,24 @@ def test_lag_words_say_late_early_and_on_time():
     assert _lag_words("x2", -11.03) == "x2 11.03 ms early (the inputs lag it)"
     assert _lag_words("x2", -0.06, 0.042) == "x2 on time"  # within 2σ of none
     assert _lag_words("x2", -0.06) == "x2 0.06 ms early (the inputs lag it)"
+
+
+def test_one_sensor_late_beside_another_cause_keeps_its_own_delay():
+    """x1 10 ms late beside an asymmetric damper (found from outside, session 26: one common delay
+    of 8.77 ms, the per-output form chosen alone against the recalibration and not tried again once
+    the damper was kept). The damper is the generator's; x1 is then moved two whole samples later,
+    a delay that needs no delay model to make."""
+    from tire_start_ros.testing import synth
+
+    syn = synth.generate("damper_asymmetry", 1.0, seed=5, duration=20.0, rate=200.0, params=NORMAL)
+    data = syn.data
+    data.x1 = np.concatenate([np.zeros(2), data.x1[:-2]])
+    d = diagnose(data, NORMAL)
+    assert sorted(d.causes) == ["damper_asymmetry", "sensor_delay"], (d.causes, d.notes)
+    by_id = {k.effect: k for k in d.detail.causes}
+    delay = by_id["sensor_delay"].describe
+    assert delay["x1_delay_ms"] == pytest.approx(10.0, abs=0.3), delay
+    assert delay["x2_delay_ms"] == pytest.approx(0.0, abs=0.3), delay
+    ratio = by_id["damper_asymmetry"].params["rebound_compression_ratio"]
+    assert ratio == pytest.approx(syn.truth["ratio"], rel=0.01)
+    assert any("per-output form" in n for n in d.notes), d.notes

@@ -562,6 +562,43 @@ def _fit_addition(prob: Problem, current: Model, single: Model, eff: Effect) -> 
     return _best_of(prob, m, [starts[i] for i in scored[:ADDITION_STARTS]], lo, hi, _max_nfev(combo))
 
 
+def fit_form(prob: Problem, current: Model, j: int, single: Model, eff: Effect) -> Model | None:
+    """``current`` with its ``j``-th effect in another of its forms, ``eff`` (Effect.variants),
+    jointly refit; None when ``eff`` does not contain the form it would replace (Effect.from_form).
+
+    Starts: current with the j-th effect's parameters mapped into ``eff``'s form (it fits as current
+    does, so the result never fits worse), and with ``eff``'s parameters from its own fit
+    (``single``). The prior is weighed as in :func:`fit_addition`."""
+    effects = list(current.effect.effects) if isinstance(current.effect, Combination) else [current.effect]
+    parts = list(current.ctx["parts"]) if isinstance(current.effect, Combination) else [current.ctx]
+    first = prob.first_effect_index
+    sizes = [len(e.parameters(prob.fit)) for e in effects]
+    edges = np.cumsum([0, *sizes])
+    block = current.x[first + edges[j]: first + edges[j + 1]]
+    mapped = eff.from_form(effects[j], prob.fit, prob.effect_theta(effects[j], prob.fit, block))
+    if mapped is None:
+        return None
+    effects[j], parts[j] = eff, single.ctx
+    combo = combined(effects)
+    ctx = {"parts": parts}
+    los, his = [], []
+    for e, c in zip(effects, parts, strict=True):
+        lo_e, hi_e = prob.effect_bounds(e, c, prob.fit)
+        los.append(lo_e)
+        his.append(hi_e)
+    clo, chi = prob.constant_bounds()
+    lo, hi = np.concatenate([clo, *los]), np.concatenate([chi, *his])
+
+    def with_block(x_block: np.ndarray) -> np.ndarray:
+        x_block = np.clip(x_block, los[j], his[j])
+        return np.concatenate([current.x[:first + edges[j]], x_block, current.x[first + edges[j + 1]:]])
+
+    starts = [with_block(prob.effect_internal(eff, prob.fit, mapped)), with_block(single.x[first:])]
+    m = Model(combo.id, combo, starts[0], current.k + len(mapped) - sizes[j], ctx)
+    with prior_weighed_by(prob, current):
+        return _best_of(prob, m, starts, lo, hi, _max_nfev(combo))
+
+
 def level_scan(prob: Problem, m: Model, constant: str, starts: list[np.ndarray]) -> np.ndarray:
     """The start of lowest cost among ``starts`` with ``constant``'s log factor set, in turn, to
     each of ``LEVEL_SCAN_POINTS`` levels spread evenly over its whole bound (Effect.level_constant)."""

@@ -153,7 +153,7 @@ class _Front:
         return hit
 
 
-_FIT_ERRORS = (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError)
+_FIT_ERRORS = select.FIT_ERRORS
 
 
 def _front(prep: prepare.Prepared, params: QuarterCarParams, report: Callable[[str, float], None]) -> _Front:
@@ -207,17 +207,22 @@ def _best_variant(front: _Front, eff: Effect, first: tuple[fit.Model, np.ndarray
         except _FIT_ERRORS:
             continue
         c_v = score.candidate(other, front.val, m_v, y_v, e_v, recal, rec_power)
-        extra = [q.name for q in other.parameters(front.prep.fit)
-                 if q.magnitude and q.name not in cand.params]
-        null = dict(zip([q.name for q in other.parameters(front.prep.fit)], other.null(front.prep.fit),
-                        strict=True))
-        z = max((abs(c_v.params[n] - float(null[n])) / c_v.uncertainty[n] for n in extra
-                 if math.isfinite(c_v.uncertainty.get(n, math.nan)) and c_v.uncertainty[n] > 0.0),
-                default=0.0)
+        z = select.extra_departure(other, front.prep.fit, c_v.params, c_v.uncertainty, set(cand.params))
         ratio = c_v.residual_power_ratio / max(power, 1e-300)
         if choose.significant(c_v.criterion - best[3].criterion, ratio) and choose.determined(z):
             best, power = (other, m_v, y_v, c_v), c_v.residual_power_ratio
     return best
+
+
+def _other_forms(front: _Front, eff: Effect) -> list[tuple[Effect, fit.Model]]:
+    """``eff``'s other forms with each one's own fit (cached on ``front``), for the joint model."""
+    out = []
+    for other in eff.variants(front.prep.fit)[1:]:
+        try:
+            out.append((other, front.fit_candidate(other)))
+        except _FIT_ERRORS:
+            continue
+    return out
 
 
 def _gains_on_fit_data(prob: fit.Problem, base: fit.Model,
@@ -480,7 +485,8 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
     report("choosing", 0.75)
     choose.rank(candidates)
     kept, model, y_ext = select.forward(prob, val, candidates, fitted, recal, notes,
-                                        lambda f: report("testing effects together", 0.75 + 0.2 * f))
+                                        lambda f: report("testing effects together", 0.75 + 0.2 * f),
+                                        lambda eff: _other_forms(front, eff))
     recal_structure = val.structure(e_rec)
     trimmed = None
     if kept and recal_structure.left:

@@ -33,10 +33,12 @@ of a bump stop removed 13 % where the truth had speed-dependent damping; it is n
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
 
+from tire_start_ros.analysis.dataset import Dataset
 from tire_start_ros.analysis.diagnosis import choose, fit, score
 from tire_start_ros.analysis.diagnosis.result import Candidate, Kept, Recalibration
 from tire_start_ros.analysis.effects import Combination, Effect, combined
@@ -44,6 +46,7 @@ from tire_start_ros.analysis.effects import Combination, Effect, combined
 # A candidate that was not significant alone joins on top only if it leaves at most this share of
 # the kept model's residual power (module docstring).
 MASKED_RATIO = 0.8
+FIT_ERRORS = (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError)
 
 
 def forward(
@@ -54,9 +57,12 @@ def forward(
     recal: Recalibration,
     notes: list[str],
     progress: Callable[[float], None],
+    forms: Callable[[Effect], list[tuple[Effect, fit.Model]]] | None = None,
 ) -> tuple[list[Kept], fit.Model | None, np.ndarray | None]:
     """(the kept effects, the model with all of them, its validation outputs); ([], None, None)
-    when no candidate passes. ``candidates`` must be ranked (:func:`choose.rank`)."""
+    when no candidate passes. ``candidates`` must be ranked (:func:`choose.rank`). ``forms``: an
+    effect's other forms (Effect.variants) with each one's own fit, tried in the joint model
+    (:func:`_other_forms`)."""
     eligible = [c for c in candidates if c.significant and c.determined and c.effect in fitted]
     if not eligible:
         return [], None, None
@@ -77,12 +83,10 @@ def forward(
             eff, single, _ = fitted[eff_id]
             try:
                 m = fit.fit_addition(prob, model, single, eff)
-                y_m, e_m = val.simulate(m)
-            except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
+                y_m, e_m, c_m, delta, ratio = _trial(val, m, crit, power)
+            except FIT_ERRORS as exc:
                 notes.append(f"{eff_id} on top of {model.name} skipped: {exc}")
                 continue
-            c_m = val.criterion(e_m, m.k, m.x)
-            delta, ratio = c_m - crit, val.power(e_m) / max(power, 1e-300)
             z = _parts(prob, m)[-1].departure_z
             passes = (choose.significant(delta, ratio) and choose.determined(z)
                       and (alone[eff_id] or ratio <= MASKED_RATIO))
@@ -100,11 +104,73 @@ def forward(
     progress(1.0)
     for eff_id, (below, needs) in refused.items():
         notes.append(_refused_note(eff_id, below, needs))
+    if forms is not None:
+        model, y, crit, power = _other_forms(prob, val, model, y, crit, power, forms, notes)
     model, y = _backward(prob, val, model, y, crit, power, notes)
     kept = _parts(prob, model)
     for k in kept:
         k.delta_criterion = deltas[k.effect]
     return kept, model, y
+
+
+def _other_forms(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.ndarray, crit: float,
+                 power: float, forms: Callable[[Effect], list[tuple[Effect, fit.Model]]],
+                 notes: list[str]) -> tuple[fit.Model, np.ndarray, float, float]:
+    """Each kept effect of a joint model in its other forms, refit with the others
+    (:func:`fit.fit_form`); a form replaces the kept one when it passes the test an addition
+    passes (significant, its parameters beyond the kept form's determined, physical). Alone, an
+    effect's form was chosen against the recalibration (run._best_variant), where a second cause's
+    misfit can hide what the form adds. Found from outside: x1 alone 10 ms late beside an
+    asymmetric damper got one common delay of 8.77 ms, the per-output form not tried again once the
+    damper was kept."""
+    if not isinstance(model.effect, Combination):
+        return model, y, crit, power
+    physical = not fit.unphysical(prob, model)
+    j = 0
+    while j < len(_effects(model)):
+        kept_form = _effects(model)[j]
+        for other, single in forms(kept_form):
+            try:
+                m = fit.fit_form(prob, model, j, single, other)
+                if m is None:
+                    continue
+                y_m, e_m, c_m, delta, ratio = _trial(val, m, crit, power)
+            except FIT_ERRORS as exc:
+                notes.append(f"{other.id} in its {other.variant} form with {model.name} skipped: {exc}")
+                continue
+            part = _parts(prob, m)[j]
+            z = extra_departure(other, prob.fit, part.params, part.uncertainty,
+                                {q.name for q in kept_form.parameters(prob.fit)})
+            if not (choose.significant(delta, ratio) and choose.determined(z)):
+                continue
+            if physical and fit.unphysical(prob, m):
+                continue
+            notes.append(f"{other.id} in its {other.variant.replace('_', '-')} form: with "
+                         f"{' + '.join(e.id for e in _effects(m) if e is not other)} kept, it lowers the "
+                         f"criterion by {-delta:.1f} against the {kept_form.variant or 'common'} form")
+            model, y, crit, power = m, y_m, c_m, val.power(e_m)
+            break
+        j += 1
+    return model, y, crit, power
+
+
+def extra_departure(form: Effect, data: Dataset, params: dict[str, float], uncertainty: dict[str, float],
+                    known: set[str]) -> float:
+    """How many σ ``form``'s magnitude parameters beyond ``known`` (those of the form it would
+    replace) stand from their null: what a later form adds must be determined (0 without a finite σ)."""
+    null = dict(zip((q.name for q in form.parameters(data)), form.null(data), strict=True))
+    return max((abs(params[q.name] - float(null[q.name])) / uncertainty[q.name] for q in form.parameters(data)
+                if q.magnitude and q.name not in known and math.isfinite(uncertainty.get(q.name, math.nan))
+                and uncertainty[q.name] > 0.0), default=0.0)
+
+
+def _trial(val: score.Validation, m: fit.Model, crit: float, power: float
+           ) -> tuple[np.ndarray, score.Residuals, float, float, float]:
+    """m's validation outputs and residual, its criterion, the criterion's change against ``crit``
+    and its residual power as a share of ``power``."""
+    y_m, e_m = val.simulate(m)
+    c_m = val.criterion(e_m, m.k, m.x)
+    return y_m, e_m, c_m, c_m - crit, val.power(e_m) / max(power, 1e-300)
 
 
 def _backward(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.ndarray, crit: float,
@@ -181,7 +247,7 @@ def _refined(prob: fit.Problem, val: score.Validation, model: fit.Model, y: np.n
     try:
         r = fit.refine(prob, model)
         y_r, e_r = val.simulate(r)
-    except (ValueError, FloatingPointError, OverflowError, np.linalg.LinAlgError) as exc:
+    except FIT_ERRORS as exc:
         notes.append(f"{model.name} not refined: {exc}")
         return model, y, crit, power
     c_r = val.criterion(e_r, r.k, r.x)

@@ -72,6 +72,13 @@ class Effect:
         delay of each output beside the common one). Default: this one alone."""
         return (self,)
 
+    def from_form(self, other: Effect, data: Dataset, theta: np.ndarray) -> np.ndarray | None:
+        """This form's parameters at which it equals ``other`` (another of :meth:`variants`) at
+        ``theta``, where this form contains that one (the per-output delay at Δ = 0 is the common
+        delay); None where it does not. A swap of forms inside a joint model starts there, so it
+        never fits worse than the model it would replace."""
+        return None
+
     def parameters(self, data: Dataset) -> tuple[Param, ...]:
         """The parameters fitted on this data (some effects drop one when a signal is measured)."""
         return self.params

@@ -198,6 +198,12 @@ class SensorDelayEffect(Effect):
             return (self,)
         return (self, SensorDelayEffect(per_output=True))
 
+    def from_form(self, other: Effect, data: Dataset, theta: np.ndarray) -> np.ndarray | None:
+        """The per-output form at Δ = 0 with the common delay's τ."""
+        if self.per_output and isinstance(other, SensorDelayEffect) and not other.per_output:
+            return np.array([float(theta[0]), 0.0])
+        return None
+
     def max_delay(self, data: Dataset) -> float:
         return min(self.MAX_DELAY_S, self.RECORD_FRACTION * data.n * data.dt)
 
