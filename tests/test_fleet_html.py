@@ -231,6 +231,41 @@ def test_long_lists_capped(tmp_path: Path) -> None:
     assert f"The first {MAX_LISTED} of {n + 2}" in page
 
 
+def test_partly_read_bags_are_listed(tmp_path: Path) -> None:
+    """The text and JSON summaries list the bags diagnosed on what a cut or damaged file still held
+    (``partly_read``); the page did not. It lists them, with the reader's note, only when there are."""
+    from tire_start_ros.fleet import summary
+    from tire_start_ros.fleet.html import PARTLY_READ_MARKERS
+
+    for marker in PARTLY_READ_MARKERS:  # the page and the text summary judge a bag the same way
+        assert f"'%{marker}%'" in summary.LATEST
+    store = build_store(tmp_path / "fleet.duckdb")
+    page = write_index(store, tmp_path / "index.html").read_text()
+    assert "Partly read" not in page  # every bag read whole: no section
+    cut = {"car_b_01": "car_b_01.mcap: no valid summary (truncated or unfinished); recovered 5600 "
+                       "messages from 11 complete chunks; the last 3.2 kB (an incomplete chunk) were lost",
+           "anon_01": "anon_01.mcap: corrupt chunk at byte 4096 (CRC mismatch): skipped; messages "
+                      "logged 1.000–2.000 s are lost, the rest of the file is read"}
+    con = duckdb.connect(str(store))
+    for name, note in cut.items():  # the latest diagnosis of each: its result carries the note
+        con.execute("UPDATE diagnoses SET result_json = ? WHERE bag_hash = ? AND params_hash = ?",
+                    [json.dumps({"cause": "x", "notes": ["fit data: " + note]}), name, P])
+    con.execute("UPDATE diagnoses SET result_json = ? WHERE bag_hash = 'car_a_01' AND params_hash = 'old'",
+                [json.dumps({"notes": [cut["car_b_01"]]})])  # an older run counts for nothing
+    con.close()
+    f = read_figures(store)
+    assert [d.path for d in f.partly_read()] == sorted(_bag_path(n) for n in cut)
+    page = write_index(store, tmp_path / "index.html").read_text()
+    assert "<h2>Partly read bags</h2>" in page and "2 bag(s) cut or damaged" in page
+    section = page.split("<h2>Partly read bags</h2>", 1)[1].split("<h2>", 1)[0]
+    import html as html_mod
+
+    for name, note in cut.items():
+        assert f"<td class='l'>{_bag_path(name)}</td>" in section
+        assert html_mod.escape(note, quote=True) in section
+    assert _bag_path("car_a_01") not in section
+
+
 # ----------------------------------------------------------------------------- the page in a browser
 
 

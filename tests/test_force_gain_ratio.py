@@ -28,3 +28,32 @@ def test_a_wheel_force_gain_beside_a_correct_actuator_is_an_input_gain_not_a_del
     ratio = kept.describe["force_to_actuator_gain_ratio"]
     assert ratio == pytest.approx(gain, rel=0.02), kept.describe
     assert kept.departure_z > 2.0, kept
+
+
+def test_a_force_gain_beside_a_named_cause_is_said_to_be_one_scale_of_the_car():
+    """Found from outside (session 27): a logged force 0.8 x true beside an x1 delay was the delay,
+    with five constants -18..-20 % "a parameter mismatch as well" and no word that this is what a
+    force gain of 1.25 does (the note a `parameter_mismatch` answer gets)."""
+    from tire_start_ros.testing import synth
+
+    syn = synth.generate(effects=[("input_gain", 1.0, {"input": "wheel_force", "gain": 1.25}),
+                                  ("sensor_delay", 1.0, {"delay": 0.01})],
+                         seed=3, duration=20.0, rate=200.0, params=NORMAL)
+    d = diagnose(syn.data, NORMAL)
+    assert d.causes and d.causes[0] == "sensor_delay", (d.causes, d.notes)
+    scale = [n for n in d.notes if "one scale of the car" in n]
+    assert len(scale) == 1, d.notes
+    assert "a gain of 1.25" in scale[0] and "on force" in scale[0], scale
+
+
+def test_one_constant_moved_beside_a_cause_is_no_scale_of_the_car():
+    from tire_start_ros.analysis.diagnosis import choose
+
+    heavier = {"body_mass": (20.0, 0.8)}  # a body 20 % heavier beside a delay: the note stays silent
+    assert choose.beside_scale_note(heavier, ["force"]) is None
+    uneven = {"wheel_mass": (-20.0, 0.4), "body_mass": (-20.0, 0.7), "tire_stiffness": (-5.0, 0.4),
+              "suspension_stiffness": (-20.0, 0.7)}
+    assert choose.beside_scale_note(uneven, ["force"]) is None
+    even = {n: (-20.0, 0.5) for n in ("wheel_mass", "body_mass", "tire_stiffness", "suspension_stiffness")}
+    assert "a gain of 1.250 on force" in choose.beside_scale_note(even, ["force"])
+    assert choose.beside_scale_note(even, []) is None  # no force input: a road alone cannot show a scale

@@ -346,3 +346,240 @@ def test_a_corners_csv_goes_under_its_namespace(tmp_path):
                    "/ambient/temperature": [(E, -30.0), (E + 5_000_000, -30.0)]}
     assert "/front_left/measured/x1: 2 messages" in out
     assert "not a ROS namespace" in refused(tmp_path, text, "--map", "x1=measured/x1", "--namespace", "f l")
+
+
+# --- units rows, comments inside the data, date-times, repeated and decreasing times ---------
+# (all four used to be refused: "not a number ('s')", "not a number ('# pause')", "not a
+# number ('2026-12-25T10:00:00.123456')", "time does not increase")
+FIVE_MS = [(E, 10.0), (E + 5_000_000, 11.0)]
+
+
+@pytest.mark.parametrize("units,times", [
+    ("s,N,m", "0,0.005"), ("[s],[N],[m]", "0,0.005"), ("(s),(N),(m)", "0,0.005"), ("sec,N,-", "0,0.005"),
+    ("ms,N,m", "0,5"), ("[ms],[N],[m]", "0,5"), ("µs,N,m", "0,5000"), ("us,,m", "0,5000"),
+    ("ns,N,m", "0,5000000"), (" s , N , m ", "0,0.005")])
+def test_a_units_row_is_skipped_and_gives_the_time_unit(tmp_path, units, times):
+    t0, t1 = times.split(",")
+    text = f"time,force,x1\n{units}\n{t0},10,0.001\n{t1},11,0.002\n"
+    got, out = imported(tmp_path, "u.csv", text, "--map", "force=wheel/force", "--map", "x1=measured/x1")
+    assert got == {"/wheel/force": FIVE_MS,
+                   "/measured/x1": [(E, 0.001), (E + 5_000_000, 0.002)]}
+    assert "u.csv: row 2 holds units (" in out
+    cell = units.split(",")[0].strip(" []()")  # as the file writes it, brackets off
+    unit = cell.replace("µ", "u").replace("sec", "s")
+    if unit != "s":
+        assert f"the time column 1 ('time') is in {unit}, as its units row (row 2) says" in out
+    # a --time-unit that says the same is fine; one that says otherwise is refused
+    got, _ = imported(tmp_path, "same.csv", text, "--map", "force=wheel/force", "--time-unit", unit)
+    assert got == {"/wheel/force": FIVE_MS}
+    other = "ms" if unit == "s" else "s"
+    err = refused(tmp_path, text, "--map", "force=wheel/force", "--time-unit", other)
+    assert (f"r.csv: row 2: the units row gives {cell!r} for the time column 1 "
+            f"('time'), but --time-unit is {other}") in err
+
+
+def test_a_units_row_in_a_decimal_comma_file_and_json(tmp_path):
+    text = "Zeit;Kraft;Temp (°C)\n[ms];[N];[°C]\n0;999,5;-30,5\n5;1.000;-30\n"
+    f = tmp_path / "de.csv"
+    f.write_bytes(text.encode("cp1252"))
+    code, out, err = run_cli("import-csv", str(f), "--map", "Kraft=wheel/force", "--map",
+                             "3=ambient/temperature", "--out", str(tmp_path / "de"), "--json")
+    assert code == 0, err
+    assert read_both(tmp_path / "de") == {"/wheel/force": [(E, 999.5), (E + 5_000_000, 1000.0)],
+                                          "/ambient/temperature": [(E, -30.5), (E + 5_000_000, -30.0)]}
+    (info,) = json.loads(out)["files"]
+    assert info["units_row"] == 2 and info["time"] == "ms" and info["rows"] == 2
+
+
+def test_a_header_unit_and_a_units_row(tmp_path):
+    got, _ = imported(tmp_path, "h.csv", "t_ms,x\nms,m/s\n0,10\n5,11\n", "--map", "x=vehicle/speed")
+    assert got == {"/vehicle/speed": FIVE_MS}  # both say ms: no --time-unit needed
+    err = refused(tmp_path, "t_ms,x\ns,m/s\n0,10\n5,11\n", "--map", "x=vehicle/speed")
+    assert "looks like milliseconds, its units row (row 2) says 's': give --time-unit" in err
+
+
+@pytest.mark.parametrize("cell,needle", [
+    ("min", "not a unit of time (s, ms, us, ns): add --scale 1=60 to read it in seconds"),
+    ("h", "add --scale 1=3600"),
+    ("N", "not a unit of time (s, ms, us, ns): give --time-unit if it is the time, or --time-column"),
+])
+def test_a_units_row_that_names_no_time_unit(tmp_path, cell, needle):
+    text = f"t,x\n{cell},m/s\n0,10\n1,11\n"
+    err = refused(tmp_path, text, "--map", "x=vehicle/speed")
+    assert f"r.csv: row 2: the units row gives {cell!r} for the time column 1 ('t')" in err and needle in err
+    if cell == "min":  # as the error says
+        got, _ = imported(tmp_path, "m.csv", text, "--map", "x=vehicle/speed", "--scale", "1=60")
+        assert got == {"/vehicle/speed": [(E, 10.0), (E + 60 * 10**9, 11.0)]}
+
+
+@pytest.mark.parametrize("unit,col,topic,want,k", [
+    ("mm", "x1", "measured/x1", "m", "0.001"), ("kN", "F", "wheel/force", "N", "1000"),
+    ("km/h", "v", "vehicle/speed", "m/s", "0.2777777778"),
+    ("bar", "p", "measured/tire_pressure", "Pa", "100000"),
+    ("kPa", "p", "measured/tire_pressure", "Pa", "1000")])
+def test_a_column_in_another_unit_than_its_topic_needs_scale(tmp_path, unit, col, topic, want, k):
+    """A units row says what a column is in: mm written as m would be 1000 times off without a word."""
+    text = f"t,{col}\ns,{unit}\n0,2\n1,3\n"
+    err = refused(tmp_path, text, "--map", f"{col}={topic}")
+    assert (f"r.csv: row 2: column {col!r} ({topic}) is in {unit!r} by the units row, the topic is in "
+            f"{want}: add --scale {col}={k}") in err
+    got, _ = imported(tmp_path, "k.csv", text, "--map", f"{col}={topic}", "--scale", f"{col}={k}")
+    assert got == {f"/{topic}": [(E, 2 * float(k)), (E + 10**9, 3 * float(k))]}
+
+
+def test_units_that_match_or_are_unknown(tmp_path):
+    text = "t,T,p,v,x\n[s],[K],[Pa],[m/s],[V]\n0,250,2e5,10,0.5\n"
+    err = refused(tmp_path, text, "--map", "T=ambient/temperature")
+    assert "is in 'K' by the units row, the topic is in °C: convert the column to °C first" in err
+    got, out = imported(tmp_path, "ok.csv", text, "--map", "p=measured/tire_pressure", "--map",
+                        "v=vehicle/speed", "--map", "x=road/height")
+    assert got == {"/measured/tire_pressure": [(E, 2e5)], "/vehicle/speed": [(E, 10.0)],
+                   "/road/height": [(E, 0.5)]}
+    assert "units not checked against the topics' (written as they are): 'x' 'V' (road/height, in m)" in out
+
+
+def test_not_a_units_row(tmp_path):
+    """A second row with a number in it is data, however wordy its other cells."""
+    assert "row 2, column 'x': not a number ('abc')" in refused(tmp_path, "t,x\n0,abc\n", "--map",
+                                                               "x=vehicle/speed")
+    err = refused(tmp_path, "t,x\ns,m/s\n", "--map", "x=vehicle/speed")
+    assert "no data rows after the header and its units row (row 2)" in err
+
+
+def test_comment_lines_inside_the_data_are_skipped_and_counted(tmp_path):
+    text = "# logger v3\nt,x\n0,1\n# pause pressed\n0.005,2\n   # resumed\n\n0.01,3\n#N/A-free line\n"
+    got, out = imported(tmp_path, "c.csv", text, "--map", "x=vehicle/speed")
+    assert got == {"/vehicle/speed": [(E, 1.0), (E + 5_000_000, 2.0), (E + 10_000_000, 3.0)]}
+    assert "c.csv: 3 '#' comment line(s) inside the data skipped (rows 4, 6, 9)" in out
+    f = tmp_path / "c.csv"
+    code, out, err = run_cli("import-csv", str(f), "--map", "x=vehicle/speed", "--out", str(tmp_path / "j"),
+                             "--json")
+    assert code == 0, err
+    assert json.loads(out)["files"][0]["comment_lines"] == 3
+    # row numbers stay the file's line numbers after comments inside the data
+    err = refused(tmp_path, "t,x\n0,1\n# a\n# b\n1,y\n", "--map", "x=vehicle/speed")
+    assert "row 5, column 'x': not a number ('y')" in err
+    # an Excel error value starting a line is a bad cell, not a comment
+    err = refused(tmp_path, "x,t\n1,0\n#N/A,1\n", "--map", "x=vehicle/speed", "--time-column", "t")
+    assert "row 3, column 'x': not a number ('#N/A')" in err
+
+
+def _unix_ns(text: str) -> int:
+    """Independent of the importer: datetime's own ISO parser, naive = UTC, in integer µs."""
+    import datetime as dt
+
+    d = dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    if d.tzinfo is None:
+        d = d.replace(tzinfo=dt.timezone.utc)
+    return (d - dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)) // dt.timedelta(microseconds=1) * 1000
+
+
+@pytest.mark.parametrize("stamps", [
+    ["2026-12-25T10:00:00.123456", "2026-12-25T10:00:00.124457", "2026-12-25T10:00:01.000001"],
+    ["2026-12-25 10:00:00.123", "2026-12-25 10:00:00.124", "2026-12-25 10:00:00.125"],
+    ["2026-12-25T10:00:00.123456Z", "2026-12-25T10:00:00.123457Z", "2026-12-25T10:00:00.999999Z"],
+    ["2026-12-25T11:00:00.5+01:00", "2026-12-25T05:00:00.75-05:00", "2026-12-25T10:00:01+00:00"],
+    ["1999-12-31T23:59:59.999999", "2000-01-01T00:00:00", "2000-01-01T00:00:00.000001"],
+])
+def test_date_time_text_in_the_time_column(tmp_path, stamps):
+    text = "time,F,v\n" + "".join(f"{s},{i},{i + 10}\n" for i, s in enumerate(stamps))
+    got, out = imported(tmp_path, "d.csv", text, "--map", "F=wheel/force", "--map", "v=vehicle/speed")
+    want = [_unix_ns(s) for s in stamps]
+    assert got == {"/wheel/force": [(n, float(i)) for i, n in enumerate(want)],
+                   "/vehicle/speed": [(n, float(i + 10)) for i, n in enumerate(want)]}
+    assert "d.csv: column 1 ('time'): date-time text, read as absolute time" in out
+    naive = sum(not s.endswith("Z") and "+" not in s[10:] and "-" not in s[10:] for s in stamps)
+    assert (f"{naive} of 3 without a zone, taken as UTC" in out) == bool(naive)
+    # absolute: --epoch does not move them (1999 is below 1e9 s and still absolute)
+    got, _ = imported(tmp_path, "e.csv", text, "--map", "v=vehicle/speed", "--epoch", "100")
+    assert [n for n, _ in got["/vehicle/speed"]] == want
+
+
+def test_date_times_exact_to_the_microsecond_at_1_khz(tmp_path):
+    """At Unix times a float of seconds is 238 ns coarse: each stamp must be the text's exactly."""
+    import datetime as dt
+
+    t0 = dt.datetime(2026, 12, 25, 10, 0, 0)
+    jitter = [dt.timedelta(microseconds=1000 * i + (i * 37) % 200) for i in range(2000)]
+    stamps = [(t0 + d).isoformat(sep=" ", timespec="microseconds") for d in jitter]
+    text = "t;x\n" + "".join(f"{s};{i},5\n" for i, s in enumerate(stamps))  # ';' and decimal commas
+    got, _ = imported(tmp_path, "k.csv", text, "--map", "x=measured/x1")
+    assert got == {"/measured/x1": [(_unix_ns(s), i + 0.5) for i, s in enumerate(stamps)]}
+    comma = "t;x\n2026-12-25 10:00:00,000001;1\n2026-12-25 10:00:00,000002;2\n"  # ISO allows ','
+    got, _ = imported(tmp_path, "c.csv", comma, "--map", "x=measured/x1")
+    assert [n for n, _ in got["/measured/x1"]] == [_unix_ns("2026-12-25 10:00:00.000001"),
+                                                   _unix_ns("2026-12-25 10:00:00.000002")]
+    got, out = imported(tmp_path, "nh.csv", "2026-12-25T10:00:00Z,1\n2026-12-25T10:00:01Z,2\n",
+                        "--map", "2=measured/x1")  # no header: a first row of a date and a number is data
+    assert len(got["/measured/x1"]) == 2 and "no header" in out
+
+
+@pytest.mark.parametrize("unit", ["yyyy-mm-dd hh:mm:ss.ffffff", "[YYYY-MM-DD hh:mm:ss]", "UTC", "-", ""])
+def test_a_units_row_above_date_times(tmp_path, unit):
+    """The units row's cell of a date-time column is its format or zone: not used, not refused."""
+    text = f"time,v\n{unit},km/h\n2026-12-25 10:00:00.000001,36\n2026-12-25 10:00:00.000002,72\n"
+    got, out = imported(tmp_path, "f.csv", text, "--map", "v=vehicle/speed", "--scale", "v=0.25")
+    assert got == {"/vehicle/speed": [(_unix_ns("2026-12-25 10:00:00.000001"), 9.0),
+                                      (_unix_ns("2026-12-25 10:00:00.000002"), 18.0)]}
+    assert "f.csv: row 2 holds units (" in out
+
+
+@pytest.mark.parametrize("text,args,needle", [
+    ("t,x\n2026-12-25T10:00:00,1\n2026-12-25T10:00:01,2\n", ["--time-unit", "ms"],
+     "row 2, column 1 ('t'): date-time text ('2026-12-25T10:00:00'): --time-unit does not apply"),
+    ("t,x\n2026-12-25T10:00:00,1\n12.5,2\n", [],
+     "row 3, column 1 ('t'): not a date-time like row 2's ('12.5')"),
+    ("t,x\n2026-12-25T10:00:00,1\n2026-12-25T25:00:00,2\n", [], "row 3, column 1 ('t'): not a date-time"),
+    ("t,x\n2026-12-25T10:00:00,1\n,2\n", [], "row 3, column 1 ('t'): no time ('')"),
+    ("t,x\n25.12.2026 10:00:00,1\n", [], "a date in a form not read ('25.12.2026 10:00:00'): the time "
+                                         "column takes ISO 8601"),
+    ("t,x\n10:00:00.5,1\n", [], "a time of day without a date ('10:00:00.5')"),
+    ("t,x\n1969-12-31T23:59:59,1\n", [], "times out of range for a bag (before 1970 or after 2262)"),
+])
+def test_date_times_that_are_refused(tmp_path, text, args, needle):
+    assert needle in refused(tmp_path, text, "--map", "x=vehicle/speed", *args)
+
+
+def test_repeated_time_stamps_are_kept_and_counted(tmp_path):
+    """A logger with 1 ms resolution at 1 kHz with jitter writes the same stamp twice: both rows
+    are samples, and a bag may hold messages with equal stamps."""
+    text = "t_ms,F\n0,1\n1,2\n1,3\n2,4\n4,5\n4,6\n"
+    got, out = imported(tmp_path, "j.csv", text, "--map", "F=wheel/force", "--time-unit", "ms")
+    ms = 1_000_000
+    assert got == {"/wheel/force": [(E, 1.0), (E + ms, 2.0), (E + ms, 3.0), (E + 2 * ms, 4.0),
+                                    (E + 4 * ms, 5.0), (E + 4 * ms, 6.0)]}
+    assert ("j.csv: 2 row(s) repeat the time of the row before (first row 4, at 0.001 s): every row kept, "
+            "as messages with equal stamps") in out
+    f = tmp_path / "j.csv"
+    code, out, err = run_cli("import-csv", str(f), "--map", "F=wheel/force", "--time-unit", "ms",
+                             "--out", str(tmp_path / "jj"), "--json")
+    assert code == 0, err
+    info = json.loads(out)["files"][0]
+    assert (info["repeated_times"], info["sorted_rows"], info["rows"]) == (2, 0, 6)
+
+
+def test_decreasing_times_are_refused_unless_sort(tmp_path):
+    text = "t,x\n0,1\n0.002,2\n0.001,3\n0.003,4\n0.003,5\n0.0025,6\n"
+    err = refused(tmp_path, text, "--map", "x=vehicle/speed")
+    assert ("r.csv: row 4, column 1 ('t'): time does not increase (0.001 s after 0.002 s in row 3): "
+            "give --sort to sort the rows by time") in err
+    got, out = imported(tmp_path, "s.csv", text, "--map", "x=vehicle/speed", "--sort")
+    ms = 1_000_000
+    assert got == {"/vehicle/speed": [(E, 1.0), (E + ms, 3.0), (E + 2 * ms, 2.0), (E + 2_500_000, 6.0),
+                                      (E + 3 * ms, 4.0), (E + 3 * ms, 5.0)]}  # stable: 4 before 5
+    assert ("s.csv: --sort: 2 row(s) were below a time before them (first row 4: 0.001 s after 0.002 s in "
+            "row 3): the rows are sorted by time, equal times in the file's order") in out
+    assert "1 row(s) repeat the time of the row before" in out
+    # date-times too, and across two files each sorted on its own
+    (tmp_path / "a.csv").write_text("t,x\n2026-12-25T10:00:02Z,2\n2026-12-25T10:00:01Z,1\n")
+    (tmp_path / "b.csv").write_text("t,T\n1,-29\n0,-30\n")
+    code, out, err = run_cli("import-csv", str(tmp_path / "a.csv"), "--map", "x=vehicle/speed", "--csv",
+                             str(tmp_path / "b.csv"), "--map", "T=ambient/temperature", "--sort",
+                             "--out", str(tmp_path / "two"), "--json")
+    assert code == 0, err
+    a0 = _unix_ns("2026-12-25T10:00:01Z")
+    assert read_both(tmp_path / "two") == {"/vehicle/speed": [(a0, 1.0), (a0 + 10**9, 2.0)],
+                                           "/ambient/temperature": [(E, -30.0), (E + 10**9, -29.0)]}
+    assert [f["sorted_rows"] for f in json.loads(out)["files"]] == [1, 1]
+    err = refused(tmp_path, (tmp_path / "a.csv").read_text(), "--map", "x=vehicle/speed")
+    assert "time does not increase ('2026-12-25T10:00:01Z' after '2026-12-25T10:00:02Z' in row 2)" in err

@@ -33,6 +33,10 @@ WORST_COUNT = 10
 MAX_LISTED = 50  # rows of a per-bag table on the page (a fleet has thousands; the store has them all)
 MAX_PARAMS_PLOTTED = 4
 UNKNOWN_VEHICLE = ""  # neither metadata nor a namespace names one
+# A diagnosis made on what a cut or damaged file still held: its result carries the reader's
+# recovery note. The same two phrases as ``fleet.summary.LATEST`` (its ``partly_read``; a test
+# checks that they agree), from ``bags/mcap_file.py``.
+PARTLY_READ_MARKERS = ("(truncated or unfinished)", "corrupt chunk at byte")
 
 # ============================================================================ numbers
 
@@ -60,6 +64,9 @@ class DiagnosedBag:
     fit: dict[str, dict[str, float | None]]  # model -> output -> fit %
     tire_temperature_c: float | None
     start_time: float | None
+    # None: read whole; else the reader's note on what was lost ("" when the result holds the
+    # marker but no note names it)
+    partly_read: str | None = None
 
     def worst_fit(self) -> float | None:
         """The lowest extended fit % over the outputs (baseline where no extended): how badly the
@@ -141,6 +148,10 @@ class FleetFigures:
         ranked = [d for d in self.diagnosed if d.worst_fit() is not None]
         return sorted(ranked, key=lambda d: (d.worst_fit(), d.path))[:n]
 
+    def partly_read(self) -> list[DiagnosedBag]:
+        """The diagnosed bags whose file was cut or damaged, by path."""
+        return sorted((d for d in self.diagnosed if d.partly_read is not None), key=lambda d: d.path)
+
     def worst_replays(self, n: int = WORST_COUNT) -> list[ReplayTopic]:
         return sorted(self.replays, key=lambda r: (-r.excess(), r.path, r.topic))[:n]
 
@@ -173,6 +184,18 @@ def _json(text: Any) -> Any:
         return json.loads(text)
     except (TypeError, ValueError):
         return None
+
+
+def _partly_read(result_json: Any) -> str | None:
+    """The recovery note of a diagnosis made on a cut or damaged file, else None."""
+    text = "" if result_json is None else str(result_json)
+    if not any(m in text for m in PARTLY_READ_MARKERS):
+        return None
+    doc = _json(text)
+    notes = doc.get("notes") if isinstance(doc, dict) else None
+    hits = [str(n) for n in notes if any(m in str(n) for m in PARTLY_READ_MARKERS)] if isinstance(
+        notes, list) else []
+    return "; ".join(hits)
 
 
 def _tables(con: Any) -> set[str]:
@@ -267,7 +290,8 @@ def _read(con: Any) -> FleetFigures:
             bag_hash=str(h), path=bag_path(h), vehicle=vehicle(h), cause=str(r.get("cause") or "?"),
             causes=tuple(str(c) for c in causes) if isinstance(causes, list) else (),
             fit=fit, tire_temperature_c=_num(r.get("tire_temperature_c")),
-            start_time=_num((bags.get(h) or {}).get("start_time"))))
+            start_time=_num((bags.get(h) or {}).get("start_time")),
+            partly_read=_partly_read(r.get("result_json"))))
 
     replays = [ReplayTopic(
         path=bag_path(r["bag_hash"]), topic=str(r.get("topic") or ""),
@@ -517,6 +541,19 @@ def _failed_section(f: FleetFigures) -> str:
             + _table(["bag", "job", "error", "attempts"], rows, left=3) + _more(len(f.failed)))
 
 
+def _partly_read_section(f: FleetFigures) -> str:
+    """The bags diagnosed on what a cut or damaged file still held; nothing when there are none."""
+    cut = f.partly_read()
+    if not cut:
+        return ""
+    rows = [[_esc(d.path), _esc(_vehicle(d.vehicle)), _esc(d.cause),
+             _esc(d.partly_read[:300]) if d.partly_read else "–"] for d in cut[:MAX_LISTED]]
+    return ("<h2>Partly read bags</h2>"
+            f"<p>{len(cut)} bag(s) cut or damaged, diagnosed on what they still held: their "
+            "diagnoses count in the tables below, made on less data than was recorded.</p>"
+            + _table(["bag", "vehicle", "cause", "what the reader lost"], rows, left=4) + _more(len(cut)))
+
+
 def _more(n: int) -> str:
     if n <= MAX_LISTED:
         return ""
@@ -628,6 +665,7 @@ def write_index(store_path: Path, out_html: Path) -> Path:
 {_cards(figures)}
 <h2>Failed bags</h2>
 {_failed_section(figures)}
+{_partly_read_section(figures)}
 <h2>Causes found</h2>
 {_causes_section(figures, has_causes)}
 {_fit_section(figures, has_fit)}

@@ -286,12 +286,36 @@ def common_scale_note(recal: Recalibration, force_inputs: list[str], verdict: st
     ``verdict``: said beside `unexplained` too, where the recalibration helped but left structure
     (found from outside: a force-only gain of 0.7, every constant x1.42, the residual at 1.2 x its
     bound)."""
-    if not force_inputs:
-        return None
     logs = [(n, math.log(v.fitted / v.nominal), v.uncertainty_percent / 100.0)
             for n, v in recal.moved.items()
             if v.nominal > 0 and v.fitted > 0 and math.isfinite(v.uncertainty_percent)
             and v.uncertainty_percent < 10.0]
+    f = _common_factor(logs) if force_inputs else None
+    if f is None:
+        return None
+    return (f"the recalibration scaled the car: {', '.join(n for n, _, _ in logs)} all moved by x{f:.3f}; "
+            + _scale_reading(f, force_inputs) + ": "
+            + ("read parameter_mismatch here as either" if verdict == PARAMETER_MISMATCH
+               else "the recalibration, not enough alone here, may be either"))
+
+
+def beside_scale_note(moved: dict[str, tuple[float, float]], force_inputs: list[str]) -> str | None:
+    """:func:`common_scale_note` for the constants a model with causes moved (``fit.moved_beside``:
+    change %, 1σ %). Found from outside: a logged force 0.8 × true beside an x1 delay was the delay
+    with five constants -18..-20 % "a parameter mismatch as well", without the word the same scale
+    gets when it is the whole answer."""
+    logs = [(n, math.log1p(c / 100.0), u / 100.0) for n, (c, u) in moved.items() if c > -100.0 and u < 10.0]
+    f = _common_factor(logs) if force_inputs else None
+    if f is None:
+        return None
+    return (f"those constants all moved by x{f:.3f}, one scale of the car: " + _scale_reading(f, force_inputs)
+            + ", beside the causes as alone")
+
+
+def _common_factor(logs: list[tuple[str, float, float]]) -> float | None:
+    """The factor f all of ``logs`` (name, log factor, its 1σ) moved by, or None: at least
+    ``COMMON_SCALE_MIN`` of them, off nominal by more than MOVED_PERCENT, each within 3σ of their
+    mean plus a tenth of ln f or 1 %, whichever is more (:func:`common_scale_note`)."""
     if len(logs) < COMMON_SCALE_MIN:
         return None
     mean = float(np.mean([lf for _, lf, _ in logs]))
@@ -299,13 +323,13 @@ def common_scale_note(recal: Recalibration, force_inputs: list[str], verdict: st
         return None
     if any(abs(lf - mean) > 3.0 * sd + max(0.01, 0.1 * abs(mean)) for _, lf, sd in logs):
         return None
-    f = math.exp(mean)
-    return (f"the recalibration scaled the car: {', '.join(n for n, _, _ in logs)} all moved by x{f:.3f}; "
-            f"that is what a gain of {1.0 / f:.3f} on {' and '.join(force_inputs)} does with the constants "
+    return math.exp(mean)
+
+
+def _scale_reading(f: float, force_inputs: list[str]) -> str:
+    return (f"that is what a gain of {1.0 / f:.3f} on {' and '.join(force_inputs)} does with the constants "
             "at nominal (the road's response depends only on the constants' ratios), so the data cannot "
-            "tell a rescaled car from a force calibration error: "
-            + ("read parameter_mismatch here as either" if verdict == PARAMETER_MISMATCH
-               else "the recalibration, not enough alone here, may be either"))
+            "tell a rescaled car from a force calibration error")
 
 
 def believable(names: list[str], sigmas: float = IMPLAUSIBLE_SIGMAS) -> str:

@@ -541,6 +541,9 @@ def _explain(front: _Front, params: QuarterCarParams, report: Callable[[str, flo
               if model is not None else {})
     if beside:
         notes.append(choose.moved_beside_note(beside))
+        scaled = choose.beside_scale_note(beside, [n for n in ("force", "actuator_force") if n in val.inputs])
+        if scaled:
+            notes.append(scaled)
     if extended.effect_params_at_bound:
         notes.append("at the end of its range: " + ", ".join(extended.effect_params_at_bound)
                      + " (the fit would go on past it; the value is a bound of the true one, not an "
