@@ -408,3 +408,31 @@ def test_the_hold_note_says_why_the_held_inputs_stay():
     assert "a sensor delay of -1.00 ms, minus half a sample" in mid, mid
     assert mid.endswith("taken as linear between samples the criterion is 30.3 higher"), mid
     assert _hold_note(InputHold(ZERO_ORDER, 3.0, None), False) is None
+
+
+def test_inputs_logged_faster_than_the_outputs_are_no_delay(tmp_path):
+    """Found from outside (session 27): inputs sampled at points at 1 kHz under outputs at 500 Hz,
+    clean, were named `sensor_delay` (+0.49 ms; at 200 Hz outputs -0.53 ms): the loader holds
+    inputs at other instants than the grid's from their own stamps (contract §1), which for point
+    samples lags half their own sample, and the diagnosis's point-sample holds acted on the grid's
+    values only. Now those passes take the inputs' values at the grid instants (Dataset
+    .force_at_points), and a held delay of minus half the inputs' sample leads there."""
+    from tire_start_ros.analysis.load import load_bag
+
+    header, stamp_t, float64, vector3, wrench, wrench_stamped, _ = _types()
+    d = point_sampled(5, 1000.0, 12.0).data
+    events = []
+    for k in range(d.n):
+        ns = 1_700_000_000_000_000_000 + k * 1_000_000
+        force = wrench(vector3(0.0, 0.0, float(d.force[k])), vector3(0.0, 0.0, 0.0))
+        stamped = wrench_stamped(header(stamp_t(ns // 10**9, ns % 10**9), "wheel"), force)
+        events += [("/wheel/force", ns, WRENCH, stamped),
+                   ("/road/height", ns, FLOAT64, float64(float(d.road_height[k])))]
+        if k % 2 == 0:  # the outputs at 500 Hz
+            events += [("/measured/x1", ns, FLOAT64, float64(float(d.x1[k]))),
+                       ("/measured/x2", ns, FLOAT64, float64(float(d.x2[k])))]
+    data = load_bag(write_rosbags(tmp_path / "two_rates", events))
+    assert data.input_dt == pytest.approx(1e-3) and data.force_at_points is not None
+    diag = diagnose(data, NORMAL)
+    assert "sensor_delay" not in diag.causes and diag.cause == "none", (diag.cause, diag.detail, diag.notes)
+    assert any("half the inputs' own sample (1 ms" in n for n in diag.notes), diag.notes

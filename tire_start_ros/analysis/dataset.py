@@ -47,6 +47,16 @@ class Dataset:
     # held (ZERO_ORDER, the node's and the contract's convention) or linear to the next sample
     # (FIRST_ORDER, point samples of smooth signals); every simulation of the analysis reads it here.
     hold: str = ZERO_ORDER
+    # Inputs logged at other instants than the grid's (another rate, or stamps off it) are held from
+    # their stamps onto the grid (contract §1). For the diagnosis's point-sample holds (FIRST_ORDER,
+    # MIDPOINT; prepare.with_hold) the loader also keeps each such input's value at the grid
+    # instants, linear between its own samples (None: on the grid, absent, or not loaded from a bag).
+    force_at_points: np.ndarray | None = None  # (N,) N
+    road_height_at_points: np.ndarray | None = None  # (N,) m
+    actuator_force_at_points: np.ndarray | None = None  # (N,) N
+    # The sample interval (s) of the inputs logged faster than the grid, where they share one: held
+    # from their stamps, inputs sampled at points then lag by half of it (None: none faster).
+    input_dt: float | None = None
 
     @property
     def dt(self) -> float:
@@ -90,4 +100,8 @@ class Dataset:
 
 # The per-sample arrays of a Dataset, in field order (t first).
 SIGNALS = ("t", "force", "road_height", "actuator_force", "x1", "x2", "ambient_c", "speed",
-           "tire_temperature_c", "tire_pressure_pa")
+           "tire_temperature_c", "tire_pressure_pa", "force_at_points", "road_height_at_points",
+           "actuator_force_at_points")
+# Each input and its values at the grid instants (the fields above), where the loader keeps them.
+POINT_INPUTS = {"force": "force_at_points", "road_height": "road_height_at_points",
+                "actuator_force": "actuator_force_at_points"}

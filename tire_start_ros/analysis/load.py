@@ -470,6 +470,8 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
 
     # -- inputs, held onto the grid --------------------------------------------------------------
     held: dict[str, np.ndarray | None] = {}
+    at_points: dict[str, np.ndarray] = {}  # inputs held from their own stamps: values at the grid instants
+    faster: list[float] = []  # the sample intervals (s) of those logged faster than the grid
     for k in MODEL_INPUTS + SIDE_INPUTS:
         if k not in series:
             held[k] = None
@@ -480,6 +482,9 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         p, shift = _input_positions(k, t, line, a, b, n, lines[ref], notes)
         if shift is None and not side:  # stamps as they are: the held input's mean over each cell
             held[k] = _cell_means(p, v, j, 0.0)
+            at_points[k] = np.interp(j, p, v, left=0.0)
+            if line is not None and line.step < (1.0 - SAME_RATE) * b:
+                faster.append(line.step * 1e-9)
         else:
             held[k] = _zoh(p, v, j + SNAP_TOLERANCE, None if side else 0.0)
         step_in = line.step / b if line is not None else 1.0  # its interval, in samples of the grid
@@ -521,6 +526,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     start_iso = np.datetime64(origin_ns + int(round(g0)), "ns").astype("datetime64[ms]")
     notes.insert(0, f"{path.name}: {n} samples at {_hz(dt_s)} ({duration:.1f} s) from {start_iso} UTC; "
                     f"outputs {', '.join(outputs)}; inputs {', '.join(inputs)}")
+    input_dt = float(np.median(faster)) if faster and max(faster) <= 1.01 * min(faster) else None
     return Dataset(
         t=t_rel,
         force=held["wheel/force"] if held["wheel/force"] is not None else z.copy(),
@@ -531,6 +537,8 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         ambient_c=held["ambient/temperature"], speed=held["vehicle/speed"],
         tire_temperature_c=held["measured/tire_temperature"], tire_pressure_pa=held["measured/tire_pressure"],
         source=str(path), notes=notes,
+        force_at_points=at_points.get("wheel/force"), road_height_at_points=at_points.get("road/height"),
+        actuator_force_at_points=at_points.get("suspension/actuator_force"), input_dt=input_dt,
     )
 
 

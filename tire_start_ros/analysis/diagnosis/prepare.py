@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, SIGNALS, Dataset
+from tire_start_ros.analysis.dataset import MIN_DURATION_S, MIN_SAMPLES, POINT_INPUTS, SIGNALS, Dataset
 from tire_start_ros.analysis.diagnosis.start import start_test
 from tire_start_ros.analysis.load import SAME_RATE
 from tire_start_ros.analysis.stamp_line import SNAP_TOLERANCE
@@ -36,6 +36,7 @@ MODE_OVERSAMPLING = 20.0
 HOLDOUT_FRACTION = 0.3
 INPUT_NAMES = ("force", "road_height", "actuator_force")
 OUTPUT_NAMES = ("x1", "x2")
+AT_POINTS = tuple(POINT_INPUTS.values())  # signals of instants, taken like the outputs
 
 
 class DiagnoseError(ValueError):
@@ -162,7 +163,7 @@ def decimate(d: Dataset, q: int) -> Dataset:
     n = d.n // q
 
     def coarse(name: str, a: np.ndarray) -> np.ndarray:
-        if name in OUTPUT_NAMES:
+        if name in OUTPUT_NAMES or name in AT_POINTS:
             return _block(a, q, n, mean=False)
         if d.hold == FIRST_ORDER and name in INPUT_NAMES:
             return _linear_block_means(a, q, n)
@@ -189,7 +190,7 @@ def resample(d: Dataset, dt: float) -> Dataset:
     idx = np.clip(np.searchsorted(d.t, t + SNAP_TOLERANCE * d.dt, side="right") - 1, 0, d.n - 1)
     arrays = {
         name: None if (a := getattr(d, name)) is None
-        else np.interp(t, d.t, a) if name in OUTPUT_NAMES else np.asarray(a)[idx]
+        else np.interp(t, d.t, a) if name in OUTPUT_NAMES or name in AT_POINTS else np.asarray(a)[idx]
         for name in SIGNALS[1:]
     }
     return d.with_signals(t=t, **arrays)
@@ -277,10 +278,21 @@ def with_hold(prep: Prepared, params: QuarterCarParams, hold: str) -> Prepared:
     split and windows."""
     assert prep.sources is not None, "a Prepared made by prepare()"
     fit, validate = prep.sources
-    again = (replace(d, hold=hold) if d is not None else None for d in (fit, validate))
+    again = (_with_hold(d, hold) if d is not None else None for d in (fit, validate))
     alt = _split(*again, prep.decimation, params, prep.outputs, list(prep.notes))
     alt.notes = list(dict.fromkeys(alt.notes))  # the windows' note once
     return alt
+
+
+def _with_hold(d: Dataset, hold: str) -> Dataset:
+    """``d`` under ``hold``; under a point-sample hold, an input the loader held onto the grid from
+    other instants is its value at the grid instants instead (:attr:`Dataset.force_at_points`).
+    Found from outside: inputs sampled at points at 1 kHz under outputs at 200 Hz, held from their
+    stamps, lagged half their own sample, and clean records were named a sensor delay of -0.5 ms."""
+    if hold == ZERO_ORDER:
+        return replace(d, hold=hold)
+    points = {name: getattr(d, at) for name, at in POINT_INPUTS.items() if getattr(d, at) is not None}
+    return replace(d.with_signals(**points), hold=hold)
 
 
 def _split(fit: Dataset, validate: Dataset | None, q: int, params: QuarterCarParams, outputs: list[str],

@@ -325,13 +325,15 @@ def _delay_words(answer: Diagnosis, tau: float) -> str:
 
 
 def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None = None,
-               linear_causes: list[str] | None = None, held_delay: str | None = None) -> str | None:
+               linear_causes: list[str] | None = None, held_delay: str | None = None,
+               half_of: str = "half a sample") -> str | None:
     """Say which hold was taken when the linear one was tried with the causes, and why it was tried.
     ``held_causes``, ``linear_causes``: each pass's causes; where they differ and the held inputs
     stay for the fit data's error, the note names both (found: an outside bump stop whose linear
     pass dropped the stop, so its fit-data error was higher; "the records disagree" was not it).
     ``held_delay``: the held pass's delay of minus half a sample that led to the midpoint hold, in
-    words (:func:`_delay_words`)."""
+    words (:func:`_delay_words`); ``half_of``: of which sample (the grid's, or the inputs' own where
+    they were logged faster)."""
     with_causes = hold.delta_criterion_with_causes
     if with_causes is None:
         return None
@@ -341,7 +343,7 @@ def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None
     half = ""
     if half_sample and held_delay is not None:
         half = (f"held over each step, the model needed {held_delay}, minus "
-                "half a sample: how inputs sampled at points look held, and how inputs stamped half a "
+                f"{half_of}: how inputs sampled at points look held, and how inputs stamped half a "
                 "sample late look (the data cannot tell the two apart), so that half sample is taken as "
                 "the hold, not as a cause")
     if hold.hold == FIRST_ORDER:
@@ -405,6 +407,14 @@ def _diagnose(
     # spring and damper -12 %, criteria 8.5 apart): `none` with the inputs linear.
     named = answer.causes
     tau = _half_sample_delay(answer, prep.source_dt) if "sensor_delay" in named else None
+    half_of = "half a sample"
+    input_dt = prep.sources[0].input_dt if prep.sources is not None else None
+    if tau is None and "sensor_delay" in named and input_dt:
+        # Inputs logged faster than the grid are held from their own stamps: sampled at points, they
+        # lag half their own sample (found from outside: 1 kHz inputs under 200 Hz outputs, clean
+        # records named a delay of -0.5 ms); the midpoint hold takes their values at the grid instants.
+        tau = _half_sample_delay(answer, input_dt)
+        half_of = f"half the inputs' own sample ({1e3 * input_dt:.3g} ms: logged faster than the outputs)"
     half_sample = tau is not None
     held_delay = _delay_words(answer, tau) if tau is not None else None
     looks_like_hold = answer.cause != "none" and (not named or "sensor_delay" in named)
@@ -433,7 +443,7 @@ def _diagnose(
         lower = with_causes < (0.0 if half_sample else -choose.SIGNIFICANCE)
         if lower and _fit_error(linear.prob, m_lin) < _fit_error(base.prob, m):
             answer, hold.hold = other, FIRST_ORDER
-    note = _hold_note(hold, half_sample, held_causes, linear_causes, held_delay)
+    note = _hold_note(hold, half_sample, held_causes, linear_causes, held_delay, half_of)
     if note:
         answer.notes.insert(len(prep.notes), note)
     answer.input_hold = hold
