@@ -410,29 +410,72 @@ def test_the_hold_note_says_why_the_held_inputs_stay():
     assert _hold_note(InputHold(ZERO_ORDER, 3.0, None), False) is None
 
 
-def test_inputs_logged_faster_than_the_outputs_are_no_delay(tmp_path):
-    """Found from outside (session 27): inputs sampled at points at 1 kHz under outputs at 500 Hz,
-    clean, were named `sensor_delay` (+0.49 ms; at 200 Hz outputs -0.53 ms): the loader holds
-    inputs at other instants than the grid's from their own stamps (contract §1), which for point
-    samples lags half their own sample, and the diagnosis's point-sample holds acted on the grid's
-    values only. Now those passes take the inputs' values at the grid instants (Dataset
-    .force_at_points), and a held delay of minus half the inputs' sample leads there."""
-    from tire_start_ros.analysis.load import load_bag
-
+def _two_rate_bag(path, seed: int, out_every_fine: int, lag_fine: int = 0):
+    """A rosbags bag of the generator's inputs at 1 kHz (point samples of signals linear between
+    them) and x1, x2 by lsim every ``out_every_fine`` steps of its grid FINE times finer (FINE = 20:
+    every 20 is 1 kHz, 100 is 200 Hz, 50 is 400 Hz), lagging ``lag_fine`` steps; noise 1 % of RMS."""
     header, stamp_t, float64, vector3, wrench, wrench_stamped, _ = _types()
-    d = point_sampled(5, 1000.0, 12.0).data
+    d = synth.generate("none", 0.0, seed, 12.0, 1000.0, NORMAL).data
+    t = d.t - d.t[0]
+    tf = np.arange((len(t) - 1) * FINE + 1) * (d.dt / FINE)
+    y = _lsim(np.column_stack([np.interp(tf, t, d.inputs[:, k]) for k in range(3)]), tf, True)
+    y = y + np.random.default_rng(seed + 100).standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
+    t0 = 1_700_000_000_000_000_000
     events = []
     for k in range(d.n):
-        ns = 1_700_000_000_000_000_000 + k * 1_000_000
+        ns = t0 + k * 1_000_000
         force = wrench(vector3(0.0, 0.0, float(d.force[k])), vector3(0.0, 0.0, 0.0))
         stamped = wrench_stamped(header(stamp_t(ns // 10**9, ns % 10**9), "wheel"), force)
         events += [("/wheel/force", ns, WRENCH, stamped),
                    ("/road/height", ns, FLOAT64, float64(float(d.road_height[k])))]
-        if k % 2 == 0:  # the outputs at 500 Hz
-            events += [("/measured/x1", ns, FLOAT64, float64(float(d.x1[k]))),
-                       ("/measured/x2", ns, FLOAT64, float64(float(d.x2[k])))]
-    data = load_bag(write_rosbags(tmp_path / "two_rates", events))
-    assert data.input_dt == pytest.approx(1e-3) and data.force_at_points is not None
+    for i in range(lag_fine, len(tf), out_every_fine):
+        ns = t0 + i * 1_000_000 // FINE
+        events += [("/measured/x1", ns, FLOAT64, float64(float(y[i - lag_fine, 0]))),
+                   ("/measured/x2", ns, FLOAT64, float64(float(y[i - lag_fine, 1])))]
+    events.sort(key=lambda e: e[1])
+    return write_rosbags(path, events)
+
+
+@pytest.mark.parametrize("every", [2, 5])
+def test_inputs_logged_faster_than_the_outputs_are_no_delay(tmp_path, every):
+    """Found from outside (session 27): inputs sampled at points at 1 kHz under outputs at 500 Hz,
+    clean, were named `sensor_delay` (+0.49 ms; at 200 Hz outputs -0.53 ms, and after that was
+    mended `parameter_mismatch`, wheel mass +7 %; this record at 200 Hz: tire damping 61 x nominal):
+    held onto the outputs' grid, the inputs lost their samples between (the linear hold had only
+    the values at the output instants) and the model ran at 5 samples per period of its 39 Hz
+    wheel mode. Now the loader keeps the inputs' grid (Dataset.output_every) and the diagnosis
+    simulates there and compares the outputs at their own samples only."""
+    from tire_start_ros.analysis.load import load_bag
+
+    data = load_bag(_two_rate_bag(tmp_path / "two_rates", 5, 20 * every))
+    assert data.output_every == every and data.dt == pytest.approx(1e-3), (data.output_every, data.dt)
+    assert any(f"compared only at those (every {every}th sample)" in n for n in data.notes), data.notes
+    diag = diagnose(data, NORMAL)
+    assert diag.cause == "none", (diag.cause, diag.detail, diag.notes)
+    step = np.diff(diag.predictions.t)  # compared at the measured samples only
+    assert np.allclose(step, every * 1e-3), np.unique(np.round(step, 6))
+    assert np.isfinite(diag.predictions.x1_measured).all() and diag.reference.fit_percent["x1"] > 90.0
+
+
+def test_a_delay_under_outputs_slower_than_the_inputs_is_measured(tmp_path):
+    """10 ms late at 200 Hz under 1 kHz inputs: one sensor delay, to within the inputs' half sample
+    that the held convention leaves (the truth's inputs are linear between their samples)."""
+    from tire_start_ros.analysis.load import load_bag
+
+    diag = diagnose(load_bag(_two_rate_bag(tmp_path / "late", 5, 100, lag_fine=200)), NORMAL)
+    assert diag.causes == ["sensor_delay"], (diag.cause, diag.detail, diag.notes)
+    assert diag.detail.params["delay"] == pytest.approx(0.010, abs=0.0006), diag.detail.params
+
+
+def test_inputs_faster_by_no_whole_ratio_take_their_values_at_the_grid_instants(tmp_path):
+    """Outputs at 400 Hz under inputs at 1 kHz (2.5 of them a sample): held from their own stamps
+    onto the outputs' grid (contract §1), and for the point-sample holds their values at the grid
+    instants (Dataset.force_at_points); a held delay of minus half the inputs' own sample leads to
+    those holds (session 27: without, clean records were named `sensor_delay` of half a sample)."""
+    from tire_start_ros.analysis.load import load_bag
+
+    data = load_bag(_two_rate_bag(tmp_path / "no_whole_ratio", 5, 50))
+    assert data.output_every == 1 and data.input_dt == pytest.approx(1e-3)
+    assert data.force_at_points is not None
     diag = diagnose(data, NORMAL)
     assert "sensor_delay" not in diag.causes and diag.cause == "none", (diag.cause, diag.detail, diag.notes)
-    assert any("half the inputs' own sample (1 ms" in n for n in diag.notes), diag.notes

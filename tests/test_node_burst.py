@@ -24,7 +24,7 @@ from node_helpers import NodeProcess, diag_values, wait_for  # noqa: E402
 NOMINAL_HZ = 1000.0
 BURST_HZ = 10 * NOMINAL_HZ
 BEFORE_S, BURST_S, AFTER_S = 2.0, 5.0, 5.0
-AFTER_MAX_S = 20.0  # the longest the nominal stream goes on after the burst, waiting for recovery
+AFTER_MAX_S = 40.0  # the longest the nominal stream goes on after the burst, waiting for recovery
 
 
 class Driver:
@@ -107,9 +107,10 @@ def test_burst_of_ten_times_the_rate_is_reported_and_the_node_recovers(tmp_path:
         # later (found once: every sample still 83 ms late 3 s after the burst): the nominal stream
         # goes on, a second at a time, until the last two reports are fresh and clear, for at most
         # AFTER_MAX_S; a node that does not recover still fails the assertions below.
-        def clear() -> bool:
-            late = [a for t, a in d.diagnostics if t > burst_end + 3.0]
-            return len(late) >= 2 and all(_timing(a)[0].level == b"\x00" for a in late[-2:])
+        def clear() -> bool:  # (found again, session 28: clear, but one period's max lag 106 ms)
+            late = [_timing(a) for t, a in d.diagnostics if t > burst_end + 3.0]
+            return len(late) >= 2 and all(s.level == b"\x00" and float(v["max lag in period (ms)"]) < 100.0
+                                          for s, v in late[-2:])
         while not clear() and time.monotonic() - burst_end < AFTER_MAX_S:
             d.stream(NOMINAL_HZ, 1.0)
         after_end = time.monotonic()

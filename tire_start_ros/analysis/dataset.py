@@ -57,6 +57,10 @@ class Dataset:
     # The sample interval (s) of the inputs logged faster than the grid, where they share one: held
     # from their stamps, inputs sampled at points then lag by half of it (None: none faster).
     input_dt: float | None = None
+    # Outputs measured at every k-th sample only (inputs logged k times faster: the loader keeps the
+    # inputs' grid); the samples between are interpolated, and the analysis compares the outputs at
+    # the measured ones only (its decimation is a multiple of k, from sample 0).
+    output_every: int = 1
 
     @property
     def dt(self) -> float:
@@ -77,8 +81,19 @@ class Dataset:
         return {k: v for k, v in (("x1", self.x1), ("x2", self.x2)) if v is not None}
 
     def slice(self, start: int, stop: int) -> Dataset:
-        """Samples [start, stop) as a new Dataset (the same grid, the same settings)."""
+        """Samples [start, stop) as a new Dataset (the same grid, the same settings); with outputs
+        measured at every k-th sample only, ``start`` is one of those."""
+        if start % self.output_every:
+            raise ValueError(f"a slice from sample {start} starts between the measured outputs "
+                             f"(every {self.output_every}th)")
         return self.map_signals(lambda a: a[start:stop])
+
+    def measured_rows(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """The indices in [start, stop) where the outputs are measured (every one, or every
+        :attr:`output_every`-th from sample 0)."""
+        k = self.output_every
+        stop = self.n if stop is None else stop
+        return np.arange(-(-start // k) * k, stop, k)
 
     def map_signals(self, fn: Callable[[np.ndarray], np.ndarray]) -> Dataset:
         """A copy with ``fn`` applied to every per-sample array (absent ones stay None)."""

@@ -87,6 +87,11 @@ TPMS = ("measured/tire_temperature", "measured/tire_pressure")
 ALL_TOPICS = OUTPUTS + MODEL_INPUTS + SIDE_INPUTS + TPMS
 
 
+# Inputs logged up to this many times faster than the outputs are kept on their own grid
+# (:func:`_input_ratio`); faster still, they are averaged onto the outputs' grid (memory: a 10-minute
+# record at 200 Hz outputs is 12 M samples at this ratio).
+MAX_INPUT_RATIO = 100
+
 # A sample stamped less than this fraction of the median interval after the one before is a repeat
 # (:func:`_drop_repeats`).
 NEAR_REPEAT = 0.5
@@ -373,6 +378,25 @@ def _bridge_short_gaps(held: np.ndarray, line: StampLine, shift: int, p: np.ndar
     return held
 
 
+def _input_ratio(lines: dict[str, StampLine | None], b: float, inputs: list[str]) -> int:
+    """r when every model input present is logged r (a whole number, 2..:data:`MAX_INPUT_RATIO`)
+    times faster than the grid of the outputs, else 1.
+
+    Why keep their grid: the analysis then averages them over each output interval under the hold it
+    tries (linear between samples, or held), as it decimates fast data (prepare.decimate); held from
+    their stamps onto the outputs' grid, the linear hold had only their values at the output instants
+    and lost the samples between. Found from outside: clean 1 kHz inputs under 200 Hz outputs were
+    named ``parameter_mismatch`` (wheel mass +7 %; in this project's own such record tire damping
+    61 x nominal)."""
+    ratios = [b / lines[k].step for k in inputs if lines[k] is not None]
+    if not ratios or len(ratios) < len(inputs):
+        return 1
+    r = int(round(ratios[0]))
+    if r < 2 or r > MAX_INPUT_RATIO or any(abs(q - r) > SAME_RATE * r for q in ratios):
+        return 1
+    return r
+
+
 def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Dataset:
     """The measured data of a bag on one uniform grid (see the module docstring)."""
     path = Path(path)
@@ -468,6 +492,20 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
             if note:
                 notes.append(note)
 
+    # -- inputs logged a whole number of times faster: the data on their grid -------------------
+    r = _input_ratio(lines, b, inputs)
+    if r > 1:
+        notes.append(f"outputs at {_hz(dt_s)}, inputs at {_hz(dt_s / r)}: the data kept on the inputs' "
+                     f"grid, the outputs linear between their own samples there and compared only at "
+                     f"those (every {r}th sample)")
+        fine = np.arange((n - 1) * r + 1, dtype=float) / r
+        values = {k: None if v is None else np.interp(fine, np.arange(n, dtype=float), v)
+                  for k, v in values.items()}
+        b, dt_s = b / r, dt_s / r
+        n = (n - 1) * r + 1
+        j = np.arange(j0 * r, j0 * r + n, dtype=float)
+        t_rel = np.arange(n) * dt_s
+
     # -- inputs, held onto the grid --------------------------------------------------------------
     held: dict[str, np.ndarray | None] = {}
     at_points: dict[str, np.ndarray] = {}  # inputs held from their own stamps: values at the grid instants
@@ -539,6 +577,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         source=str(path), notes=notes,
         force_at_points=at_points.get("wheel/force"), road_height_at_points=at_points.get("road/height"),
         actuator_force_at_points=at_points.get("suspension/actuator_force"), input_dt=input_dt,
+        output_every=r,
     )
 
 

@@ -130,7 +130,9 @@ class Problem:
         self.fit = fit
         # (simulated from, counted from, to): where the fit error is counted (prepare.fit_windows)
         self.windows = windows or [(0, 0, fit.n)]
-        self.n_rows = sum(b - a for _, a, b in self.windows)  # residual samples per output
+        # the measured samples in each window (every one, or every output_every-th: Dataset)
+        self.counted = [fit.measured_rows(a, b) for _, a, b in self.windows]
+        self.n_rows = sum(len(c) for c in self.counted)  # residual samples per output
         self.tail = int(math.ceil(TAIL_S / fit.dt))
         self.u = fit.inputs  # (N, 3), built once: Dataset.inputs stacks the columns on every call
         self.rows = None if len(self.windows) == 1 else np.concatenate(
@@ -147,7 +149,7 @@ class Problem:
         )
         self.lb = np.log([FACTOR_BOUNDS[n][0] for n in MODEL_PARAMETER_NAMES])
         self.ub = np.log([FACTOR_BOUNDS[n][1] for n in MODEL_PARAMETER_NAMES])
-        self.y = {o: np.concatenate([np.asarray(getattr(fit, o), float)[a:b] for _, a, b in self.windows])
+        self.y = {o: np.concatenate([np.asarray(getattr(fit, o), float)[c] for c in self.counted])
                   for o in outputs}
         self.scale = {o: float(np.std(self.y[o])) or 1.0 for o in outputs}
         self.prior_sd = np.array([PRIOR_LOG_SD[n] for n in MODEL_PARAMETER_NAMES])
@@ -233,13 +235,15 @@ class Problem:
         terms = NO_TERMS if m.effect is None else self._terms(m, p, xe)
         if len(self.windows) == 1 and self.windows[0] == (0, 0, n):  # the whole fit part, as predict()
             if m.effect is None:
-                return np.array(linear_outputs(p, data.dt, self.u, data.hold), float)
-            return np.array(simulate_record(p, data.dt, self.u, terms, data.hold), float)
+                y = linear_outputs(p, data.dt, self.u, data.hold)
+            else:
+                y = simulate_record(p, data.dt, self.u, terms, data.hold)
+            return np.array(y, float)[self.counted[0]]
         parts = []
-        for a0, a, b in self.windows:
+        for (a0, _, b), rows in zip(self.windows, self.counted, strict=True):
             b1 = min(n, b + self.tail)
             y = simulate_record(p, data.dt, self.u[a0:b1], terms.window(a0, b1), data.hold)
-            parts.append(y[a - a0 : b - a0])
+            parts.append(np.asarray(y)[rows - a0])
         return np.concatenate(parts)
 
     def _terms(self, m: Model, p: QuarterCarParams, xe: np.ndarray) -> Any:

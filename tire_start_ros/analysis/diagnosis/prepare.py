@@ -160,6 +160,10 @@ def decimate(d: Dataset, q: int) -> Dataset:
     (recalibrations ~3800 apart) and the recalibration `parameter_mismatch`."""
     if q <= 1:
         return d
+    every = d.output_every
+    if q % every and every % q:
+        raise ValueError(f"decimation by {q} would take outputs between their samples (every "
+                         f"{every}th measured)")
     n = d.n // q
 
     def coarse(name: str, a: np.ndarray) -> np.ndarray:
@@ -173,7 +177,8 @@ def decimate(d: Dataset, q: int) -> Dataset:
 
     blocks = {name: None if (a := getattr(d, name)) is None else coarse(name, a) for name in SIGNALS[1:]}
     coarse_hold = MIDPOINT if d.hold == MIDPOINT else ZERO_ORDER  # linear block means are held
-    return replace(d.with_signals(t=d.t[: n * q : q], **blocks), hold=coarse_hold)
+    return replace(d.with_signals(t=d.t[: n * q : q], **blocks), hold=coarse_hold,
+                   output_every=max(every // q, 1))
 
 
 # Validation data whose rate agrees with the fit data's to the loader's SAME_RATE (0.1 %) is taken
@@ -193,7 +198,7 @@ def resample(d: Dataset, dt: float) -> Dataset:
         else np.interp(t, d.t, a) if name in OUTPUT_NAMES or name in AT_POINTS else np.asarray(a)[idx]
         for name in SIGNALS[1:]
     }
-    return d.with_signals(t=t, **arrays)
+    return replace(d.with_signals(t=t, **arrays), output_every=1)
 
 
 def highest_mode_hz(p: QuarterCarParams) -> float:
@@ -201,9 +206,15 @@ def highest_mode_hz(p: QuarterCarParams) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(A)))) / (2.0 * math.pi)
 
 
-def decimation_factor(fs: float, f_mode: float) -> int:
-    """The largest q keeping ≥ MODE_OVERSAMPLING samples per period of the mode f_mode."""
-    return max(1, int(math.floor(fs / (MODE_OVERSAMPLING * f_mode))))
+def decimation_factor(fs: float, f_mode: float, every: int = 1) -> int:
+    """The largest q keeping ≥ MODE_OVERSAMPLING samples per period of the mode f_mode, a multiple
+    of ``every`` (outputs measured at every such sample only: :attr:`Dataset.output_every`) or, below
+    it, a divisor of it: the model is simulated at that rate and compared at the measured samples
+    (outputs at 200 Hz under 1 kHz inputs of a 39 Hz wheel mode: simulated at 1 kHz)."""
+    q = max(1, int(math.floor(fs / (MODE_OVERSAMPLING * f_mode))))
+    if q >= every:
+        return every * (q // every)
+    return max(d for d in range(1, q + 1) if every % d == 0)
 
 
 def measured_outputs(fit: Dataset, validate: Dataset | None) -> list[str]:
@@ -254,7 +265,8 @@ def prepare(
                         f"({f_mode:.1f} Hz): the data cannot show that mode, so this diagnosis says little "
                         "about the car; if the rate is not the logger's, check the time column's unit "
                         "(milliseconds read as seconds are a rate 1000 times too low)")
-    q = decimation_factor(fs, f_mode)
+    every = math.lcm(fit.output_every, validate.output_every if validate is not None else 1)
+    q = decimation_factor(fs, f_mode, every)
     if q > 1:
         first = decimate(fit, q)
         first = first.slice(0, min(first.n, FIT_MAX_SAMPLES, int(0.7 * first.n)))
@@ -262,7 +274,7 @@ def prepare(
             f_rec = recalibrated_mode_hz(first, outputs)
             if f_rec > f_mode:
                 f_mode = f_rec
-                q = decimation_factor(fs, f_mode)
+                q = decimation_factor(fs, f_mode, every)
     if q > 1:
         notes.append(
             f"decimated by {q}: {fs:.6g} Hz -> {fs / q:.6g} Hz (>= {MODE_OVERSAMPLING:g} x the "

@@ -11,6 +11,8 @@ power, each candidate's signature and how far its size stands from neutral.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from tire_start_ros.analysis import stats
@@ -56,11 +58,13 @@ class Validation:
         self.part = prep.validation_slice
         self.outputs = prep.outputs
         self.cols = prob.cols
-        self.y = {o: np.asarray(getattr(self.record, o), float)[self.part] for o in self.outputs}
+        # the measured samples of the validation part (every one, or every output_every-th)
+        self.rows = self.record.measured_rows(self.part.start, self.part.stop)
+        self.y = {o: np.asarray(getattr(self.record, o), float)[self.rows] for o in self.outputs}
         self.n = len(next(iter(self.y.values())))
-        # the inputs present (an all-zero input has no correlation to show)
+        # the inputs present (an all-zero input has no correlation to show), at the measured samples
         self.inputs = {
-            nm: getattr(self.record, nm)[self.part]
+            nm: getattr(self.record, nm)[self.rows]
             for nm in INPUT_NAMES
             if np.any(getattr(self.record, nm) != 0.0)
         }
@@ -70,7 +74,7 @@ class Validation:
 
     def simulate(self, m: Model) -> tuple[np.ndarray, Residuals]:
         """(N_val, 2) outputs of m on the validation part, and the residual per measured output."""
-        y = self.prob.predict(m, self.record)[self.part]
+        y = self.prob.predict(m, self.record)[self.rows]
         return y, self.residuals(y)
 
     def residuals(self, y: np.ndarray) -> Residuals:
@@ -151,7 +155,7 @@ class Validation:
             cols[f"{o}_measured"] = self.y[o] if present else nan.copy()
             cols[f"{o}_baseline"] = y_baseline[:, c] if present else nan.copy()
             cols[f"{o}_extended"] = y_extended[:, c] if present else nan.copy()
-        return Predictions(t=self.record.t[self.part], **cols)
+        return Predictions(t=self.record.t[self.rows], **cols)
 
 
 def recalibration(
@@ -209,7 +213,7 @@ def signature(
     resid = np.full((val.n, 2), np.nan)
     for j, o in enumerate(val.outputs):
         resid[:, val.cols[j]] = e[o]
-    part = val.record.slice(val.part.start, val.part.stop)
+    part = replace(val.record.map_signals(lambda a: a[val.rows]), output_every=1)
     try:
         sig = eff.record_signature(val.record, params, theta, val.prob.fit) or eff.signature(
             part, resid, y, params, theta)
