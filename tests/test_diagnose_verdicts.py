@@ -111,6 +111,22 @@ def test_verdict_without_a_kept_effect(recal_delta, baseline_excess, recal_exces
         assert ("too large to be noise" in detail.reason) == (baseline_fit < choose.NOISE_FIT_FLOOR)
 
 
+def test_unexplained_says_when_a_recalibration_too_small_for_the_test_clears_the_structure():
+    """Found from outside (session 28): the seed model's residual beyond its bound, a recalibration
+    that removes it but passes no test, and the verdict `unexplained` beside "no structure left" for
+    the final model, with nothing to say why. The reason now says it; where the recalibration does
+    not clear the structure, it does not."""
+    cands = [_candidate("sensor_delay", 5.0, 0.3)]
+    choose.rank(cands)
+    small = _recal(-4.0, 0.99)
+    cause, detail = choose.choose(cands, [], small, _structure(1.9), _structure(0.6), {"x1": 99.0})
+    assert cause == "unexplained"
+    assert "a recalibration too small to pass that test (criterion -4.0, residual power × 0.990) leaves no " \
+           "such structure" in detail.reason, detail.reason
+    cause, detail = choose.choose(cands, [], small, _structure(1.9), _structure(1.5), {"x1": 99.0})
+    assert cause == "unexplained" and "too small to pass" not in detail.reason, detail.reason
+
+
 def test_an_effect_whose_size_is_not_determined_is_never_eligible():
     """Significant by the criterion, but its parameter is within 2 σ of neutral (the issue's
     ``tire_warmup`` scale of 8.0 ± 1238): ranked behind, not significant-and-determined."""

@@ -436,24 +436,29 @@ def _two_rate_bag(path, seed: int, out_every_fine: int, lag_fine: int = 0):
     return write_rosbags(path, events)
 
 
-@pytest.mark.parametrize("every", [2, 5])
-def test_inputs_logged_faster_than_the_outputs_are_no_delay(tmp_path, every):
+@pytest.mark.parametrize(("out_every_fine", "every", "dt"), [(40, 2, 1e-3), (100, 5, 1e-3), (50, 5, 5e-4)],
+                         ids=["500Hz", "200Hz", "400Hz"])
+def test_inputs_logged_faster_than_the_outputs_are_no_delay(tmp_path, out_every_fine, every, dt):
     """Found from outside (session 27): inputs sampled at points at 1 kHz under outputs at 500 Hz,
     clean, were named `sensor_delay` (+0.49 ms; at 200 Hz outputs -0.53 ms, and after that was
     mended `parameter_mismatch`, wheel mass +7 %; this record at 200 Hz: tire damping 61 x nominal):
     held onto the outputs' grid, the inputs lost their samples between (the linear hold had only
     the values at the output instants) and the model ran at 5 samples per period of its 39 Hz
     wheel mode. Now the loader keeps the inputs' grid (Dataset.output_every) and the diagnosis
-    simulates there and compares the outputs at their own samples only."""
+    simulates there and compares the outputs at their own samples only. Outputs at 400 Hz (2.5
+    input samples each; from outside, 300 Hz: wheel mass +2.2 %, 400 Hz: `unexplained`): a grid
+    of 2 kHz holds the samples of both."""
     from tire_start_ros.analysis.load import load_bag
 
-    data = load_bag(_two_rate_bag(tmp_path / "two_rates", 5, 20 * every))
-    assert data.output_every == every and data.dt == pytest.approx(1e-3), (data.output_every, data.dt)
-    assert any(f"compared only at those (every {every}th sample)" in n for n in data.notes), data.notes
+    data = load_bag(_two_rate_bag(tmp_path / "two_rates", 5, out_every_fine))
+    assert data.output_every == every and data.dt == pytest.approx(dt), (data.output_every, data.dt)
+    assert any(f"compared only at those (every {every}{'nd' if every == 2 else 'th'} sample)" in n
+               for n in data.notes), data.notes
+    assert (data.input_dt is None) == (dt == 1e-3), data.input_dt  # the inputs' own interval, if not dt
     diag = diagnose(data, NORMAL)
     assert diag.cause == "none", (diag.cause, diag.detail, diag.notes)
     step = np.diff(diag.predictions.t)  # compared at the measured samples only
-    assert np.allclose(step, every * 1e-3), np.unique(np.round(step, 6))
+    assert np.allclose(step, every * dt), np.unique(np.round(step, 6))
     assert np.isfinite(diag.predictions.x1_measured).all() and diag.reference.fit_percent["x1"] > 90.0
 
 
@@ -468,14 +473,17 @@ def test_a_delay_under_outputs_slower_than_the_inputs_is_measured(tmp_path):
 
 
 def test_inputs_faster_by_no_whole_ratio_take_their_values_at_the_grid_instants(tmp_path):
-    """Outputs at 400 Hz under inputs at 1 kHz (2.5 of them a sample): held from their own stamps
-    onto the outputs' grid (contract §1), and for the point-sample holds their values at the grid
-    instants (Dataset.force_at_points); a held delay of minus half the inputs' own sample leads to
-    those holds (session 27: without, clean records were named `sensor_delay` of half a sample)."""
+    """Outputs at 392 Hz under inputs at 1 kHz (2.55 of them a sample; no ratio of whole numbers up
+    to loader.MAX_REFINE): a grid 12 times the outputs' rate (4.7 kHz), the inputs held from their
+    own stamps onto it (contract §1) and, for the point-sample holds, their values at its instants
+    (Dataset.force_at_points); a held delay of minus half the inputs' own sample leads to those
+    holds. Found from outside: held onto the outputs' grid, clean records at 300 and 400 Hz were
+    `parameter_mismatch` and `unexplained`, and this one `parameter_mismatch`."""
     from tire_start_ros.analysis.load import load_bag
 
-    data = load_bag(_two_rate_bag(tmp_path / "no_whole_ratio", 5, 50))
-    assert data.output_every == 1 and data.input_dt == pytest.approx(1e-3)
+    data = load_bag(_two_rate_bag(tmp_path / "no_whole_ratio", 5, 51))
+    assert data.output_every == 12 and data.input_dt == pytest.approx(1e-3), (data.output_every,
+                                                                             data.input_dt)
     assert data.force_at_points is not None
     diag = diagnose(data, NORMAL)
-    assert "sensor_delay" not in diag.causes and diag.cause == "none", (diag.cause, diag.detail, diag.notes)
+    assert diag.cause == "none", (diag.cause, diag.detail, diag.notes)

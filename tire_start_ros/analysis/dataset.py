@@ -54,12 +54,14 @@ class Dataset:
     force_at_points: np.ndarray | None = None  # (N,) N
     road_height_at_points: np.ndarray | None = None  # (N,) m
     actuator_force_at_points: np.ndarray | None = None  # (N,) N
-    # The sample interval (s) of the inputs logged faster than the grid, where they share one: held
-    # from their stamps, inputs sampled at points then lag by half of it (None: none faster).
+    # The sample interval (s) of the inputs logged at another interval than the grid's, where they
+    # share one (faster, or every few samples of a grid finer than theirs that also holds the
+    # outputs' samples): held from their stamps, inputs sampled at points then lag by half of it
+    # (None: on the grid).
     input_dt: float | None = None
-    # Outputs measured at every k-th sample only (inputs logged k times faster: the loader keeps the
-    # inputs' grid); the samples between are interpolated, and the analysis compares the outputs at
-    # the measured ones only (its decimation is a multiple of k, from sample 0).
+    # Outputs measured at every k-th sample only (inputs logged faster: the loader keeps a grid that
+    # holds their samples too); the samples between are interpolated, and the analysis compares the
+    # outputs at the measured ones only (its decimation divides k or is a multiple of it).
     output_every: int = 1
 
     @property

@@ -31,6 +31,10 @@ grid therefore follows the stamps rather than any one interval:
   sample period) is removed and noted. An offset of whole samples is kept: it cannot be told from a
   delay, which is for the analysis to estimate; when an input's samples are the outputs' shifted by a
   constant whole number of samples from first to last, the note says so.
+* **Inputs faster than the outputs** (1 kHz under 200 or 300 Hz): the grid is made finer, to one
+  that holds the samples of both where the rates' ratio is one of small whole numbers, else to
+  about 4 times the inputs' rate (:func:`_input_grid`); the outputs are linear between their
+  samples there and :attr:`Dataset.output_every` tells the analysis which samples were measured.
 * **Other inputs** (other rates, drifting clocks, scattered stamps): held from their own stamps
   (zero-order hold, contract §1: an input stamped t_n acts on the outputs after t_n), and each grid
   cell [t_k, t_k+1) gets that held input's mean over it, so that every cell carries the impulse that
@@ -87,10 +91,12 @@ TPMS = ("measured/tire_temperature", "measured/tire_pressure")
 ALL_TOPICS = OUTPUTS + MODEL_INPUTS + SIDE_INPUTS + TPMS
 
 
-# Inputs logged up to this many times faster than the outputs are kept on their own grid
-# (:func:`_input_ratio`); faster still, they are averaged onto the outputs' grid (memory: a 10-minute
-# record at 200 Hz outputs is 12 M samples at this ratio).
+# Inputs logged at up to MAX_INPUT_RATIO / MAX_REFINE times the outputs' rate, a ratio of whole
+# numbers r/m, go on a grid r times finer than the outputs' (:func:`_input_grid`); otherwise, they
+# are averaged onto the outputs' grid (memory: a 10-minute record at 200 Hz outputs is 12 M samples
+# at r = 100).
 MAX_INPUT_RATIO = 100
+MAX_REFINE = 10
 
 # A sample stamped less than this fraction of the median interval after the one before is a repeat
 # (:func:`_drop_repeats`).
@@ -378,23 +384,39 @@ def _bridge_short_gaps(held: np.ndarray, line: StampLine, shift: int, p: np.ndar
     return held
 
 
-def _input_ratio(lines: dict[str, StampLine | None], b: float, inputs: list[str]) -> int:
-    """r when every model input present is logged r (a whole number, 2..:data:`MAX_INPUT_RATIO`)
-    times faster than the grid of the outputs, else 1.
+def _input_grid(lines: dict[str, StampLine | None], b: float, inputs: list[str]) -> tuple[int, int]:
+    """(r, m) when every model input present is logged at one rate r/m (whole numbers, m up to
+    :data:`MAX_REFINE`, 2 <= r <= :data:`MAX_INPUT_RATIO`) times the outputs' (1 kHz under 200 Hz:
+    (5, 1); under 300 Hz: (10, 3)): the data then go on a grid r times finer than the outputs',
+    which holds every input sample (every m-th of it) and every output sample (every r-th); (r, 0)
+    for a faster rate at no such ratio (a grid about 4 times the inputs' rate); else (1, 1).
 
-    Why keep their grid: the analysis then averages them over each output interval under the hold it
-    tries (linear between samples, or held), as it decimates fast data (prepare.decimate); held from
-    their stamps onto the outputs' grid, the linear hold had only their values at the output instants
-    and lost the samples between. Found from outside: clean 1 kHz inputs under 200 Hz outputs were
-    named ``parameter_mismatch`` (wheel mass +7 %; in this project's own such record tire damping
-    61 x nominal)."""
-    ratios = [b / lines[k].step for k in inputs if lines[k] is not None]
-    if not ratios or len(ratios) < len(inputs):
-        return 1
-    r = int(round(ratios[0]))
-    if r < 2 or r > MAX_INPUT_RATIO or any(abs(q - r) > SAME_RATE * r for q in ratios):
-        return 1
-    return r
+    Why: the analysis then takes the inputs between their samples as it chooses (held, or linear,
+    from their values at the finer instants) and averages them over what it simulates as it
+    decimates fast data (prepare.decimate). Held from their stamps onto the outputs' grid, the
+    linear hold had only their values at the output instants and lost the samples between. Found
+    from outside: clean 1 kHz inputs under 200 Hz outputs were named ``parameter_mismatch`` (wheel
+    mass +7 %; in this project's own such record tire damping 61 x nominal), under 300 Hz outputs
+    wheel mass +2.2 % and under 400 Hz ``unexplained``."""
+    steps = [lines[k].step for k in inputs if lines[k] is not None]
+    if not steps or len(steps) < len(inputs) or any(abs(s / steps[0] - 1.0) > SAME_RATE for s in steps):
+        return 1, 1
+    ratio = b / float(np.mean(steps))
+    if ratio < 1.0 + SAME_RATE:
+        return 1, 1
+    for m in range(1, MAX_REFINE + 1):
+        r = int(round(ratio * m))
+        if abs(ratio * m - r) <= SAME_RATE * r:
+            return (r, m) if 2 <= r <= MAX_INPUT_RATIO else (1, 1)
+    # No such ratio (392 Hz outputs under 1 kHz inputs): a grid some 4 times finer than the inputs;
+    # the held inputs' means over its cells and their values at its instants then err by at most
+    # the eighth of an input sample by which a cell holding a stamp mixes two samples.
+    r = 4 * math.ceil(ratio)
+    return (r, 0) if r <= MAX_INPUT_RATIO else (1, 1)
+
+
+def _ordinal(k: int) -> str:
+    return f"{k}{'th' if 10 <= k % 100 <= 20 else {1: 'st', 2: 'nd', 3: 'rd'}.get(k % 10, 'th')}"
 
 
 def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Dataset:
@@ -493,11 +515,18 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
                 notes.append(note)
 
     # -- inputs logged a whole number of times faster: the data on their grid -------------------
-    r = _input_ratio(lines, b, inputs)
+    r, m_in = _input_grid(lines, b, inputs)
     if r > 1:
-        notes.append(f"outputs at {_hz(dt_s)}, inputs at {_hz(dt_s / r)}: the data kept on the inputs' "
-                     f"grid, the outputs linear between their own samples there and compared only at "
-                     f"those (every {r}th sample)")
+        in_dt = float(np.mean([lines[k].step for k in inputs])) * 1e-9
+        on = ("kept on the inputs' grid" if m_in == 1 else
+              f"on a {_hz(dt_s / r)} grid that holds every input sample (every {_ordinal(m_in)} sample; "
+              "between them held or linear, as the diagnosis chooses)" if m_in else
+              f"on a {_hz(dt_s / r)} grid, about 4 times the inputs' rate (no ratio of small whole numbers "
+              "to the outputs'), the inputs held or linear between their samples as the diagnosis "
+              "chooses")
+        notes.append(f"outputs at {_hz(dt_s)}, inputs at {_hz(in_dt)}: the data {on}, the outputs "
+                     f"linear between their own samples there and compared only at those (every "
+                     f"{_ordinal(r)} sample)")
         fine = np.arange((n - 1) * r + 1, dtype=float) / r
         values = {k: None if v is None else np.interp(fine, np.arange(n, dtype=float), v)
                   for k, v in values.items()}
@@ -547,7 +576,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         if early:
             notes.append(f"{k}: ends {early * dt_s:.3g} s before the measurements; its last value held "
                          "after it")
-        if line is not None and abs(line.step - b) > 0.01 * b:
+        if line is not None and abs(line.step - b) > 0.01 * b and not (r > 1 and k in MODEL_INPUTS):
             notes.append(f"{k} at {_hz(line.step * 1e-9)}, held per sample (zero-order hold) onto the "
                          f"{_hz(dt_s)} grid of the measurements")
     for k in TPMS:
@@ -565,6 +594,8 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     notes.insert(0, f"{path.name}: {n} samples at {_hz(dt_s)} ({duration:.1f} s) from {start_iso} UTC; "
                     f"outputs {', '.join(outputs)}; inputs {', '.join(inputs)}")
     input_dt = float(np.median(faster)) if faster and max(faster) <= 1.01 * min(faster) else None
+    if r > 1 and m_in != 1:  # the inputs at another interval than the finer grid's: their own
+        input_dt = in_dt
     return Dataset(
         t=t_rel,
         force=held["wheel/force"] if held["wheel/force"] is not None else z.copy(),

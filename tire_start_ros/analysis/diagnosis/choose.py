@@ -223,6 +223,8 @@ def choose(
                 + "; ".join(what) + "; and no candidate, alone or with others, passes the test (criterion "
                 f"lower by {SIGNIFICANCE:g}, residual power by {MIN_IMPROVEMENT:.0%}, parameters more than "
                 f"{DETERMINED_Z:g} σ from neutral)"
+                + (_small_recalibration_clears(recal) if left.left and not recal_helps and not
+                   recalibrated.left else "")
             ),
             evidence={"recalibration_significant": recal_helps,
                       "moved": moved_constants(recal) if recal_helps else [],
@@ -239,6 +241,17 @@ def choose(
         best_effect=best_effect,
         best_effect_delta_criterion=best_delta,
     )
+
+
+def _small_recalibration_clears(recal: Recalibration) -> str:
+    """Where the seed model's structure is what a recalibration too small for the test removes:
+    say so, so that the verdict and the final model's "no structure left" agree (found from
+    outside: a clean record with a 0.65 % input-averaging error, `unexplained` beside "no structure
+    left" for the final model)."""
+    return ("; a recalibration too small to pass that test (criterion "
+            f"{recal.delta_criterion_vs_nominal:+.1f}, residual power × "
+            f"{recal.residual_power_ratio_vs_nominal:.3f}) leaves no such structure: the constants may "
+            "be slightly off, by less than the data can name")
 
 
 def _unphysical_cause(effects: list[Kept], needs: dict[str, float], recal: Recalibration,

@@ -273,7 +273,10 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
         return None
     linear = prep.hold == FIRST_ORDER
     taken = "linear between samples" if linear else "held"
-    shift = 0.5e3 * prep.source_dt * (-1.0 if linear else 1.0)  # half a sample, in ms
+    # half the inputs' own sample, in ms (found from outside: 1 kHz inputs under 300 Hz outputs
+    # gave the other way with half the outputs' sample)
+    own = prep.sources[0].input_dt if prep.sources is not None else None
+    shift = 0.5e3 * (own or prep.source_dt) * (-1.0 if linear else 1.0)
     taus = [1e3 * t for t in _cause_delays(delay)]  # ms: one, or each output's own
 
     def said(offset: float) -> str:
