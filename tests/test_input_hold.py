@@ -410,15 +410,18 @@ def test_the_hold_note_says_why_the_held_inputs_stay():
     assert _hold_note(InputHold(ZERO_ORDER, 3.0, None), False) is None
 
 
-def _two_rate_bag(path, seed: int, out_every_fine: int, lag_fine: int = 0):
+def _two_rate_bag(path, seed: int, out_every_fine: int, lag_fine: int = 0, road_every: int = 1):
     """A rosbags bag of the generator's inputs at 1 kHz (point samples of signals linear between
-    them) and x1, x2 by lsim every ``out_every_fine`` steps of its grid FINE times finer (FINE = 20:
-    every 20 is 1 kHz, 100 is 200 Hz, 50 is 400 Hz), lagging ``lag_fine`` steps; noise 1 % of RMS."""
+    them; the road every ``road_every``-th of them) and x1, x2 by lsim every ``out_every_fine``
+    steps of its grid FINE times finer (FINE = 20: every 20 is 1 kHz, 100 is 200 Hz, 50 is 400 Hz),
+    lagging ``lag_fine`` steps; noise 1 % of RMS."""
     header, stamp_t, float64, vector3, wrench, wrench_stamped, _ = _types()
     d = synth.generate("none", 0.0, seed, 12.0, 1000.0, NORMAL).data
     t = d.t - d.t[0]
     tf = np.arange((len(t) - 1) * FINE + 1) * (d.dt / FINE)
-    y = _lsim(np.column_stack([np.interp(tf, t, d.inputs[:, k]) for k in range(3)]), tf, True)
+    u = [np.interp(tf, t[::road_every] if k == 1 else t, d.inputs[:: road_every if k == 1 else 1, k])
+         for k in range(3)]
+    y = _lsim(np.column_stack(u), tf, True)
     y = y + np.random.default_rng(seed + 100).standard_normal(y.shape) * 0.01 * np.sqrt(np.mean(y**2, axis=0))
     t0 = 1_700_000_000_000_000_000
     events = []
@@ -426,8 +429,9 @@ def _two_rate_bag(path, seed: int, out_every_fine: int, lag_fine: int = 0):
         ns = t0 + k * 1_000_000
         force = wrench(vector3(0.0, 0.0, float(d.force[k])), vector3(0.0, 0.0, 0.0))
         stamped = wrench_stamped(header(stamp_t(ns // 10**9, ns % 10**9), "wheel"), force)
-        events += [("/wheel/force", ns, WRENCH, stamped),
-                   ("/road/height", ns, FLOAT64, float64(float(d.road_height[k])))]
+        events.append(("/wheel/force", ns, WRENCH, stamped))
+        if k % road_every == 0:
+            events.append(("/road/height", ns, FLOAT64, float64(float(d.road_height[k]))))
     for i in range(lag_fine, len(tf), out_every_fine):
         ns = t0 + i * 1_000_000 // FINE
         events += [("/measured/x1", ns, FLOAT64, float64(float(y[i - lag_fine, 0]))),
@@ -485,5 +489,19 @@ def test_inputs_faster_by_no_whole_ratio_take_their_values_at_the_grid_instants(
     assert data.output_every == 12 and data.input_dt == pytest.approx(1e-3), (data.output_every,
                                                                              data.input_dt)
     assert data.force_at_points is not None
+    diag = diagnose(data, NORMAL)
+    assert diag.cause == "none", (diag.cause, diag.detail, diag.notes)
+
+
+def test_a_road_logged_at_the_outputs_rate_beside_a_faster_force(tmp_path):
+    """The wheel force at 1 kHz, the road height and the outputs at 200 Hz (each input linear
+    between its own samples): the grid is the fastest input's, the road held from its stamps onto
+    it or linear between its samples as the diagnosis chooses; clean, `none`."""
+    from tire_start_ros.analysis.load import load_bag
+
+    data = load_bag(_two_rate_bag(tmp_path / "mixed", 5, 100, road_every=5))
+    assert data.output_every == 5 and data.dt == pytest.approx(1e-3)
+    assert data.road_height_at_points is not None
+    assert any("road/height at 200 Hz, slower than the fastest input" in n for n in data.notes), data.notes
     diag = diagnose(data, NORMAL)
     assert diag.cause == "none", (diag.cause, diag.detail, diag.notes)

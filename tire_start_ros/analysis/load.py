@@ -385,8 +385,8 @@ def _bridge_short_gaps(held: np.ndarray, line: StampLine, shift: int, p: np.ndar
 
 
 def _input_grid(lines: dict[str, StampLine | None], b: float, inputs: list[str]) -> tuple[int, int]:
-    """(r, m) when every model input present is logged at one rate r/m (whole numbers, m up to
-    :data:`MAX_REFINE`, 2 <= r <= :data:`MAX_INPUT_RATIO`) times the outputs' (1 kHz under 200 Hz:
+    """(r, m) when the fastest model input is logged at r/m (whole numbers, m up to
+    :data:`MAX_REFINE`, 2 <= r <= :data:`MAX_INPUT_RATIO`) times the outputs' rate (1 kHz under 200 Hz:
     (5, 1); under 300 Hz: (10, 3)): the data then go on a grid r times finer than the outputs',
     which holds every input sample (every m-th of it) and every output sample (every r-th); (r, 0)
     for a faster rate at no such ratio (a grid about 4 times the inputs' rate); else (1, 1).
@@ -399,9 +399,9 @@ def _input_grid(lines: dict[str, StampLine | None], b: float, inputs: list[str])
     mass +7 %; in this project's own such record tire damping 61 x nominal), under 300 Hz outputs
     wheel mass +2.2 % and under 400 Hz ``unexplained``."""
     steps = [lines[k].step for k in inputs if lines[k] is not None]
-    if not steps or len(steps) < len(inputs) or any(abs(s / steps[0] - 1.0) > SAME_RATE for s in steps):
+    if not steps:
         return 1, 1
-    ratio = b / float(np.mean(steps))
+    ratio = b / min(steps)  # the fastest input's; slower ones are held from their stamps onto the grid
     if ratio < 1.0 + SAME_RATE:
         return 1, 1
     for m in range(1, MAX_REFINE + 1):
@@ -517,14 +517,17 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     # -- inputs logged a whole number of times faster: the data on their grid -------------------
     r, m_in = _input_grid(lines, b, inputs)
     if r > 1:
-        in_dt = float(np.mean([lines[k].step for k in inputs])) * 1e-9
+        steps = [lines[k].step for k in inputs if lines[k] is not None]
+        in_dt = min(steps) * 1e-9  # the fastest input's interval
+        shared = max(steps) <= (1.0 + SAME_RATE) * min(steps)
         on = ("kept on the inputs' grid" if m_in == 1 else
               f"on a {_hz(dt_s / r)} grid that holds every input sample (every {_ordinal(m_in)} sample; "
               "between them held or linear, as the diagnosis chooses)" if m_in else
               f"on a {_hz(dt_s / r)} grid, about 4 times the inputs' rate (no ratio of small whole numbers "
               "to the outputs'), the inputs held or linear between their samples as the diagnosis "
               "chooses")
-        notes.append(f"outputs at {_hz(dt_s)}, inputs at {_hz(in_dt)}: the data {on}, the outputs "
+        notes.append(f"outputs at {_hz(dt_s)}, inputs at {_hz(in_dt)}{'' if shared else ' (the fastest)'}: "
+                     f"the data {on}, the outputs "
                      f"linear between their own samples there and compared only at those (every "
                      f"{_ordinal(r)} sample)")
         fine = np.arange((n - 1) * r + 1, dtype=float) / r
@@ -576,7 +579,12 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
         if early:
             notes.append(f"{k}: ends {early * dt_s:.3g} s before the measurements; its last value held "
                          "after it")
-        if line is not None and abs(line.step - b) > 0.01 * b and not (r > 1 and k in MODEL_INPUTS):
+        if r > 1 and k in MODEL_INPUTS:
+            if line is not None and not shared and line.step > (1.0 + SAME_RATE) * in_dt * 1e9:
+                notes.append(f"{k} at {_hz(line.step * 1e-9)}, slower than the fastest input: held from its "
+                             f"stamps onto the {_hz(dt_s)} grid, or linear between its samples, as the "
+                             "diagnosis chooses")
+        elif line is not None and abs(line.step - b) > 0.01 * b:
             notes.append(f"{k} at {_hz(line.step * 1e-9)}, held per sample (zero-order hold) onto the "
                          f"{_hz(dt_s)} grid of the measurements")
     for k in TPMS:
@@ -594,7 +602,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
     notes.insert(0, f"{path.name}: {n} samples at {_hz(dt_s)} ({duration:.1f} s) from {start_iso} UTC; "
                     f"outputs {', '.join(outputs)}; inputs {', '.join(inputs)}")
     input_dt = float(np.median(faster)) if faster and max(faster) <= 1.01 * min(faster) else None
-    if r > 1 and m_in != 1:  # the inputs at another interval than the finer grid's: their own
+    if r > 1 and m_in != 1 and shared:  # the inputs at another interval than the finer grid's: theirs
         input_dt = in_dt
     return Dataset(
         t=t_rel,
