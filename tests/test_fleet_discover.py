@@ -82,3 +82,17 @@ def test_a_bare_mcap_copied_out_of_its_bag_directory_is_the_same_bag(tmp_path):
     (split / "split_0.mcap").write_bytes(data[:100])
     (split / "split_1.mcap").write_bytes(data[100:])
     assert content_hash(split) != content_hash(lone)
+
+
+def test_the_summary_says_what_an_unknown_vehicle_is():
+    """Found from outside (session 28): bags with no vehicle in their metadata and no vehicle
+    namespace were listed under "(unknown)" with nothing to say why."""
+    from tire_start_ros.fleet.summary import UNKNOWN_VEHICLE, format_text
+
+    doc = {"bags": 2, "diagnosed": 2, "failed": 0, "failures_by_reason": {}, "causes": {"none": 2},
+           "causes_per_vehicle": {UNKNOWN_VEHICLE: {"none": 1}, "car_a": {"none": 1}}, "fit_percent": {},
+           "worst_bags": [], "replays": {"bags": 0, "errors": 0}}
+    text = format_text(doc)
+    assert "(unknown): bags whose metadata names no vehicle (rosbag2 custom_data vehicle=)" in text, text
+    doc["causes_per_vehicle"] = {"car_a": {"none": 2}}
+    assert "names no vehicle" not in format_text(doc)

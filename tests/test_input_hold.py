@@ -505,3 +505,17 @@ def test_a_road_logged_at_the_outputs_rate_beside_a_faster_force(tmp_path):
     assert any("road/height at 200 Hz, slower than the fastest input" in n for n in data.notes), data.notes
     diag = diagnose(data, NORMAL)
     assert diag.cause == "none", (diag.cause, diag.detail, diag.notes)
+
+
+def test_a_validation_grid_resampled_keeps_its_measured_samples():
+    """A validation record on another grid (inputs at 2 kHz under 200 Hz outputs, against fit data
+    at 1 kHz) resampled to the fit data's: its measured outputs, every 10th sample, are every 5th
+    there and still the only ones compared; on a grid they do not fall on, every sample is."""
+    from tire_start_ros.analysis.dataset import Dataset
+    from tire_start_ros.analysis.diagnosis.prepare import resample
+
+    t = np.arange(4001) * 5e-4
+    d = replace(Dataset(t, np.sin(t), 0 * t, 0 * t, np.cos(t), np.cos(2 * t)), output_every=10)
+    again = resample(d, 1e-3)
+    assert again.output_every == 5 and again.x1[again.measured_rows()] == pytest.approx(d.x1[::10])
+    assert resample(d, 7.5e-4).output_every == 1

@@ -91,10 +91,10 @@ TPMS = ("measured/tire_temperature", "measured/tire_pressure")
 ALL_TOPICS = OUTPUTS + MODEL_INPUTS + SIDE_INPUTS + TPMS
 
 
-# Inputs logged at up to MAX_INPUT_RATIO / MAX_REFINE times the outputs' rate, a ratio of whole
-# numbers r/m, go on a grid r times finer than the outputs' (:func:`_input_grid`); otherwise, they
-# are averaged onto the outputs' grid (memory: a 10-minute record at 200 Hz outputs is 12 M samples
-# at r = 100).
+# Inputs faster than the outputs go on a grid r times finer than the outputs' (:func:`_input_grid`),
+# r at most MAX_INPUT_RATIO (memory: a 10-minute record at 200 Hz outputs is 12 M samples at r =
+# 100), the rates' ratio r/m tried with m up to MAX_REFINE; beyond, they are averaged onto the
+# outputs' grid.
 MAX_INPUT_RATIO = 100
 MAX_REFINE = 10
 
@@ -514,7 +514,7 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
             if note:
                 notes.append(note)
 
-    # -- inputs logged a whole number of times faster: the data on their grid -------------------
+    # -- inputs faster than the outputs: a finer grid that holds the samples of both --------------
     r, m_in = _input_grid(lines, b, inputs)
     if r > 1:
         steps = [lines[k].step for k in inputs if lines[k] is not None]

@@ -33,7 +33,7 @@ WITH outcome AS (
 ), ranked AS (
     SELECT *, row_number() OVER (PARTITION BY bag_hash ORDER BY finished_at DESC) AS k FROM outcome
 )
-SELECT r.*, b.path, coalesce(b.vehicle, '(unknown)') AS vehicle, b.namespace
+SELECT r.*, b.path, coalesce(b.vehicle, '""" + UNKNOWN_VEHICLE + """') AS vehicle, b.namespace
 FROM ranked r JOIN bags b USING (bag_hash) WHERE k = 1 ORDER BY b.path
 """
 
@@ -171,6 +171,9 @@ def format_text(doc: dict[str, Any]) -> str:
         lines.append("causes per vehicle:")
         for veh, counts in doc["causes_per_vehicle"].items():
             lines.append(f"  {veh:<24} " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+        if UNKNOWN_VEHICLE in doc["causes_per_vehicle"]:  # found from outside: the label said not why
+            lines.append(f"  {UNKNOWN_VEHICLE}: bags whose metadata names no vehicle (rosbag2 custom_data "
+                         "vehicle=) and whose topics are under no vehicle namespace")
     if any(q.get("n") for q in doc["fit_percent"].values()):
         lines.append("fit % (validation data)    n      min    p10  median    p90    max")
     for name, q in doc["fit_percent"].items():

@@ -198,7 +198,9 @@ def resample(d: Dataset, dt: float) -> Dataset:
         else np.interp(t, d.t, a) if name in OUTPUT_NAMES or name in AT_POINTS else np.asarray(a)[idx]
         for name in SIGNALS[1:]
     }
-    return replace(d.with_signals(t=t, **arrays), output_every=1)
+    every = d.output_every * d.dt / dt  # measured outputs still on the new grid: still compared there only
+    return replace(d.with_signals(t=t, **arrays),
+                   output_every=int(round(every)) if abs(every - round(every)) < 1e-6 and every >= 1 else 1)
 
 
 def highest_mode_hz(p: QuarterCarParams) -> float:
