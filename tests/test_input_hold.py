@@ -408,6 +408,10 @@ def test_the_hold_note_says_why_the_held_inputs_stay():
     assert "a sensor delay of -1.00 ms, minus half a sample" in mid, mid
     assert mid.endswith("taken as linear between samples the criterion is 30.3 higher"), mid
     assert _hold_note(InputHold(ZERO_ORDER, 3.0, None), False) is None
+    tied = _hold_note(InputHold(ZERO_ORDER, 0.01, 0.02), False)  # found from outside: "0.0 higher, but"
+    assert "0.0 higher for the recalibrated model, and with the causes it is 0.0 higher" in tied, tied
+    lower = _hold_note(InputHold(ZERO_ORDER, -3.0, 2.0), False)
+    assert "3.0 lower for the recalibrated model, but with the causes it is 2.0 higher" in lower, lower
 
 
 def _two_rate_bag(path, seed: int, out_every_fine: int, lag_fine: int = 0, road_every: int = 1):

@@ -377,8 +377,10 @@ def _hold_note(hold: InputHold, half_sample: bool, held_causes: list[str] | None
     else:
         why = (f"with the causes it is {-with_causes:.1f} lower too, yet its error on the fit data is not "
                f"lower: {names}")
+    # "but" only where the recalibrated model's criterion was lower (found from outside: "0.0 higher
+    # for the recalibrated model, but with the causes it is 0.0 higher" read as a contradiction)
     return (f"inputs held over each step (the convention): taken as linear between samples{tried} the "
-            f"criterion was {recal}, but {why}")
+            f"criterion was {recal}, {'but' if first < 0.0 else 'and'} {why}")
 
 
 def _with_settings(d: Dataset, warmup: WarmupParams | None, soak_hours: float | None) -> Dataset:
