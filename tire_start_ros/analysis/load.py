@@ -384,7 +384,7 @@ def _bridge_short_gaps(held: np.ndarray, line: StampLine, shift: int, p: np.ndar
     return held
 
 
-def _input_grid(lines: dict[str, StampLine | None], b: float, inputs: list[str]) -> tuple[int, int]:
+def _input_grid(steps: list[float], b: float) -> tuple[int, int]:
     """(r, m) when the fastest model input is logged at r/m (whole numbers, m up to
     :data:`MAX_REFINE`, 2 <= r <= :data:`MAX_INPUT_RATIO`) times the outputs' rate (1 kHz under 200 Hz:
     (5, 1); under 300 Hz: (10, 3)): the data then go on a grid r times finer than the outputs',
@@ -397,8 +397,8 @@ def _input_grid(lines: dict[str, StampLine | None], b: float, inputs: list[str])
     linear hold had only their values at the output instants and lost the samples between. Found
     from outside: clean 1 kHz inputs under 200 Hz outputs were named ``parameter_mismatch`` (wheel
     mass +7 %; in this project's own such record tire damping 61 x nominal), under 300 Hz outputs
-    wheel mass +2.2 % and under 400 Hz ``unexplained``."""
-    steps = [lines[k].step for k in inputs if lines[k] is not None]
+    wheel mass +2.2 % and under 400 Hz ``unexplained``. ``steps``: the model inputs' intervals, ``b``
+    the outputs' (ns)."""
     if not steps:
         return 1, 1
     ratio = b / min(steps)  # the fastest input's; slower ones are held from their stamps onto the grid
@@ -515,9 +515,9 @@ def load_bag(path: str | os.PathLike[str], namespace: str | None = None) -> Data
                 notes.append(note)
 
     # -- inputs faster than the outputs: a finer grid that holds the samples of both --------------
-    r, m_in = _input_grid(lines, b, inputs)
+    steps = [lines[k].step for k in inputs if lines[k] is not None]
+    r, m_in = _input_grid(steps, b)
     if r > 1:
-        steps = [lines[k].step for k in inputs if lines[k] is not None]
         in_dt = min(steps) * 1e-9  # the fastest input's interval
         shared = max(steps) <= (1.0 + SAME_RATE) * min(steps)
         on = ("kept on the inputs' grid" if m_in == 1 else

@@ -67,6 +67,12 @@ class Prepared:
         return self.fit.dt / self.decimation
 
     @property
+    def input_dt(self) -> float | None:
+        """The inputs' own sample interval where it is not the sources' grid's
+        (:attr:`Dataset.input_dt`)."""
+        return self.sources[0].input_dt if self.sources is not None else None
+
+    @property
     def hold(self) -> str:
         """How the inputs are taken between their samples (:attr:`Dataset.hold` of the sources:
         decimated, linear inputs are held block means, :func:`decimate`)."""

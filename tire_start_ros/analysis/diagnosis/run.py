@@ -275,8 +275,7 @@ def _ambiguous_hold_note(kept: list, prep: prepare.Prepared, delta: float) -> st
     taken = "linear between samples" if linear else "held"
     # half the inputs' own sample, in ms (found from outside: 1 kHz inputs under 300 Hz outputs
     # gave the other way with half the outputs' sample)
-    own = prep.sources[0].input_dt if prep.sources is not None else None
-    shift = 0.5e3 * (own or prep.source_dt) * (-1.0 if linear else 1.0)
+    shift = 0.5e3 * (prep.input_dt or prep.source_dt) * (-1.0 if linear else 1.0)
     taus = [1e3 * t for t in _cause_delays(delay)]  # ms: one, or each output's own
 
     def said(offset: float) -> str:
@@ -413,7 +412,7 @@ def _diagnose(
     named = answer.causes
     tau = _half_sample_delay(answer, prep.source_dt) if "sensor_delay" in named else None
     half_of = "half a sample"
-    input_dt = prep.sources[0].input_dt if prep.sources is not None else None
+    input_dt = prep.input_dt
     if tau is None and "sensor_delay" in named and input_dt:
         # Inputs logged faster than the grid are held from their own stamps: sampled at points, they
         # lag half their own sample (found from outside: 1 kHz inputs under 200 Hz outputs, clean
